@@ -1,0 +1,13 @@
+"""gltf-framecull: remove glTF animation frames that interpolation rebuilds.
+
+The paper's method (Yang, Joo & Oh, "An Efficient 3D Animation Data Reduction Using Frame
+Removal") on standard glTF 2.0 files: forward kinematics → joint accelerations (eq. 1) and
+their deviation (eq. 2) → frame removal → LINEAR samplers that any runtime interpolates
+(eq. 3).
+"""
+
+from .api import AnimationReport, Report, cull
+from .io import Asset, AssetError, read_asset, write_asset
+
+__all__ = ["AnimationReport", "Asset", "AssetError", "Report", "cull", "read_asset", "write_asset"]
+__version__ = "0.1.0"

@@ -1,0 +1,150 @@
+"""Decode and encode glTF accessors (glTF 2.0 §3.6, §3.11 for normalized integers).
+
+The one accessor decoder of the project: every stage reads accessor data through
+`read_accessor`, which handles every component type, `normalized` integers, `byteStride`,
+matrix column padding, sparse accessors and accessors without a bufferView (zeros).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .io import Asset, AssetError
+
+COMPONENT_DTYPES: dict[int, np.dtype[Any]] = {
+    5120: np.dtype("<i1"),
+    5121: np.dtype("<u1"),
+    5122: np.dtype("<i2"),
+    5123: np.dtype("<u2"),
+    5125: np.dtype("<u4"),
+    5126: np.dtype("<f4"),
+}
+TYPE_COMPONENTS: dict[str, int] = {
+    "SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16,
+}
+FLOAT = 5126
+# Divisors of the spec's normalized-integer decoding: f = max(c / divisor, -1).
+NORMALIZED_DIVISOR: dict[int, float] = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+
+
+def _column_layout(type_name: str, component_size: int) -> tuple[int, int, int]:
+    """(columns, rows, padded column bytes) of one element; vectors are one column."""
+    if type_name.startswith("MAT"):
+        n = int(type_name[3])
+        return n, n, (n * component_size + 3) & ~3
+    count = TYPE_COMPONENTS[type_name]
+    return 1, count, count * component_size
+
+
+def element_size(accessor: dict[str, Any]) -> int:
+    """Bytes of one element, including the matrix column padding the spec requires."""
+    dtype = COMPONENT_DTYPES[accessor["componentType"]]
+    columns, _, column_bytes = _column_layout(accessor["type"], dtype.itemsize)
+    return columns * column_bytes
+
+
+def _buffer_view_bytes(asset: Asset, view_index: int) -> tuple[bytes, int, int, int | None]:
+    """(buffer bytes, view offset, view length, byteStride) of a bufferView."""
+    views = asset.gltf.get("bufferViews", [])
+    if not 0 <= view_index < len(views):
+        raise AssetError(asset.path, f"bufferView {view_index} does not exist")
+    view = views[view_index]
+    buffer_index = view.get("buffer", -1)
+    if not 0 <= buffer_index < len(asset.buffers):
+        raise AssetError(asset.path, f"bufferView {view_index} names missing buffer")
+    offset, length = view.get("byteOffset", 0), view.get("byteLength", 0)
+    if offset + length > len(asset.buffers[buffer_index]):
+        raise AssetError(asset.path, f"bufferView {view_index} runs past its buffer")
+    return asset.buffers[buffer_index], offset, length, view.get("byteStride")
+
+
+def _read_elements(
+    asset: Asset, view_index: int, byte_offset: int, count: int, accessor: dict[str, Any]
+) -> np.ndarray:
+    """Raw components [count, n] in storage dtype from a bufferView (strided or packed)."""
+    dtype = COMPONENT_DTYPES[accessor["componentType"]]
+    columns, rows, column_bytes = _column_layout(accessor["type"], dtype.itemsize)
+    size = columns * column_bytes
+    data, view_offset, view_length, stride = _buffer_view_bytes(asset, view_index)
+    stride = stride or size
+    if count and byte_offset + stride * (count - 1) + size > view_length:
+        raise AssetError(asset.path, f"accessor data runs past bufferView {view_index}")
+    raw = np.ndarray(
+        shape=(count, size), dtype=np.uint8, buffer=data,
+        offset=view_offset + byte_offset, strides=(stride, 1),
+    )
+    if columns > 1 and column_bytes != rows * dtype.itemsize:
+        raw = raw.reshape(count, columns, column_bytes)[:, :, : rows * dtype.itemsize]
+    return np.ascontiguousarray(raw).view(dtype).reshape(count, columns * rows)
+
+
+def read_accessor(asset: Asset, index: int, *, raw: bool = False) -> np.ndarray:
+    """Decode accessor `index` to an array of shape [count, components].
+
+    By default the result is float64 with normalized integers mapped to [-1, 1] / [0, 1]
+    as the spec says; with `raw=True` the storage values are returned unchanged (for
+    indices and JOINTS_n). Matrices are column-major, 16 (or 9, 4) components per row.
+    """
+    accessors = asset.gltf.get("accessors", [])
+    if not 0 <= index < len(accessors):
+        raise AssetError(asset.path, f"accessor {index} does not exist")
+    accessor = accessors[index]
+    try:
+        dtype = COMPONENT_DTYPES[accessor["componentType"]]
+        components = TYPE_COMPONENTS[accessor["type"]]
+        count = int(accessor["count"])
+    except KeyError as exc:
+        raise AssetError(asset.path, f"accessor {index} has a bad or missing {exc}") from exc
+    if "bufferView" in accessor:
+        values = _read_elements(
+            asset, accessor["bufferView"], accessor.get("byteOffset", 0), count, accessor
+        )
+    else:
+        values = np.zeros((count, components), dtype)
+    sparse = accessor.get("sparse")
+    if sparse:
+        values = values.copy()
+        n = int(sparse["count"])
+        index_info, value_info = sparse["indices"], sparse["values"]
+        index_accessor = {"componentType": index_info["componentType"], "type": "SCALAR"}
+        positions = _read_elements(
+            asset, index_info["bufferView"], index_info.get("byteOffset", 0), n, index_accessor
+        )[:, 0].astype(np.int64)
+        if n and (positions.max() >= count or np.any(np.diff(positions) <= 0)):
+            raise AssetError(asset.path, f"accessor {index} has bad sparse indices")
+        values[positions] = _read_elements(
+            asset, value_info["bufferView"], value_info.get("byteOffset", 0), n, accessor
+        )
+    if raw:
+        return values
+    result = values.astype(np.float64)
+    if accessor.get("normalized") and accessor["componentType"] in NORMALIZED_DIVISOR:
+        result = np.maximum(result / NORMALIZED_DIVISOR[accessor["componentType"]], -1.0)
+    return result
+
+
+def encode_components(values: np.ndarray, component_type: int, normalized: bool) -> bytes:
+    """Encode float values [count, n] as little-endian bytes of `component_type`.
+
+    Normalized integers use the spec's inverse mapping c = round(f × divisor).
+    """
+    dtype = COMPONENT_DTYPES[component_type]
+    if component_type == FLOAT:
+        return np.ascontiguousarray(values, dtype=dtype).tobytes()
+    if normalized:
+        info = np.iinfo(dtype)
+        scaled = np.round(values * NORMALIZED_DIVISOR[component_type])
+        return np.clip(scaled, info.min, info.max).astype(dtype).tobytes()
+    return np.ascontiguousarray(np.round(values), dtype=dtype).tobytes()
+
+
+def data_bytes(accessor: dict[str, Any]) -> int:
+    """Bytes an accessor's data occupies (packed elements plus sparse indices and values)."""
+    total = element_size(accessor) * accessor["count"] if "bufferView" in accessor else 0
+    sparse = accessor.get("sparse")
+    if sparse:
+        index_size = COMPONENT_DTYPES[sparse["indices"]["componentType"]].itemsize
+        total += sparse["count"] * (index_size + element_size(accessor))
+    return total

@@ -1,0 +1,214 @@
+"""Animation samplers evaluated exactly as glTF 2.0 Appendix C says.
+
+The one sampler implementation of the project: the selection, the rewrite and the error
+measurement all evaluate animations through `sample`, and `local_transforms` turns one
+animation into the local T/R/S of every node on a grid of times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .accessors import read_accessor
+from .io import Asset, AssetError
+
+PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
+TIME_TOLERANCE = 1e-6  # s: key times closer than this are one frame of the grid
+
+
+@dataclass(frozen=True)
+class Sampler:
+    """One animation sampler, decoded.
+
+    times: [K] key times in seconds. values: [K, C] (STEP, LINEAR) or [K, 3, C]
+    (CUBICSPLINE: in-tangent, value, out-tangent per key), C = 3 for translation/scale,
+    4 for rotation (x, y, z, w), the morph target count for weights.
+    """
+
+    times: np.ndarray
+    values: np.ndarray
+    interpolation: str
+    path: str
+
+    @property
+    def key_values(self) -> np.ndarray:
+        """The values at the keys, [K, C] (the middle element for CUBICSPLINE)."""
+        return self.values[:, 1] if self.interpolation == "CUBICSPLINE" else self.values
+
+
+@dataclass(frozen=True)
+class Channel:
+    """An animation channel: `sampler` index drives `path` of `node`."""
+
+    sampler: int
+    node: int
+    path: str
+
+
+def read_sampler(asset: Asset, animation: dict[str, Any], index: int, path: str) -> Sampler:
+    """Decode sampler `index` of `animation` for a channel of `path`."""
+    spec = animation["samplers"][index]
+    interpolation = spec.get("interpolation", "LINEAR")
+    if interpolation not in ("STEP", "LINEAR", "CUBICSPLINE"):
+        raise AssetError(asset.path, f"sampler interpolation {interpolation!r} is not glTF 2.0")
+    times = read_accessor(asset, spec["input"])[:, 0]
+    if times.size == 0 or np.any(np.diff(times) <= 0):
+        raise AssetError(asset.path, "a sampler's input times are empty or not increasing")
+    output = read_accessor(asset, spec["output"])
+    elements_per_key = 3 if interpolation == "CUBICSPLINE" else 1
+    if output.size % (times.size * elements_per_key):
+        raise AssetError(asset.path, "a sampler's output count does not match its input")
+    width = output.size // (times.size * elements_per_key)
+    if path in PATH_WIDTH and width != PATH_WIDTH[path]:
+        raise AssetError(asset.path, f"a {path} sampler has {width} components per key")
+    shape = (times.size, 3, width) if elements_per_key == 3 else (times.size, width)
+    return Sampler(times, output.reshape(shape), interpolation, path)
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions [..., 4]; zero-length input stays zero."""
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation [F, 4] along the shortest path (Appendix C).
+
+    q0, q1: [F, 4] unit quaternions; u: [F] in [0, 1]. Where the angle is close to zero the
+    spec's note applies: slerp turns into linear interpolation (then normalized).
+    """
+    d = np.sum(q0 * q1, axis=-1)
+    sign = np.where(d < 0.0, -1.0, 1.0)
+    angle = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
+    sin_angle = np.sin(angle)
+    small = sin_angle < 1e-6
+    safe = np.where(small, 1.0, sin_angle)
+    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
+    w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
+    return normalize(w0[:, None] * q0 + w1[:, None] * q1)
+
+
+def _segments(times: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Key index k [F] with times[k] <= t < times[k+1] and the fraction u [F] in [0, 1].
+
+    Outside the keys the sampler clamps: u = 0 at the first key, u = 1 at the last.
+    """
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, times.size - 2)
+    span = times[k + 1] - times[k]
+    u = np.clip((t - times[k]) / span, 0.0, 1.0)
+    return k, u
+
+
+def sample(sampler: Sampler, t: np.ndarray) -> np.ndarray:
+    """Evaluate a sampler at times t [F] (seconds) → values [F, C].
+
+    STEP holds the previous key; LINEAR lerps (slerps rotations); CUBICSPLINE is the
+    spec's Hermite spline with tangents scaled by the key interval, rotations normalized.
+    Before the first key and after the last, the first / last value.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    values = sampler.key_values
+    if sampler.times.size == 1:
+        return np.repeat(values[:1], t.size, axis=0)
+    if sampler.interpolation == "STEP":
+        k = np.clip(np.searchsorted(sampler.times, t, side="right") - 1, 0, None)
+        return values[k]
+    k, u = _segments(sampler.times, t)
+    if sampler.interpolation == "LINEAR":
+        if sampler.path == "rotation":
+            return slerp(values[k], values[k + 1], u)
+        return values[k] + (values[k + 1] - values[k]) * u[:, None]
+    span = (sampler.times[k + 1] - sampler.times[k])[:, None]
+    u = u[:, None]
+    u2, u3 = u * u, u * u * u
+    v0, b0 = sampler.values[k, 1], sampler.values[k, 2]
+    v1, a1 = sampler.values[k + 1, 1], sampler.values[k + 1, 0]
+    result = (
+        (2 * u3 - 3 * u2 + 1) * v0
+        + span * (u3 - 2 * u2 + u) * b0
+        + (-2 * u3 + 3 * u2) * v1
+        + span * (u3 - u2) * a1
+    )
+    return normalize(result) if sampler.path == "rotation" else result
+
+
+def channels(animation: dict[str, Any]) -> list[Channel]:
+    """The node channels of an animation (channels without a node target are skipped)."""
+    found = []
+    for channel in animation.get("channels", []):
+        target = channel.get("target", {})
+        if "node" in target and target.get("path") in (*PATH_WIDTH, "weights"):
+            found.append(Channel(channel["sampler"], target["node"], target["path"]))
+    return found
+
+
+def read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]:
+    """Decode every sampler that a node channel of `animation` uses, by sampler index."""
+    decoded: dict[int, Sampler] = {}
+    for channel in channels(animation):
+        if channel.sampler not in decoded:
+            decoded[channel.sampler] = read_sampler(
+                asset, animation, channel.sampler, channel.path
+            )
+    return decoded
+
+
+def frame_grid(key_times: list[np.ndarray]) -> np.ndarray:
+    """The animation's frames: sorted union of its samplers' key times [F] (seconds).
+
+    Times closer than TIME_TOLERANCE are merged into the earlier one.
+    """
+    times = np.unique(np.concatenate(key_times))
+    if times.size > 1:
+        keep = np.concatenate([[True], np.diff(times) > TIME_TOLERANCE])
+        times = times[keep]
+    return times
+
+
+def midpoints(times: np.ndarray) -> np.ndarray:
+    """Every frame time and the midpoint between consecutive frames, sorted [2F - 1]."""
+    mids = 0.5 * (times[:-1] + times[1:])
+    return np.sort(np.concatenate([times, mids]))
+
+
+@dataclass
+class LocalTransforms:
+    """Local T/R/S of every node over F times: [F, N, 3], [F, N, 4] (x, y, z, w), [F, N, 3]."""
+
+    translation: np.ndarray
+    rotation: np.ndarray
+    scale: np.ndarray
+
+
+def rest_transforms(gltf: dict[str, Any]) -> LocalTransforms:
+    """The nodes' own T/R/S [1, N, ·] (identity parts where a node uses `matrix`)."""
+    nodes = gltf.get("nodes", [])
+    translation = np.array([n.get("translation", [0, 0, 0]) for n in nodes], float)
+    rotation = np.array([n.get("rotation", [0, 0, 0, 1]) for n in nodes], float)
+    scale = np.array([n.get("scale", [1, 1, 1]) for n in nodes], float)
+    shape = (1, len(nodes))
+    return LocalTransforms(
+        translation.reshape(*shape, 3), rotation.reshape(*shape, 4), scale.reshape(*shape, 3)
+    )
+
+
+def local_transforms(
+    gltf: dict[str, Any], samplers: dict[int, Sampler], chans: list[Channel], t: np.ndarray
+) -> LocalTransforms:
+    """Local T/R/S of every node at times t [F]: animated where a channel drives it."""
+    rest = rest_transforms(gltf)
+    frames = t.size
+    result = LocalTransforms(
+        np.repeat(rest.translation, frames, axis=0),
+        np.repeat(rest.rotation, frames, axis=0),
+        np.repeat(rest.scale, frames, axis=0),
+    )
+    for channel in chans:
+        if channel.path == "weights":
+            continue
+        values = sample(samplers[channel.sampler], t)
+        getattr(result, channel.path)[:, channel.node] = values
+    return result

@@ -1,0 +1,166 @@
+"""Prune what the rewrite left unused and repack every buffer into one.
+
+Accessors no longer referenced are removed, then bufferViews no longer referenced, and the
+bytes of the surviving bufferViews are copied into a single buffer (each view keeps its
+offset modulo 4, so every accessor stays aligned as it was). All indices are remapped.
+
+References are looked up in the core schema and in the extensions known to hold accessor or
+bufferView indices (KHR_draco_mesh_compression, EXT_mesh_gpu_instancing). An extension we
+do not know may hold indices we cannot see: if any such extension object in the document
+holds an integer, nothing is removed or renumbered and the new data is only appended.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+from .accessors import data_bytes
+
+EXTENSIONS_WITHOUT_HIDDEN_REFERENCES = frozenset(
+    {
+        "KHR_draco_mesh_compression",
+        "EXT_mesh_gpu_instancing",
+        "KHR_mesh_quantization",
+        "KHR_texture_transform",
+        "KHR_texture_basisu",
+        "EXT_texture_webp",
+        "EXT_texture_avif",
+        "KHR_lights_punctual",
+        "KHR_materials_variants",
+        "KHR_xmp_json_ld",
+        "KHR_animation_pointer",
+        "KHR_node_visibility",
+    }
+)
+
+Slot = tuple[dict[str, Any], str]
+
+
+def _holds_integer(value: Any) -> bool:
+    if isinstance(value, dict):
+        return any(_holds_integer(v) for v in value.values())
+    if isinstance(value, list):
+        return any(_holds_integer(v) for v in value)
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _extension_objects(value: Any) -> Iterator[tuple[str, Any]]:
+    """Every (extension name, extension object) anywhere in the document."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if key == "extensions" and isinstance(item, dict):
+                yield from item.items()
+            yield from _extension_objects(item)
+    elif isinstance(value, list):
+        for item in value:
+            yield from _extension_objects(item)
+
+
+def hidden_reference_extensions(doc: dict[str, Any]) -> list[str]:
+    """Unknown extensions whose objects hold integers, possibly indices (empty: safe to prune)."""
+    names = {
+        name
+        for name, body in _extension_objects(doc)
+        if name not in EXTENSIONS_WITHOUT_HIDDEN_REFERENCES
+        and not name.startswith("KHR_materials_")
+        and _holds_integer(body)
+    }
+    return sorted(names)
+
+
+def accessor_slots(doc: dict[str, Any]) -> Iterator[Slot]:
+    """Every (holder, key) whose value is an accessor index."""
+    for mesh in doc.get("meshes", []):
+        for primitive in mesh.get("primitives", []):
+            attributes = primitive.get("attributes", {})
+            yield from ((attributes, name) for name in attributes)
+            if "indices" in primitive:
+                yield primitive, "indices"
+            for target in primitive.get("targets", []):
+                yield from ((target, name) for name in target)
+    for skin in doc.get("skins", []):
+        if "inverseBindMatrices" in skin:
+            yield skin, "inverseBindMatrices"
+    for animation in doc.get("animations", []):
+        for sampler in animation.get("samplers", []):
+            yield sampler, "input"
+            yield sampler, "output"
+    for node in doc.get("nodes", []):
+        instancing = node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {})
+        attributes = instancing.get("attributes", {})
+        yield from ((attributes, name) for name in attributes)
+
+
+def buffer_view_slots(doc: dict[str, Any]) -> Iterator[Slot]:
+    """Every (holder, key) whose value is a bufferView index."""
+    for accessor in doc.get("accessors", []):
+        if "bufferView" in accessor:
+            yield accessor, "bufferView"
+        sparse = accessor.get("sparse")
+        if sparse:
+            yield sparse["indices"], "bufferView"
+            yield sparse["values"], "bufferView"
+    for image in doc.get("images", []):
+        if "bufferView" in image:
+            yield image, "bufferView"
+    for mesh in doc.get("meshes", []):
+        for primitive in mesh.get("primitives", []):
+            draco = primitive.get("extensions", {}).get("KHR_draco_mesh_compression", {})
+            if "bufferView" in draco:
+                yield draco, "bufferView"
+
+
+def _compact(items: list[Any], slots: list[Slot]) -> list[Any]:
+    """Keep the items some slot references, in order, and renumber the slots."""
+    used = sorted({holder[key] for holder, key in slots})
+    remap = {old: new for new, old in enumerate(used)}
+    for holder, key in slots:
+        holder[key] = remap[holder[key]]
+    return [items[i] for i in used]
+
+
+def repack(doc: dict[str, Any], buffers: list[bytes]) -> tuple[bytes, list[str]]:
+    """Prune unused accessors and bufferViews, merge all buffers into buffer 0.
+
+    Mutates `doc`; returns the merged buffer bytes and warnings.
+    """
+    warnings: list[str] = []
+    hidden = hidden_reference_extensions(doc)
+    if hidden:
+        warnings.append(
+            "old animation data kept in the file: extension(s) "
+            f"{', '.join(hidden)} may reference accessors by index, so nothing is renumbered"
+        )
+    else:
+        doc["accessors"] = _compact(doc.get("accessors", []), list(accessor_slots(doc)))
+        doc["bufferViews"] = _compact(doc.get("bufferViews", []), list(buffer_view_slots(doc)))
+    merged = bytearray()
+    for view in doc.get("bufferViews", []):
+        offset = view.get("byteOffset", 0)
+        content = buffers[view["buffer"]][offset : offset + view["byteLength"]]
+        merged += b"\0" * ((offset % 4 - len(merged)) % 4)
+        view["buffer"] = 0
+        view["byteOffset"] = len(merged)
+        merged += content
+        if view["byteOffset"] == 0:
+            del view["byteOffset"]
+    merged += b"\0" * (-len(merged) % 4)
+    first = dict(doc["buffers"][0]) if doc.get("buffers") else {}
+    first.pop("uri", None)
+    first["byteLength"] = len(merged)
+    doc["buffers"] = [first] if merged else []
+    if not merged:
+        doc.pop("buffers", None)
+    return bytes(merged), warnings
+
+
+def animation_bytes(doc: dict[str, Any]) -> int:
+    """Bytes of accessor data that animation samplers use (each accessor counted once)."""
+    used = {
+        sampler[key]
+        for animation in doc.get("animations", [])
+        for sampler in animation.get("samplers", [])
+        for key in ("input", "output")
+    }
+    return sum(data_bytes(doc["accessors"][i]) for i in used)

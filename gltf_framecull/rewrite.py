@@ -1,0 +1,180 @@
+"""Write the kept frames back as glTF samplers (the paper's eq. 3 at playback).
+
+Every LINEAR or CUBICSPLINE sampler of an animation becomes a LINEAR sampler whose keys are
+the kept frames, so any glTF runtime's linear interpolation (slerp for rotations) rebuilds
+the removed frames:
+    x(t) = x_a + (x_b − x_a) · (t − t_a) / (t_b − t_a)        (eq. 3)
+for t between two kept frames t_a < t_b. All of them share one input accessor.
+
+Three kinds of sampler are written losslessly instead:
+- a sampler whose value never changes keeps two keys, the first and last frame (one shared
+  input accessor for all such samplers of the animation), so the clip's duration is kept;
+- a STEP sampler stays STEP and keeps the keys where its value changes (plus its last key);
+- a LINEAR sampler with no more keys than the kept frames keeps its own keys (resampling it
+  would only add keys and error).
+
+Values at kept frames that are keys of the sampler are copied from the file bit for bit;
+others are the sampler evaluated there. Rotations are made sign-continuous. Outputs keep
+their component type (normalized integers stay normalized integers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .accessors import FLOAT, encode_components
+from .animation import Sampler, sample
+
+ACCESSOR_TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4"}
+
+
+@dataclass(frozen=True)
+class NewSampler:
+    """A sampler to write: key times [K] s, values [K, C], and how to store them."""
+
+    times: np.ndarray
+    values: np.ndarray
+    interpolation: str
+    path: str
+    component_type: int
+    normalized: bool
+
+    @property
+    def output_values(self) -> np.ndarray:
+        """Values as the output accessor stores them: [K, C], or [K · C, 1] for weights."""
+        return self.values.reshape(-1, 1) if self.path == "weights" else self.values
+
+
+def is_constant(sampler: Sampler) -> bool:
+    """True when the sampler yields the same value at every time (exactly)."""
+    values = sampler.key_values
+    same = bool(np.all(values == values[0]))
+    if sampler.interpolation == "CUBICSPLINE":
+        same = same and not np.any(sampler.values[:, [0, 2]])
+    return same
+
+
+def sign_continuous(q: np.ndarray) -> np.ndarray:
+    """Flip quaternions [K, 4] so that neighbouring keys have a non-negative dot product."""
+    if q.shape[0] < 2:
+        return q
+    flips = np.sum(q[1:] * q[:-1], axis=-1) < 0
+    signs = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2, -1.0, 1.0)])
+    return q * signs[:, None]
+
+
+def values_at(sampler: Sampler, times: np.ndarray) -> np.ndarray:
+    """The sampler at `times` [K] → [K, C], with its own keys copied exactly where they match."""
+    values = sample(sampler, times)
+    index = np.clip(np.searchsorted(sampler.times, times), 0, sampler.times.size - 1)
+    exact = np.abs(sampler.times[index] - times) <= 1e-9
+    values[exact] = sampler.key_values[index[exact]]
+    return values
+
+
+def rewrite_sampler(
+    sampler: Sampler, kept_times: np.ndarray, component_type: int, normalized: bool
+) -> NewSampler:
+    """The new form of one sampler given the animation's kept frame times [K]."""
+    if is_constant(sampler):
+        span = kept_times[[0, -1]] if kept_times.size > 1 else kept_times
+        values = np.repeat(sampler.key_values[:1], span.size, axis=0)
+        return NewSampler(span, values, "LINEAR", sampler.path, component_type, normalized)
+    if sampler.interpolation == "STEP":
+        values = sampler.values
+        changes = np.concatenate([[True], np.any(values[1:] != values[:-1], axis=1)])
+        changes[-1] = True
+        return NewSampler(
+            sampler.times[changes], values[changes], "STEP", sampler.path, component_type,
+            normalized,
+        )
+    if sampler.interpolation == "LINEAR" and sampler.times.size <= kept_times.size:
+        # Its own keys are no more than the kept frames and rebuild it exactly: keep them.
+        return NewSampler(
+            sampler.times, sampler.values, "LINEAR", sampler.path, component_type, normalized
+        )
+    values = values_at(sampler, kept_times)
+    if sampler.path == "rotation":
+        values = sign_continuous(values)
+    return NewSampler(kept_times, values, "LINEAR", sampler.path, component_type, normalized)
+
+
+class AccessorWriter:
+    """Appends new accessors to a document, their data in one new bufferView.
+
+    `buffer_index` is the index the new data's buffer will have in the document's list.
+    """
+
+    def __init__(self, doc: dict[str, Any], buffer_index: int) -> None:
+        self.doc = doc
+        self.buffer_index = buffer_index
+        self.data = bytearray()
+        self.view_index = len(doc.setdefault("bufferViews", []))
+        self._time_cache: dict[bytes, int] = {}
+
+    def _append(self, payload: bytes) -> int:
+        self.data += b"\0" * (-len(self.data) % 4)
+        offset = len(self.data)
+        self.data += payload
+        return offset
+
+    def add(self, values: np.ndarray, component_type: int, normalized: bool) -> int:
+        """A new accessor holding `values` [K, C]; returns its index."""
+        count, width = values.shape
+        accessor: dict[str, Any] = {
+            "bufferView": self.view_index,
+            "byteOffset": self._append(encode_components(values, component_type, normalized)),
+            "componentType": component_type,
+            "count": count,
+            "type": ACCESSOR_TYPES[width],
+        }
+        if normalized:
+            accessor["normalized"] = True
+        self.doc.setdefault("accessors", []).append(accessor)
+        return len(self.doc["accessors"]) - 1
+
+    def add_times(self, times: np.ndarray) -> int:
+        """A float input accessor of key times [K] with min/max, shared when repeated."""
+        stored = times.astype(np.float32)
+        key = stored.tobytes()
+        if key not in self._time_cache:
+            index = self.add(stored[:, None].astype(np.float64), FLOAT, False)
+            accessor = self.doc["accessors"][index]
+            accessor["min"] = [float(stored.min())]
+            accessor["max"] = [float(stored.max())]
+            self._time_cache[key] = index
+        return self._time_cache[key]
+
+    def finish(self) -> bytes:
+        """Register the bufferView holding everything added; returns its bytes."""
+        if self.data:
+            self.doc["bufferViews"].append(
+                {"buffer": self.buffer_index, "byteLength": len(self.data)}
+            )
+        return bytes(self.data)
+
+
+def write_samplers(
+    doc: dict[str, Any],
+    animation_index: int,
+    new_samplers: dict[int, NewSampler],
+    writer: AccessorWriter,
+) -> None:
+    """Point the animation's samplers at new accessors holding `new_samplers`."""
+    animation = doc["animations"][animation_index]
+    for index, new in new_samplers.items():
+        spec = animation["samplers"][index]
+        old_output = doc["accessors"][spec["output"]]
+        old_input = doc["accessors"][spec["input"]]
+        spec["input"] = writer.add_times(new.times)
+        spec["output"] = writer.add(new.output_values, new.component_type, new.normalized)
+        if new.interpolation != "LINEAR" or "interpolation" in spec:
+            spec["interpolation"] = new.interpolation
+        for old, new_index in ((old_input, spec["input"]), (old_output, spec["output"])):
+            accessor = doc["accessors"][new_index]
+            for key in ("name", "extras"):
+                if key in old and key not in accessor:
+                    accessor[key] = old[key]

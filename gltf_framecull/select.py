@@ -1,0 +1,88 @@
+"""Choose the frames to keep from the paper's scores.
+
+`select_by_thresholds` is the paper's rule as written: criterion 1 removes the frames whose
+sum of joint accelerations is below T_a; criterion 2 removes, among the frames that remain,
+those whose deviation of accelerations (eq. 2) is below T_d. The first and last frame are
+always kept. Scores come from the original frames only (criteria.py), as in the paper.
+
+`select_fraction` picks T_a and T_d so that a given fraction of the frames stays: the frames
+to remove are shared evenly between the two criteria (criterion 1 takes the odd one), the
+lowest sums first, then the lowest deviations among the rest. Each threshold is set halfway
+between the last removed and the first kept score, so `select_by_thresholds` with the
+returned thresholds removes the same frames whenever the scores do not tie at a threshold;
+ties are broken by the other score, then by frame order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Kept frames of one animation.
+
+    kept: [F] bool. ta, td: the thresholds in scene units (None: criterion not used).
+    removed_by_sum / removed_by_deviation: frames each criterion removed.
+    """
+
+    kept: np.ndarray
+    ta: float | None
+    td: float | None
+    removed_by_sum: int
+    removed_by_deviation: int
+
+
+def _interior(count: int) -> np.ndarray:
+    return np.arange(1, count - 1) if count > 2 else np.zeros(0, dtype=np.int64)
+
+
+def select_by_thresholds(
+    sums: np.ndarray, deviations: np.ndarray, ta: float | None, td: float | None
+) -> Selection:
+    """The paper's rule: drop sum < T_a, then among the rest drop deviation < T_d. [F] → [F]."""
+    kept = np.ones(sums.size, dtype=bool)
+    interior = _interior(sums.size)
+    by_sum = interior[sums[interior] < ta] if ta is not None else interior[:0]
+    kept[by_sum] = False
+    remaining = interior[kept[interior]]
+    by_deviation = remaining[deviations[remaining] < td] if td is not None else remaining[:0]
+    kept[by_deviation] = False
+    return Selection(kept, ta, td, int(by_sum.size), int(by_deviation.size))
+
+
+def _threshold(sorted_scores: np.ndarray, removed: int) -> float:
+    """A value with exactly `removed` of the ascending scores strictly below it (no ties)."""
+    if sorted_scores.size == 0:
+        return 0.0
+    if removed == 0:
+        return float(sorted_scores[0])
+    if removed == sorted_scores.size:
+        return float(np.nextafter(sorted_scores[-1], np.inf))
+    return float(0.5 * (sorted_scores[removed - 1] + sorted_scores[removed]))
+
+
+def kept_count(frames: int, keep: float) -> int:
+    """How many of `frames` frames `--keep keep` keeps: round(keep · F), at least the ends."""
+    return int(min(frames, max(min(frames, 2), round(keep * frames))))
+
+
+def select_fraction(sums: np.ndarray, deviations: np.ndarray, keep: float) -> Selection:
+    """Keep `kept_count(F, keep)` frames, thresholds chosen as the module docstring says."""
+    frames = sums.size
+    interior = _interior(frames)
+    remove = frames - kept_count(frames, keep)
+    by_sum_count = remove - remove // 2
+    order = interior[np.lexsort((interior, deviations[interior], sums[interior]))]
+    by_sum = order[:by_sum_count]
+    ta = _threshold(sums[order], by_sum_count)
+    remaining = order[by_sum_count:]
+    order = remaining[np.lexsort((remaining, sums[remaining], deviations[remaining]))]
+    by_deviation = order[: remove // 2]
+    td = _threshold(deviations[order], remove // 2)
+    kept = np.ones(frames, dtype=bool)
+    kept[by_sum] = False
+    kept[by_deviation] = False
+    return Selection(kept, ta, td, int(by_sum.size), int(by_deviation.size))

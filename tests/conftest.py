@@ -1,0 +1,77 @@
+"""Shared test fixtures: generated synthetic assets, the real and mocap assets from
+../shared (skipped with a visible reason when absent), and the Khronos glTF-Validator."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared" / "fixtures"
+REAL_DIR, MOCAP_DIR = SHARED / "real", SHARED / "mocap"
+JS_DIR = ROOT / "tests" / "js"
+
+
+def shared_assets(folder: Path) -> list[Path]:
+    """Every .glb / .gltf below `folder` (empty when the folder does not exist)."""
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.rglob("*") if p.suffix in (".glb", ".gltf"))
+
+
+def asset_params(folder: Path) -> list:
+    """pytest params for the assets of a shared folder, or one skipped param saying why."""
+    assets = shared_assets(folder)
+    if not assets:
+        reason = f"{folder} does not exist: shared third-party fixtures are not on this machine"
+        return [pytest.param(None, marks=pytest.mark.skip(reason=reason), id="missing")]
+    return [pytest.param(p, id=p.name) for p in assets]
+
+
+REAL_ASSETS = asset_params(REAL_DIR)
+MOCAP_ASSETS = asset_params(MOCAP_DIR)
+
+
+@pytest.fixture(scope="session")
+def synthetic(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with the repo's synthetic fixtures, freshly generated."""
+    out = tmp_path_factory.mktemp("synthetic")
+    subprocess.run(
+        [sys.executable, str(ROOT / "fixtures" / "generate.py"), str(out)], check=True
+    )
+    return out
+
+
+def validate(*files: Path) -> list[dict]:
+    """Khronos glTF-Validator reports (errors, warnings, infos, hints, messages) per file."""
+    node = shutil.which("node")
+    if node is None or not (JS_DIR / "node_modules" / "gltf-validator").is_dir():
+        pytest.fail("the glTF-Validator is not installed: run `make test`")
+    done = subprocess.run(
+        [node, str(JS_DIR / "validate.mjs"), *map(str, files)],
+        check=True, capture_output=True, text=True,
+    )
+    return json.loads(done.stdout)
+
+
+def error_codes(report: dict) -> dict[str, int]:
+    """Count of each error code (severity 0) in a validator report."""
+    counts: dict[str, int] = {}
+    for message in report["messages"]:
+        if message["severity"] == 0:
+            counts[message["code"]] = counts.get(message["code"], 0) + 1
+    return counts
+
+
+def assert_valid_output(source: Path, output: Path) -> None:
+    """The output has no validator error the input did not have (none if the input had none)."""
+    before, after = validate(source, output)
+    if before["errors"] == 0:
+        assert after["errors"] == 0, after["messages"][:5]
+    for code, count in error_codes(after).items():
+        assert count <= error_codes(before).get(code, 0), (code, count)

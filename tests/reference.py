@@ -1,0 +1,146 @@
+"""A second, independent implementation used as the tests' oracle.
+
+It shares no code with gltf_framecull: pygltflib parses the files, accessors are decoded here
+from the raw bytes, LINEAR translation/scale/weights use numpy.interp, LINEAR rotations use
+scipy's Slerp (shortest arc, as glTF says), CUBICSPLINE is the spec's Hermite formula written
+out per component, and world transforms are composed node by node with scipy rotations.
+"""
+
+from __future__ import annotations
+
+import base64
+import struct
+from pathlib import Path
+
+import numpy as np
+from pygltflib import GLTF2
+from scipy.spatial.transform import Rotation, Slerp
+
+DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+DIVISOR = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+
+
+class Reference:
+    """A glTF file read by pygltflib, evaluated without gltf_framecull."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.gltf = GLTF2().load(str(path))
+        self.buffers = [self._buffer(i) for i in range(len(self.gltf.buffers))]
+
+    def _buffer(self, index: int) -> bytes:
+        uri = self.gltf.buffers[index].uri
+        if uri is None:
+            return self.gltf.binary_blob()
+        if uri.startswith("data:"):
+            return base64.b64decode(uri.split(",", 1)[1])
+        return (self.path.parent / uri).read_bytes()
+
+    def _elements(self, view_index: int, offset: int, count: int, ctype: int, width: int):
+        view = self.gltf.bufferViews[view_index]
+        data = self.buffers[view.buffer]
+        size = np.dtype(DTYPES[ctype]).itemsize
+        stride = view.byteStride or size * width
+        start = (view.byteOffset or 0) + offset
+        rows = [
+            struct.unpack_from(f"<{width}{np.dtype(DTYPES[ctype]).char}", data, start + i * stride)
+            for i in range(count)
+        ]
+        return np.array(rows, dtype=float).reshape(count, width)
+
+    def accessor(self, index: int) -> np.ndarray:
+        """Decoded float values [count, width] (normalized integers mapped per the spec)."""
+        acc = self.gltf.accessors[index]
+        width = WIDTH[acc.type]
+        if acc.bufferView is None:
+            values = np.zeros((acc.count, width))
+        else:
+            values = self._elements(acc.bufferView, acc.byteOffset or 0, acc.count,
+                                    acc.componentType, width)
+        if acc.sparse is not None:
+            sp = acc.sparse
+            idx = self._elements(sp.indices.bufferView, sp.indices.byteOffset or 0, sp.count,
+                                 sp.indices.componentType, 1)[:, 0].astype(int)
+            values[idx] = self._elements(sp.values.bufferView, sp.values.byteOffset or 0,
+                                         sp.count, acc.componentType, width)
+        if acc.normalized:
+            values = np.maximum(values / DIVISOR[acc.componentType], -1.0)
+        return values
+
+    def sample(self, animation: int, sampler: int, path: str, times: np.ndarray) -> np.ndarray:
+        """Sampler values at `times` [T] → [T, C]."""
+        spec = self.gltf.animations[animation].samplers[sampler]
+        keys = self.accessor(spec.input)[:, 0]
+        out = self.accessor(spec.output)
+        interp = spec.interpolation or "LINEAR"
+        n = keys.size
+        out = out.reshape(n, 3, -1) if interp == "CUBICSPLINE" else out.reshape(n, -1)
+        t = np.clip(times, keys[0], keys[-1])
+        if n == 1:
+            value = out[0, 1] if interp == "CUBICSPLINE" else out[0]
+            return np.tile(value, (times.size, 1))
+        if interp == "STEP":
+            return out[np.searchsorted(keys, t, side="right") - 1]
+        if interp == "LINEAR":
+            if path == "rotation":
+                return Slerp(keys, Rotation.from_quat(out))(t).as_quat()
+            return np.stack([np.interp(t, keys, out[:, c]) for c in range(out.shape[1])], 1)
+        k = np.minimum(np.searchsorted(keys, t, side="right") - 1, n - 2)
+        dt = keys[k + 1] - keys[k]
+        s = ((t - keys[k]) / dt)[:, None]
+        dt = dt[:, None]
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        value = (h00 * out[k, 1] + h10 * dt * out[k, 2]
+                 + h01 * out[k + 1, 1] + h11 * dt * out[k + 1, 0])
+        if path == "rotation":
+            value /= np.linalg.norm(value, axis=1, keepdims=True)
+        return value
+
+    def world_positions(self, animation: int, times: np.ndarray) -> dict[int, np.ndarray]:
+        """World position [T, 3] of every node while the animation plays."""
+        nodes = self.gltf.nodes
+        local_t = {i: np.tile(n.translation or [0, 0, 0], (times.size, 1)) for i, n in enumerate(nodes)}
+        local_r = {i: np.tile(n.rotation or [0, 0, 0, 1], (times.size, 1)) for i, n in enumerate(nodes)}
+        local_s = {i: np.tile(n.scale or [1, 1, 1], (times.size, 1)) for i, n in enumerate(nodes)}
+        for ch in self.gltf.animations[animation].channels:
+            table = {"translation": local_t, "rotation": local_r, "scale": local_s}.get(ch.target.path)
+            if table is not None:
+                table[ch.target.node] = self.sample(animation, ch.sampler, ch.target.path, times)
+        parent = {c: i for i, n in enumerate(nodes) for c in (n.children or [])}
+        linear: dict[int, np.ndarray] = {}
+        offset: dict[int, np.ndarray] = {}
+
+        def world(i: int) -> tuple[np.ndarray, np.ndarray]:
+            if i in linear:
+                return linear[i], offset[i]
+            if nodes[i].matrix:
+                m = np.array(nodes[i].matrix).reshape(4, 4).T
+                lin = np.tile(m[:3, :3], (times.size, 1, 1))
+                off = np.tile(m[:3, 3], (times.size, 1))
+            else:
+                lin = Rotation.from_quat(local_r[i]).as_matrix() * local_s[i][:, None, :]
+                off = local_t[i]
+            if i in parent:
+                plin, poff = world(parent[i])
+                lin, off = plin @ lin, poff + np.einsum("tij,tj->ti", plin, off)
+            linear[i], offset[i] = lin, off
+            return lin, off
+
+        return {i: world(i)[1] for i in range(len(nodes))}
+
+    def frame_times(self, animation: int) -> np.ndarray:
+        """Sorted union of the animation's sampler key times."""
+        samplers = self.gltf.animations[animation].samplers
+        return np.unique(np.concatenate([self.accessor(s.input)[:, 0] for s in samplers]))
+
+
+def joint_error(original: Path, result: Path, animation: int, nodes: list[int]) -> float:
+    """Largest world distance of `nodes` between the two files, at every frame of the
+    original animation and every midpoint between frames."""
+    ref_a, ref_b = Reference(original), Reference(result)
+    frames = ref_a.frame_times(animation)
+    times = np.sort(np.concatenate([frames, 0.5 * (frames[1:] + frames[:-1])]))
+    pa, pb = ref_a.world_positions(animation, times), ref_b.world_positions(animation, times)
+    return max(float(np.linalg.norm(pa[n] - pb[n], axis=1).max()) for n in nodes)
