@@ -22,7 +22,13 @@ COMPONENT_DTYPES: dict[int, np.dtype[Any]] = {
     5126: np.dtype("<f4"),
 }
 TYPE_COMPONENTS: dict[str, int] = {
-    "SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16,
+    "SCALAR": 1,
+    "VEC2": 2,
+    "VEC3": 3,
+    "VEC4": 4,
+    "MAT2": 4,
+    "MAT3": 9,
+    "MAT4": 16,
 }
 FLOAT = 5126
 # Divisors of the spec's normalized-integer decoding: f = max(c / divisor, -1).
@@ -72,8 +78,11 @@ def _read_elements(
     if count and byte_offset + stride * (count - 1) + size > view_length:
         raise AssetError(asset.path, f"accessor data runs past bufferView {view_index}")
     raw = np.ndarray(
-        shape=(count, size), dtype=np.uint8, buffer=data,
-        offset=view_offset + byte_offset, strides=(stride, 1),
+        shape=(count, size),
+        dtype=np.uint8,
+        buffer=data,
+        offset=view_offset + byte_offset,
+        strides=(stride, 1),
     )
     if columns > 1 and column_bytes != rows * dtype.itemsize:
         raw = raw.reshape(count, columns, column_bytes)[:, :, : rows * dtype.itemsize]

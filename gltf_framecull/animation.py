@@ -77,9 +77,11 @@ def normalize(q: np.ndarray) -> np.ndarray:
 def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Spherical linear interpolation [F, 4] along the shortest path (Appendix C).
 
-    q0, q1: [F, 4] unit quaternions; u: [F] in [0, 1]. Where the angle is close to zero the
-    spec's note applies: slerp turns into linear interpolation (then normalized).
+    q0, q1: [F, 4] quaternions, normalized here (quantized keys are only nearly unit);
+    u: [F] in [0, 1]. Where the angle is close to zero the spec's note applies: slerp turns
+    into linear interpolation (then normalized).
     """
+    q0, q1 = normalize(q0), normalize(q1)
     d = np.sum(q0 * q1, axis=-1)
     sign = np.where(d < 0.0, -1.0, 1.0)
     angle = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
@@ -150,9 +152,7 @@ def read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]
     decoded: dict[int, Sampler] = {}
     for channel in channels(animation):
         if channel.sampler not in decoded:
-            decoded[channel.sampler] = read_sampler(
-                asset, animation, channel.sampler, channel.path
-            )
+            decoded[channel.sampler] = read_sampler(asset, animation, channel.sampler, channel.path)
     return decoded
 
 

@@ -208,8 +208,12 @@ def cull(
     merged, repack_warnings = repack(doc, buffers)
     warnings += repack_warnings
     result = Asset(
-        Path(dst), doc, [merged] if merged else [], original.source_dir,
-        pretty_json=original.pretty_json, embedded_buffers=original.embedded_buffers,
+        Path(dst),
+        doc,
+        [merged] if merged else [],
+        original.source_dir,
+        pretty_json=original.pretty_json,
+        embedded_buffers=original.embedded_buffers,
     )
     write_asset(result, dst)
     written = read_asset(dst)

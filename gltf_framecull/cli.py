@@ -46,15 +46,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("input", type=Path, help="input .glb or .gltf")
     parser.add_argument("output", type=Path, help="output .glb or .gltf (format by extension)")
     parser.add_argument(
-        "--keep", type=_fraction, metavar="F",
+        "--keep",
+        type=_fraction,
+        metavar="F",
         help="fraction of each animation's frames to keep (default 0.7 without --ta/--td)",
     )
     parser.add_argument(
-        "--ta", type=_non_negative, metavar="T_A",
+        "--ta",
+        type=_non_negative,
+        metavar="T_A",
         help="remove frames whose sum of joint accelerations is below T_A (scene units)",
     )
     parser.add_argument(
-        "--td", type=_non_negative, metavar="T_D",
+        "--td",
+        type=_non_negative,
+        metavar="T_D",
         help="then remove frames whose deviation of joint accelerations is below T_D",
     )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -108,8 +114,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gltf-framecull: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (KeyError, TypeError, IndexError, ValueError) as exc:
-        print(f"gltf-framecull: error: {args.input}: malformed glTF ({type(exc).__name__}: "
-              f"{exc})", file=sys.stderr)
+        print(
+            f"gltf-framecull: error: {args.input}: malformed glTF ({type(exc).__name__}: {exc})",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))

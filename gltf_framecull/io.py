@@ -187,12 +187,11 @@ def _atomic_write(files: dict[Path, bytes]) -> None:
     staged: list[tuple[Path, Path]] = []
     try:
         for target, content in files.items():
-            handle = tempfile.NamedTemporaryFile(
+            with tempfile.NamedTemporaryFile(
                 dir=target.parent, prefix=f".{target.name}.", suffix=".tmp", delete=False
-            )
-            with handle:
+            ) as handle:
+                staged.append((Path(handle.name), target))
                 handle.write(content)
-            staged.append((Path(handle.name), target))
         for temp, target in staged:
             os.replace(temp, target)
     finally:

@@ -88,7 +88,11 @@ def rewrite_sampler(
         changes = np.concatenate([[True], np.any(values[1:] != values[:-1], axis=1)])
         changes[-1] = True
         return NewSampler(
-            sampler.times[changes], values[changes], "STEP", sampler.path, component_type,
+            sampler.times[changes],
+            values[changes],
+            "STEP",
+            sampler.path,
+            component_type,
             normalized,
         )
     if sampler.interpolation == "LINEAR" and sampler.times.size <= kept_times.size:

@@ -41,9 +41,7 @@ MOCAP_ASSETS = asset_params(MOCAP_DIR)
 def synthetic(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A folder with the repo's synthetic fixtures, freshly generated."""
     out = tmp_path_factory.mktemp("synthetic")
-    subprocess.run(
-        [sys.executable, str(ROOT / "fixtures" / "generate.py"), str(out)], check=True
-    )
+    subprocess.run([sys.executable, str(ROOT / "fixtures" / "generate.py"), str(out)], check=True)
     return out
 
 
@@ -54,7 +52,9 @@ def validate(*files: Path) -> list[dict]:
         pytest.fail("the glTF-Validator is not installed: run `make test`")
     done = subprocess.run(
         [node, str(JS_DIR / "validate.mjs"), *map(str, files)],
-        check=True, capture_output=True, text=True,
+        check=True,
+        capture_output=True,
+        text=True,
     )
     return json.loads(done.stdout)
 

@@ -1,6 +1,6 @@
 """A second, independent implementation used as the tests' oracle.
 
-It shares no code with gltf_framecull: pygltflib parses the files, accessors are decoded here
+It shares no code with gltf_framecull: the GLB container and accessors are decoded here
 from the raw bytes, LINEAR translation/scale/weights use numpy.interp, LINEAR rotations use
 scipy's Slerp (shortest arc, as glTF says), CUBICSPLINE is the spec's Hermite formula written
 out per component, and world transforms are composed node by node with scipy rotations.
@@ -9,11 +9,12 @@ out per component, and world transforms are composed node by node with scipy rot
 from __future__ import annotations
 
 import base64
+import json
 import struct
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
-from pygltflib import GLTF2
 from scipy.spatial.transform import Rotation, Slerp
 
 DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -21,18 +22,52 @@ WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 DIVISOR = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
 
+def _namespace(value):
+    """JSON → attribute access with None for missing properties (gltf.nodes[0].rotation)."""
+    if isinstance(value, dict):
+        return _Obj({k: _namespace(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return [_namespace(v) for v in value]
+    return value
+
+
+class _Obj(SimpleNamespace):
+    def __init__(self, items: dict) -> None:
+        super().__init__(**items)
+
+    def __getattr__(self, name: str):
+        return None
+
+
+def load_document(path: Path) -> tuple[dict, bytes | None]:
+    """(JSON document, GLB binary chunk or None) of a .glb or .gltf file."""
+    data = Path(path).read_bytes()
+    if data[:4] != b"glTF":
+        return json.loads(data), None
+    json_length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + json_length])
+    rest = 20 + json_length
+    binary = (
+        data[rest + 8 : rest + 8 + struct.unpack_from("<I", data, rest)[0]]
+        if rest < len(data)
+        else None
+    )
+    return doc, binary
+
+
 class Reference:
-    """A glTF file read by pygltflib, evaluated without gltf_framecull."""
+    """A glTF file evaluated without gltf_framecull."""
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self.gltf = GLTF2().load(str(path))
-        self.buffers = [self._buffer(i) for i in range(len(self.gltf.buffers))]
+        doc, self.binary = load_document(self.path)
+        self.gltf = _namespace(doc)
+        self.buffers = [self._buffer(b) for b in self.gltf.buffers or []]
 
-    def _buffer(self, index: int) -> bytes:
-        uri = self.gltf.buffers[index].uri
+    def _buffer(self, buffer) -> bytes:
+        uri = buffer.uri
         if uri is None:
-            return self.gltf.binary_blob()
+            return self.binary
         if uri.startswith("data:"):
             return base64.b64decode(uri.split(",", 1)[1])
         return (self.path.parent / uri).read_bytes()
@@ -40,14 +75,15 @@ class Reference:
     def _elements(self, view_index: int, offset: int, count: int, ctype: int, width: int):
         view = self.gltf.bufferViews[view_index]
         data = self.buffers[view.buffer]
-        size = np.dtype(DTYPES[ctype]).itemsize
-        stride = view.byteStride or size * width
+        dtype = np.dtype(DTYPES[ctype])
+        stride = view.byteStride or dtype.itemsize * width
         start = (view.byteOffset or 0) + offset
-        rows = [
-            struct.unpack_from(f"<{width}{np.dtype(DTYPES[ctype]).char}", data, start + i * stride)
-            for i in range(count)
-        ]
-        return np.array(rows, dtype=float).reshape(count, width)
+        element = dtype.itemsize * width
+        if count == 0:
+            return np.zeros((0, width))
+        span = np.frombuffer(data, np.uint8, (count - 1) * stride + element, start)
+        rows = np.lib.stride_tricks.as_strided(span, (count, element), (stride, 1))
+        return rows.copy().view(dtype).astype(float).reshape(count, width)
 
     def accessor(self, index: int) -> np.ndarray:
         """Decoded float values [count, width] (normalized integers mapped per the spec)."""
@@ -56,14 +92,21 @@ class Reference:
         if acc.bufferView is None:
             values = np.zeros((acc.count, width))
         else:
-            values = self._elements(acc.bufferView, acc.byteOffset or 0, acc.count,
-                                    acc.componentType, width)
+            values = self._elements(
+                acc.bufferView, acc.byteOffset or 0, acc.count, acc.componentType, width
+            )
         if acc.sparse is not None:
             sp = acc.sparse
-            idx = self._elements(sp.indices.bufferView, sp.indices.byteOffset or 0, sp.count,
-                                 sp.indices.componentType, 1)[:, 0].astype(int)
-            values[idx] = self._elements(sp.values.bufferView, sp.values.byteOffset or 0,
-                                         sp.count, acc.componentType, width)
+            idx = self._elements(
+                sp.indices.bufferView,
+                sp.indices.byteOffset or 0,
+                sp.count,
+                sp.indices.componentType,
+                1,
+            )[:, 0].astype(int)
+            values[idx] = self._elements(
+                sp.values.bufferView, sp.values.byteOffset or 0, sp.count, acc.componentType, width
+            )
         if acc.normalized:
             values = np.maximum(values / DIVISOR[acc.componentType], -1.0)
         return values
@@ -92,20 +135,27 @@ class Reference:
         dt = dt[:, None]
         h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        value = (h00 * out[k, 1] + h10 * dt * out[k, 2]
-                 + h01 * out[k + 1, 1] + h11 * dt * out[k + 1, 0])
+        value = (
+            h00 * out[k, 1] + h10 * dt * out[k, 2] + h01 * out[k + 1, 1] + h11 * dt * out[k + 1, 0]
+        )
         if path == "rotation":
             value /= np.linalg.norm(value, axis=1, keepdims=True)
         return value
 
     def world_positions(self, animation: int, times: np.ndarray) -> dict[int, np.ndarray]:
         """World position [T, 3] of every node while the animation plays."""
-        nodes = self.gltf.nodes
-        local_t = {i: np.tile(n.translation or [0, 0, 0], (times.size, 1)) for i, n in enumerate(nodes)}
-        local_r = {i: np.tile(n.rotation or [0, 0, 0, 1], (times.size, 1)) for i, n in enumerate(nodes)}
+        nodes = self.gltf.nodes or []
+        local_t = {
+            i: np.tile(n.translation or [0, 0, 0], (times.size, 1)) for i, n in enumerate(nodes)
+        }
+        local_r = {
+            i: np.tile(n.rotation or [0, 0, 0, 1], (times.size, 1)) for i, n in enumerate(nodes)
+        }
         local_s = {i: np.tile(n.scale or [1, 1, 1], (times.size, 1)) for i, n in enumerate(nodes)}
         for ch in self.gltf.animations[animation].channels:
-            table = {"translation": local_t, "rotation": local_r, "scale": local_s}.get(ch.target.path)
+            table = {"translation": local_t, "rotation": local_r, "scale": local_s}.get(
+                ch.target.path
+            )
             if table is not None:
                 table[ch.target.node] = self.sample(animation, ch.sampler, ch.target.path, times)
         parent = {c: i for i, n in enumerate(nodes) for c in (n.children or [])}

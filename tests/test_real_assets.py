@@ -7,16 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import MOCAP_ASSETS, REAL_ASSETS, assert_valid_output
-from pygltflib import GLTF2
-from reference import joint_error
+from reference import Reference, joint_error
 
 from gltf_framecull import cull
 from gltf_framecull.select import kept_count
 
 
 def tracked(source: Path, animation: int) -> list[int]:
-    """Skin joints plus the nodes the animation drives, read with pygltflib."""
-    gltf = GLTF2().load(str(source))
+    """Skin joints plus the nodes the animation drives, read by the reference reader."""
+    gltf = Reference(source).gltf
     joints = {j for skin in gltf.skins for j in skin.joints}
     joints |= {c.target.node for c in gltf.animations[animation].channels}
     return sorted(joints)
@@ -54,19 +53,20 @@ def test_keep_all_is_lossless(source: Path, tmp_path: Path) -> None:
     """--keep 1 removes no frame: the written animation plays exactly as the original."""
     out = tmp_path / source.name
     report = cull(source, out, keep=1.0)
+    tolerance = 1e-6 * max(1.0, scene_size(source))
     for a in report.animations:
-        if a.status == "culled" and a.frames_before > 0:
-            assert a.max_joint_error <= 1e-4 * max(1.0, scene_size(source))
+        if a.status == "culled":
+            assert a.max_joint_error <= tolerance
     assert_valid_output(source, out)
 
 
 def has_step_samplers(source: Path) -> bool:
-    gltf = GLTF2().load(str(source))
-    return any(s.interpolation == "STEP" for a in gltf.animations for s in a.samplers)
+    gltf = Reference(source).gltf
+    return any(s.interpolation == "STEP" for a in gltf.animations for s in a.samplers or [])
 
 
 def scene_size(source: Path) -> float:
     """Rough size of the asset: the spread of its node translations (for tolerances)."""
-    gltf = GLTF2().load(str(source))
+    gltf = Reference(source).gltf
     t = np.array([n.translation or [0, 0, 0] for n in gltf.nodes])
     return float(np.ptp(t, axis=0).max()) if t.size else 1.0

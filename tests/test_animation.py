@@ -1,0 +1,83 @@
+"""Sampler values against hand-computed ones from glTF 2.0 Appendix C."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gltf_framecull.animation import Sampler, frame_grid, midpoints, sample, slerp
+
+
+def z_rotation(degrees: float) -> list[float]:
+    half = math.radians(degrees) / 2
+    return [0.0, 0.0, math.sin(half), math.cos(half)]
+
+
+def test_linear_translation_lerps_and_clamps() -> None:
+    s = Sampler(
+        np.array([0.0, 1.0, 3.0]),
+        np.array([[0, 0, 0], [2, 4, 6], [2, 0, 0.0]]),
+        "LINEAR",
+        "translation",
+    )
+    got = sample(s, np.array([-1.0, 0.5, 2.0, 3.0, 5.0]))
+    want = [[0, 0, 0], [1, 2, 3], [2, 2, 3], [2, 0, 0], [2, 0, 0]]
+    np.testing.assert_allclose(got, want, atol=1e-15)
+
+
+def test_linear_rotation_is_slerp_with_constant_angular_speed() -> None:
+    s = Sampler(
+        np.array([0.0, 1.0]), np.array([z_rotation(0), z_rotation(90)]), "LINEAR", "rotation"
+    )
+    got = sample(s, np.array([0.5, 1 / 3]))
+    np.testing.assert_allclose(got, [z_rotation(45), z_rotation(30)], atol=1e-12)
+
+
+def test_slerp_takes_the_shortest_path() -> None:
+    """q and −q are one rotation: the spec's s = sign(dot) flips the second key."""
+    far = -np.array([z_rotation(90)])
+    got = slerp(np.array([z_rotation(0)]), far, np.array([0.5]))
+    np.testing.assert_allclose(got, [z_rotation(45)], atol=1e-12)
+
+
+def test_slerp_of_nearly_equal_rotations_stays_unit_and_between() -> None:
+    q0, q1 = np.array([z_rotation(10)]), np.array([z_rotation(10 + 1e-7)])
+    got = slerp(q0, q1, np.array([0.5]))
+    assert np.linalg.norm(got) == pytest.approx(1.0, abs=1e-15)
+    np.testing.assert_allclose(got, q0, atol=1e-8)
+
+
+def test_step_holds_the_previous_key() -> None:
+    s = Sampler(np.array([0.0, 1.0, 2.0]), np.array([[1.0], [2.0], [3.0]]), "STEP", "weights")
+    got = sample(s, np.array([-1.0, 0.0, 0.99, 1.0, 1.5, 2.0, 9.0]))[:, 0]
+    np.testing.assert_array_equal(got, [1, 1, 1, 2, 2, 3, 3])
+
+
+def test_cubicspline_is_the_spec_hermite_with_tangents_scaled_by_the_interval() -> None:
+    # keys t = 0, 2; v0 = 1, out-tangent b0 = 2; v1 = 3, in-tangent a1 = -1.
+    # At t = 1: s = 0.5, t_d = 2: p = 0.5·1 + 2·0.125·2 + 0.5·3 + 2·(−0.125)·(−1) = 2.75
+    values = np.array([[[9.0], [1.0], [2.0]], [[-1.0], [3.0], [9.0]]])
+    s = Sampler(np.array([0.0, 2.0]), values, "CUBICSPLINE", "weights")
+    got = sample(s, np.array([0.0, 1.0, 2.0, 3.0]))[:, 0]
+    np.testing.assert_allclose(got, [1.0, 2.75, 3.0, 3.0], atol=1e-15)
+
+
+def test_cubicspline_rotation_is_normalized() -> None:
+    zero = [0.0, 0.0, 0.0, 0.0]
+    values = np.array([[zero, z_rotation(0), [0, 0, 1.0, 0]], [zero, z_rotation(90), zero]])
+    s = Sampler(np.array([0.0, 1.0]), values, "CUBICSPLINE", "rotation")
+    got = sample(s, np.linspace(0, 1, 7))
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-12)
+
+
+def test_single_key_is_constant() -> None:
+    s = Sampler(np.array([0.5]), np.array([[1.0, 2.0, 3.0]]), "LINEAR", "scale")
+    np.testing.assert_array_equal(sample(s, np.array([0.0, 0.5, 7.0])), [[1, 2, 3]] * 3)
+
+
+def test_frame_grid_is_the_sorted_union_and_midpoints_interleave() -> None:
+    grid = frame_grid([np.array([0.0, 1.0, 2.0]), np.array([0.5, 1.0, 2.0 + 1e-8])])
+    np.testing.assert_array_equal(grid, [0.0, 0.5, 1.0, 2.0])
+    np.testing.assert_array_equal(midpoints(grid), [0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0])

@@ -1,0 +1,139 @@
+"""The command line: summary, JSON, exit codes, and nothing written on bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+JSON_KEYS = {
+    "input",
+    "output",
+    "file_bytes_before",
+    "file_bytes_after",
+    "animation_bytes_before",
+    "animation_bytes_after",
+    "max_joint_error",
+    "animations",
+}
+ANIMATION_KEYS = {
+    "name",
+    "frames_before",
+    "frames_after",
+    "keys_before",
+    "keys_after",
+    "max_joint_error",
+}
+
+
+def run(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gltf_framecull", *map(str, args)], capture_output=True, text=True
+    )
+
+
+def test_summary(synthetic: Path, tmp_path: Path) -> None:
+    done = run(synthetic / "chain.glb", tmp_path / "out.glb", "--keep", "0.5")
+    assert done.returncode == 0, done.stderr
+    assert "Wave" in done.stdout and "60 -> 30" in done.stdout
+    assert "max joint error" in done.stdout
+    assert (tmp_path / "out.glb").is_file()
+
+
+def test_json(synthetic: Path, tmp_path: Path) -> None:
+    done = run(
+        synthetic / "multi.glb", tmp_path / "out.glb", "--ta", "0.001", "--td", "0.0005", "--json"
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report.keys() >= JSON_KEYS
+    assert report["file_bytes_after"] == (tmp_path / "out.glb").stat().st_size
+    for animation in report["animations"]:
+        assert animation.keys() >= ANIMATION_KEYS
+        assert animation["ta"] == 0.001 and animation["td"] == 0.0005
+        assert animation["frames_after"] <= animation["frames_before"]
+
+
+def test_default_keeps_seventy_percent(synthetic: Path, tmp_path: Path) -> None:
+    report = json.loads(run(synthetic / "chain.glb", tmp_path / "o.glb", "--json").stdout)
+    wave = next(a for a in report["animations"] if a["name"] == "Wave")
+    assert wave["frames_after"] == 42  # round(0.7 × 60)
+
+
+def garbage(tmp_path: Path) -> Path:
+    path = tmp_path / "garbage.glb"
+    path.write_bytes(b"not a gltf file at all")
+    return path
+
+
+def truncated(tmp_path: Path, synthetic: Path) -> Path:
+    path = tmp_path / "truncated.glb"
+    path.write_bytes((synthetic / "chain.glb").read_bytes()[:3000])
+    return path
+
+
+def bad_accessor(tmp_path: Path, synthetic: Path) -> Path:
+    doc = json.loads((synthetic / "rigid.gltf").read_text())
+    doc["animations"][0]["samplers"][0]["input"] = 999
+    path = tmp_path / "bad.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def missing_bin(tmp_path: Path, synthetic: Path) -> Path:
+    path = tmp_path / "layouts.gltf"
+    path.write_text((synthetic / "layouts.gltf").read_text())  # its .bin is not copied
+    return path
+
+
+@pytest.mark.parametrize(
+    "make_input",
+    [
+        lambda tmp, syn: tmp / "does-not-exist.glb",
+        lambda tmp, syn: garbage(tmp),
+        lambda tmp, syn: truncated(tmp, syn),
+        lambda tmp, syn: bad_accessor(tmp, syn),
+        lambda tmp, syn: missing_bin(tmp, syn),
+    ],
+    ids=["missing", "garbage", "truncated", "bad-accessor", "missing-bin"],
+)
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(
+    make_input, synthetic: Path, tmp_path: Path
+) -> None:
+    source = make_input(tmp_path, synthetic)
+    out = tmp_path / "out.glb"
+    out.write_bytes(b"previous content")
+    done = run(source, out)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(source) in lines[0], done.stderr
+    assert "Traceback" not in done.stderr
+    assert out.read_bytes() == b"previous content"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--keep", "0"],
+        ["--keep", "1.5"],
+        ["--keep", "x"],
+        ["--keep", "0.5", "--ta", "1"],
+        ["--ta", "-1"],
+        ["--bogus"],
+    ],
+)
+def test_bad_flags_exit_2_with_one_line(flags: list[str], synthetic: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out.glb"
+    done = run(synthetic / "chain.glb", out, *flags)
+    assert done.returncode == 2
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not out.exists()
+
+
+def test_bad_output_extension(synthetic: Path, tmp_path: Path) -> None:
+    done = run(synthetic / "chain.glb", tmp_path / "out.fbx")
+    assert done.returncode == 2 and "out.fbx" in done.stderr
