@@ -7,7 +7,7 @@ animation into the local T/R/S of every node on a grid of times.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -176,11 +176,13 @@ def midpoints(times: np.ndarray) -> np.ndarray:
 
 @dataclass
 class LocalTransforms:
-    """Local T/R/S of every node over F times: [F, N, 3], [F, N, 4] (x, y, z, w), [F, N, 3]."""
+    """Local T/R/S of every node over F times: [F, N, 3], [F, N, 4] (x, y, z, w), [F, N, 3],
+    and the animated morph weights by node: {node: [F, M]}."""
 
     translation: np.ndarray
     rotation: np.ndarray
     scale: np.ndarray
+    weights: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 def rest_transforms(gltf: dict[str, Any]) -> LocalTransforms:
@@ -195,12 +197,11 @@ def rest_transforms(gltf: dict[str, Any]) -> LocalTransforms:
     )
 
 
-def local_transforms(
-    gltf: dict[str, Any], samplers: dict[int, Sampler], chans: list[Channel], t: np.ndarray
+def transforms_from_values(
+    gltf: dict[str, Any], chans: list[Channel], values: dict[int, np.ndarray], frames: int
 ) -> LocalTransforms:
-    """Local T/R/S of every node at times t [F]: animated where a channel drives it."""
+    """Local transforms of every node given each sampler's values {sampler: [F, C]}."""
     rest = rest_transforms(gltf)
-    frames = t.size
     result = LocalTransforms(
         np.repeat(rest.translation, frames, axis=0),
         np.repeat(rest.rotation, frames, axis=0),
@@ -208,7 +209,15 @@ def local_transforms(
     )
     for channel in chans:
         if channel.path == "weights":
-            continue
-        values = sample(samplers[channel.sampler], t)
-        getattr(result, channel.path)[:, channel.node] = values
+            result.weights[channel.node] = values[channel.sampler]
+        else:
+            getattr(result, channel.path)[:, channel.node] = values[channel.sampler]
     return result
+
+
+def local_transforms(
+    gltf: dict[str, Any], samplers: dict[int, Sampler], chans: list[Channel], t: np.ndarray
+) -> LocalTransforms:
+    """Local T/R/S (and morph weights) of every node at times t [F]."""
+    values = {index: sample(sampler, t) for index, sampler in samplers.items()}
+    return transforms_from_values(gltf, chans, values, t.size)

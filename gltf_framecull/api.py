@@ -18,15 +18,24 @@ import numpy as np
 
 from . import criteria
 from .accessors import FLOAT
-from .animation import Sampler, channels, frame_grid, read_samplers
+from .animation import Sampler, channels, frame_grid, read_samplers, rest_transforms
 from .io import Asset, AssetError, read_asset, write_asset
-from .metrics import joint_error
+from .metrics import AnimationEvaluator, joint_error, vertex_error
+from .probes import Probes, build_probes, model_size
 from .repack import animation_bytes, repack
-from .rewrite import AccessorWriter, NewSampler, rewrite_sampler, write_samplers
-from .select import Selection, select_by_thresholds, select_fraction
-from .skeleton import joint_positions, node_parents, pose, tracked_nodes
+from .rewrite import AccessorWriter, NewSampler, is_dense, rewrite_sampler, write_samplers
+from .select import (
+    Selection,
+    removal_rank,
+    select_by_thresholds,
+    select_fraction,
+    select_within_bound,
+)
+from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
 
-DEFAULT_KEEP = 0.7
+DEFAULT_MAX_ERROR_REL = 0.001
+SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
+MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
 UNSUPPORTED_EXTENSIONS = {
     "EXT_meshopt_compression": "its compressed bufferViews cannot be read",
     "KHR_meshopt_compression": "its compressed bufferViews cannot be read",
@@ -45,6 +54,8 @@ class AnimationReport:
     keys_before: int
     keys_after: int
     max_joint_error: float = 0.0
+    max_vertex_error: float = 0.0
+    max_vertex_error_rel: float = 0.0
     ta: float | None = None
     td: float | None = None
     removed_by_sum: int = 0
@@ -63,6 +74,11 @@ class Report:
     animation_bytes_before: int
     animation_bytes_after: int
     max_joint_error: float
+    max_vertex_error: float = 0.0
+    max_vertex_error_rel: float = 0.0
+    model_size: float = 0.0
+    error_bound: float | None = None
+    probe_points: int = 0
     animations: list[AnimationReport] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
@@ -108,38 +124,135 @@ def unprocessable(asset: Asset, animation: dict[str, Any]) -> str:
     return ""
 
 
-def _select(
-    sums: np.ndarray, deviations: np.ndarray, keep: float | None, ta: float | None, td: float | None
-) -> Selection:
-    if ta is None and td is None:
-        return select_fraction(sums, deviations, DEFAULT_KEEP if keep is None else keep)
-    return select_by_thresholds(sums, deviations, ta, td)
+@dataclass(frozen=True)
+class Mode:
+    """How frames are chosen: the paper's `keep` fraction or thresholds, or an error bound."""
+
+    keep: float | None = None
+    ta: float | None = None
+    td: float | None = None
+    max_error: float | None = None
+    max_error_rel: float | None = None
+
+    @classmethod
+    def resolve(cls, **options: float | None) -> Mode:
+        """Check the options and fill in the default (max_error_rel = 0.001)."""
+        given = {k for k, v in options.items() if v is not None}
+        groups = [{"keep"}, {"ta", "td"}, {"max_error"}, {"max_error_rel"}]
+        if sum(bool(given & g) for g in groups) > 1:
+            raise ValueError("give one of keep, thresholds (ta, td), max_error or max_error_rel")
+        keep = options.get("keep")
+        if keep is not None and not 0.0 < keep <= 1.0:
+            raise ValueError("keep must be in (0, 1]")
+        for name in ("ta", "td", "max_error", "max_error_rel"):
+            value = options.get(name)
+            if value is not None and not value >= 0.0:
+                raise ValueError(f"{name} must be a non-negative number")
+        if not given:
+            return cls(max_error_rel=DEFAULT_MAX_ERROR_REL)
+        return cls(**options)
+
+    @property
+    def bounded(self) -> bool:
+        return self.max_error is not None or self.max_error_rel is not None
+
+    def bound(self, size: float) -> float | None:
+        """The error bound in scene units for a model of diagonal `size` (None: no bound)."""
+        if self.max_error is not None:
+            return self.max_error
+        return None if self.max_error_rel is None else self.max_error_rel * size
 
 
-def _cull_animation(
-    asset: Asset,
-    index: int,
-    parents: np.ndarray,
-    options: dict[str, float | None],
-) -> tuple[Selection, dict[int, Sampler], dict[int, NewSampler], np.ndarray]:
-    """Score and select the frames of one animation, and build its new samplers."""
+@dataclass
+class AnimationPlan:
+    """One animation on its way through the pipeline: frames [F] (s), kept [F] bool."""
+
+    index: int
+    samplers: dict[int, Sampler]
+    frames: np.ndarray
+    kept: np.ndarray
+    dense: set[int]
+    selection: Selection | None = None
+
+
+def _plan_animation(
+    asset: Asset, index: int, parents: np.ndarray, mode: Mode, probes: Probes, bound: float | None
+) -> AnimationPlan:
+    """Score the frames of one animation (eq. 1, eq. 2) and choose the ones to keep."""
     animation = asset.gltf["animations"][index]
     samplers = read_samplers(asset, animation)
-    times = frame_grid([s.times for s in samplers.values()])
-    world = pose(asset, animation, times, parents, samplers)
+    frames = frame_grid([s.times for s in samplers.values()])
+    world = pose(asset, animation, frames, parents, samplers)
     positions = joint_positions(world, tracked_nodes(asset.gltf, channels(animation)))
-    accelerations = criteria.joint_accelerations(positions, times)  # eq. (1)
+    accelerations = criteria.joint_accelerations(positions, frames)  # eq. (1)
     sums = criteria.acceleration_sums(accelerations)
     deviations = criteria.acceleration_deviations(accelerations)  # eq. (2)
-    selection = _select(sums, deviations, **options)
-    kept_times = times[selection.kept]
+    if bound is None:
+        selection = (
+            select_by_thresholds(sums, deviations, mode.ta, mode.td)
+            if mode.keep is None
+            else select_fraction(sums, deviations, mode.keep)
+        )
+        return AnimationPlan(index, samplers, frames, selection.kept, set(samplers), selection)
+    dense = {i for i, s in samplers.items() if is_dense(s, frames.size)}
+    evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
+    splines = {i for i in dense if samplers[i].interpolation == "CUBICSPLINE"}
+    if splines and evaluator.all_frames_error() > bound * SELECTION_MARGIN:
+        # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE.
+        dense -= splines
+        evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
+    kept = select_within_bound(
+        removal_rank(sums, deviations), evaluator.span_error, bound * SELECTION_MARGIN
+    )
+    return AnimationPlan(index, samplers, frames, kept, dense)
+
+
+def _new_samplers(asset: Asset, plan: AnimationPlan, bounded: bool) -> dict[int, NewSampler]:
+    animation = asset.gltf["animations"][plan.index]
+    kept_times = plan.frames[plan.kept]
     new = {}
-    for sampler_index, sampler in samplers.items():
+    for sampler_index, sampler in plan.samplers.items():
         output = asset.gltf["accessors"][animation["samplers"][sampler_index]["output"]]
-        component_type = output.get("componentType", FLOAT)
-        normalized = bool(output.get("normalized", False))
-        new[sampler_index] = rewrite_sampler(sampler, kept_times, component_type, normalized)
-    return selection, samplers, new, times
+        new[sampler_index] = rewrite_sampler(
+            sampler,
+            kept_times,
+            output.get("componentType", FLOAT),
+            bool(output.get("normalized", False)),
+            lossless=bounded and sampler_index not in plan.dense,
+        )
+    return new
+
+
+def _frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> np.ndarray:
+    """Removed frames next to the evaluation times [2F − 1] whose error exceeds the bound."""
+    rows = np.flatnonzero(per_time > bound)
+    frames = np.unique(np.concatenate([rows // 2, (rows + 1) // 2]))
+    return frames[~plan.kept[frames]]
+
+
+def _build(original: Asset, plans: list[AnimationPlan], dst: Path, bounded: bool) -> tuple:
+    """The rewritten document and its merged buffer; (asset, new samplers, warnings)."""
+    doc = copy.deepcopy(original.gltf)
+    writer = AccessorWriter(doc, buffer_index=len(original.buffers))
+    written = {}
+    for plan in plans:
+        written[plan.index] = _new_samplers(original, plan, bounded)
+        write_samplers(doc, plan.index, written[plan.index], writer)
+    new_data = writer.finish()
+    buffers = list(original.buffers)
+    if new_data:
+        doc.setdefault("buffers", []).append({"byteLength": len(new_data)})
+        buffers.append(new_data)
+    merged, warnings = repack(doc, buffers)
+    result = Asset(
+        dst,
+        doc,
+        [merged] if merged else [],
+        original.source_dir,
+        pretty_json=original.pretty_json,
+        embedded_buffers=original.embedded_buffers,
+    )
+    return result, written, warnings
 
 
 def cull(
@@ -149,85 +262,93 @@ def cull(
     keep: float | None = None,
     ta: float | None = None,
     td: float | None = None,
+    max_error: float | None = None,
+    max_error_rel: float | None = None,
 ) -> Report:
     """Remove animation frames from `src` and write the result to `dst`.
 
-    keep: fraction of each animation's frames to keep (default 0.7 when no threshold is
-    given). ta, td: the paper's thresholds T_a (sum of joint accelerations) and T_d
-    (their deviation, eq. 2), scene units; either or both, instead of `keep`.
-    Raises `AssetError` for bad input; then nothing is written.
+    Give one mode (default: max_error_rel=0.001):
+    - max_error: keep the fewest frames with which no probe point (skinned vertex, rigid
+      vertex, virtual point) moves more than this from the original (scene units);
+    - max_error_rel: the same bound as a fraction of the model's rest bounding-box diagonal;
+    - keep: the paper's criteria keep this fraction of each animation's frames;
+    - ta, td: the paper's thresholds T_a and T_d (scene units), either or both.
+    Raises `AssetError` for bad input (then nothing is written), `ValueError` for bad options.
     """
     started = time.perf_counter()
-    if keep is not None and not 0.0 < keep <= 1.0:
-        raise ValueError("keep must be in (0, 1]")
-    if (ta is not None or td is not None) and keep is not None:
-        raise ValueError("give either keep or thresholds (ta, td), not both")
+    mode = Mode.resolve(keep=keep, ta=ta, td=td, max_error=max_error, max_error_rel=max_error_rel)
     original = read_asset(src)
     _check_extensions(original)
     parents = node_parents(original)
-    doc = copy.deepcopy(original.gltf)
-    writer = AccessorWriter(doc, buffer_index=len(original.buffers))
+    rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
+    size = model_size(original, rest)
+    probes = build_probes(original, rest, size)
+    bound = mode.bound(size)
+    plans: list[AnimationPlan] = []
     reports: list[AnimationReport] = []
     warnings: list[str] = []
     for index, animation in enumerate(original.gltf.get("animations", [])):
         name = animation.get("name") or f"animation {index}"
         reason = unprocessable(original, animation)
-        samplers: dict[int, Sampler] = {}
         if not reason:
             try:
-                selection, samplers, new, times = _cull_animation(
-                    original, index, parents, {"keep": keep, "ta": ta, "td": td}
-                )
+                plans.append(_plan_animation(original, index, parents, mode, probes, bound))
             except AssetError as exc:
                 reason = f"cannot be read ({exc.problem})"
         if reason:
             warnings.append(f"animation {name!r} {reason}; left unchanged")
-            reports.append(AnimationReport(index, name, "unchanged", 0, 0, 0, 0, note=reason))
-            continue
-        write_samplers(doc, index, new, writer)
         reports.append(
             AnimationReport(
-                index,
-                name,
-                "culled",
-                frames_before=int(times.size),
-                frames_after=int(frame_grid([n.times for n in new.values()]).size),
-                keys_before=sum(s.times.size for s in samplers.values()),
-                keys_after=sum(n.times.size for n in new.values()),
-                ta=selection.ta,
-                td=selection.td,
-                removed_by_sum=selection.removed_by_sum,
-                removed_by_deviation=selection.removed_by_deviation,
+                index, name, "unchanged" if reason else "culled", 0, 0, 0, 0, note=reason
             )
         )
-    new_data = writer.finish()
-    buffers = list(original.buffers)
-    if new_data:
-        doc.setdefault("buffers", []).append({"byteLength": len(new_data)})
-        buffers.append(new_data)
-    merged, repack_warnings = repack(doc, buffers)
-    warnings += repack_warnings
-    result = Asset(
-        Path(dst),
-        doc,
-        [merged] if merged else [],
-        original.source_dir,
-        pretty_json=original.pretty_json,
-        embedded_buffers=original.embedded_buffers,
-    )
-    write_asset(result, dst)
-    written = read_asset(dst)
-    for report in reports:
-        if report.status == "culled":
-            report.max_joint_error = joint_error(original, written, report.index).maximum
+    dst = Path(dst)
+    for attempt in range(MAX_REPAIRS + 1):
+        result, written, build_warnings = _build(original, plans, dst, mode.bounded)
+        write_asset(result, dst)
+        readback = read_asset(dst)
+        errors = {p.index: vertex_error(original, readback, p.index, probes) for p in plans}
+        if bound is None or attempt == MAX_REPAIRS:
+            break
+        restore = {p.index: _frames_to_restore(p, errors[p.index].per_time, bound) for p in plans}
+        if not any(r.size for r in restore.values()):
+            break
+        for plan in plans:
+            plan.kept[restore[plan.index]] = True
+    warnings += build_warnings
+    for plan in plans:
+        report = reports[plan.index]
+        new = written[plan.index]
+        report.frames_before = int(plan.frames.size)
+        report.frames_after = int(frame_grid([n.times for n in new.values()]).size)
+        report.keys_before = sum(s.times.size for s in plan.samplers.values())
+        report.keys_after = sum(n.times.size for n in new.values())
+        report.max_joint_error = joint_error(original, readback, plan.index).maximum
+        report.max_vertex_error = errors[plan.index].maximum
+        report.max_vertex_error_rel = report.max_vertex_error / size
+        if plan.selection is not None:
+            report.ta, report.td = plan.selection.ta, plan.selection.td
+            report.removed_by_sum = plan.selection.removed_by_sum
+            report.removed_by_deviation = plan.selection.removed_by_deviation
+        if bound is not None and report.max_vertex_error > bound:
+            warnings.append(
+                f"animation {report.name!r}: error {report.max_vertex_error:.3g} "
+                f"exceeds the bound {bound:.3g} (quantized output)"
+            )
+    culled = [r for r in reports if r.status == "culled"]
     return Report(
         input=str(src),
         output=str(dst),
         file_bytes_before=_file_bytes(original),
-        file_bytes_after=_file_bytes(written),
+        file_bytes_after=_file_bytes(readback),
         animation_bytes_before=animation_bytes(original.gltf),
-        animation_bytes_after=animation_bytes(written.gltf),
-        max_joint_error=max((r.max_joint_error for r in reports), default=0.0),
+        animation_bytes_after=animation_bytes(readback.gltf),
+        max_joint_error=max((r.max_joint_error for r in culled), default=0.0),
+        max_vertex_error=max((r.max_vertex_error for r in culled), default=0.0),
+        max_vertex_error_rel=max((r.max_vertex_error_rel for r in culled), default=0.0),
+        model_size=size,
+        error_bound=bound,
+        probe_points=probes.count,
         animations=reports,
         warnings=warnings,
         seconds=time.perf_counter() - started,

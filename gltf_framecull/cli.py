@@ -1,4 +1,5 @@
-"""Command line: `gltf-framecull IN OUT [--keep F | --ta A --td D] [--json]`.
+"""Command line: `gltf-framecull IN OUT [--max-error E | --max-error-rel R | --keep F |
+--ta A --td D] [--json]`.
 
 A thin layer over `api.cull`: parse flags, print the summary (or JSON), map bad input to
 exit code 2 with one line on stderr.
@@ -46,10 +47,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("input", type=Path, help="input .glb or .gltf")
     parser.add_argument("output", type=Path, help="output .glb or .gltf (format by extension)")
     parser.add_argument(
+        "--max-error",
+        type=_non_negative,
+        metavar="E",
+        help="keep the fewest frames with which no vertex moves more than E (scene units)",
+    )
+    parser.add_argument(
+        "--max-error-rel",
+        type=_non_negative,
+        metavar="R",
+        help="the same bound as a fraction of the model's rest bounding-box diagonal "
+        "(the default mode, R = 0.001)",
+    )
+    parser.add_argument(
         "--keep",
         type=_fraction,
         metavar="F",
-        help="fraction of each animation's frames to keep (default 0.7 without --ta/--td)",
+        help="the paper's criteria: keep this fraction of each animation's frames",
     )
     parser.add_argument(
         "--ta",
@@ -75,12 +89,16 @@ def format_summary(report: Report) -> str:
     """The human-readable summary printed after a run."""
     lines = [f"{report.input} -> {report.output}"]
     width = max([9, *(len(a.name) for a in report.animations)])
-    lines.append(f"  {'animation':<{width}}  {'frames':>13}  {'keys':>15}  {'max joint error':>15}")
+    lines.append(
+        f"  {'animation':<{width}}  {'frames':>13}  {'keys':>15}  {'vertex error':>12}  "
+        f"{'joint error':>11}"
+    )
     for a in report.animations:
         if a.status == "culled":
             lines.append(
                 f"  {a.name:<{width}}  {a.frames_before:>5} -> {a.frames_after:<5}  "
-                f"{a.keys_before:>6} -> {a.keys_after:<6}  {a.max_joint_error:>15.6g}"
+                f"{a.keys_before:>6} -> {a.keys_after:<6}  {a.max_vertex_error:>12.4g}  "
+                f"{a.max_joint_error:>11.4g}"
             )
         else:
             lines.append(f"  {a.name:<{width}}  unchanged: {a.note}")
@@ -90,8 +108,11 @@ def format_summary(report: Report) -> str:
         f"{report.animation_bytes_after:,} ({anim_share})",
         f"  file bytes       {report.file_bytes_before:,} -> {report.file_bytes_after:,} "
         f"({_percent(report.file_bytes_after, report.file_bytes_before)})",
-        f"  max joint error  {report.max_joint_error:.6g} scene units "
-        "(written file vs original, at every frame and midpoint)",
+        f"  vertex error     {report.max_vertex_error:.4g} scene units = "
+        f"{report.max_vertex_error_rel:.3%} of the model size {report.model_size:.4g}"
+        + (f" (bound {report.error_bound:.4g})" if report.error_bound is not None else ""),
+        f"  joint error      {report.max_joint_error:.4g} scene units",
+        "  (errors of the written file against the original, at every frame and midpoint)",
         f"  time             {report.seconds:.2f} s",
     ]
     lines += [f"warning: {w}" for w in report.warnings]
@@ -102,14 +123,23 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.keep is not None and (args.ta is not None or args.td is not None):
-        parser.error("--keep cannot be combined with --ta/--td")
+    modes = [args.max_error, args.max_error_rel, args.keep, args.ta if args.td is None else args.td]
+    if sum(m is not None for m in modes) > 1:
+        parser.error("give one mode: --max-error, --max-error-rel, --keep or --ta/--td")
     if args.output.suffix.lower() not in (".glb", ".gltf"):
         parser.error(f"{args.output}: output must end in .glb or .gltf")
     if not args.output.parent.is_dir():
         parser.error(f"{args.output}: folder {args.output.parent} does not exist")
     try:
-        report = cull(args.input, args.output, keep=args.keep, ta=args.ta, td=args.td)
+        report = cull(
+            args.input,
+            args.output,
+            keep=args.keep,
+            ta=args.ta,
+            td=args.td,
+            max_error=args.max_error,
+            max_error_rel=args.max_error_rel,
+        )
     except AssetError as exc:
         print(f"gltf-framecull: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

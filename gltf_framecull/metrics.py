@@ -1,8 +1,12 @@
 """Errors of a result against the original, measured the way a runtime plays the files.
 
-Both assets are evaluated with the project's one sampler (`animation.sample`) and one FK
-(`skeleton.pose`): the original's animation and the written file's animation with the same
-index, at every frame of the original and at the midpoint between consecutive frames.
+Both assets are evaluated with the project's one sampler (`animation.sample`), one FK
+(`skeleton.world_matrices`) and one skinning (`probes.probe_positions`): the original's
+animation and the written file's animation with the same index, at every frame of the
+original and at the midpoint between consecutive frames.
+
+`AnimationEvaluator` also answers the selection's question "what error does removing this
+frame cost?" (`span_error`), vectorized over every candidate's span and every probe point.
 """
 
 from __future__ import annotations
@@ -11,9 +15,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .animation import channels, frame_grid, midpoints, read_samplers
+from .animation import (
+    Sampler,
+    channels,
+    frame_grid,
+    midpoints,
+    read_samplers,
+    sample,
+    slerp,
+    transforms_from_values,
+)
 from .io import Asset
-from .skeleton import joint_positions, node_parents, pose, tracked_nodes
+from .probes import Probes, probe_positions
+from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+
+ROWS_TIMES_PROBES = 1 << 19  # times × probe points evaluated at once (bounds memory)
+CACHE_LIMIT = 1 << 25  # cache the original's probe positions up to this many points × times
 
 
 @dataclass(frozen=True)
@@ -38,12 +55,151 @@ def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
 def joint_error(original: Asset, result: Asset, animation_index: int) -> JointError:
     """Largest world-position distance of the tracked joints between the two files."""
     times = evaluation_times(original, animation_index)
+    nodes = tracked_nodes(original.gltf, channels(original.gltf["animations"][animation_index]))
     positions = []
     for asset in (original, result):
         animation = asset.gltf["animations"][animation_index]
-        nodes = tracked_nodes(original.gltf, channels(original.gltf["animations"][animation_index]))
         world = pose(asset, animation, times, node_parents(asset))
         positions.append(joint_positions(world, nodes))
     distance = np.linalg.norm(positions[0] - positions[1], axis=-1)
     per_time = distance.max(axis=1) if distance.size else np.zeros(times.size)
     return JointError(times, per_time, float(per_time.max(initial=0.0)))
+
+
+def _chunks(rows: int, probes: Probes) -> range:
+    return range(0, rows, max(1, ROWS_TIMES_PROBES // max(probes.count, 1)))
+
+
+def _probe_positions(
+    asset: Asset,
+    animation: dict,
+    parents: np.ndarray,
+    probes: Probes,
+    values: dict[int, np.ndarray],
+    rows: int,
+) -> np.ndarray:
+    local = transforms_from_values(asset.gltf, channels(animation), values, rows)
+    world = world_matrices(asset, local, parents)
+    return probe_positions(probes, world, local.weights)
+
+
+def vertex_error(
+    original: Asset, result: Asset, animation_index: int, probes: Probes
+) -> JointError:
+    """Largest probe-point distance (skinned vertices, rigid vertices, virtual points)
+    between the two files, at every frame of the original and every midpoint."""
+    times = evaluation_times(original, animation_index)
+    per_time = np.zeros(times.size)
+    sides = []
+    for asset in (original, result):
+        animation = asset.gltf["animations"][animation_index]
+        sides.append((asset, animation, node_parents(asset), read_samplers(asset, animation)))
+    for start in _chunks(times.size, probes):
+        t = times[start : start + ROWS_TIMES_PROBES // max(probes.count, 1)]
+        points = [
+            _probe_positions(
+                asset,
+                animation,
+                parents,
+                probes,
+                {i: sample(s, t) for i, s in samplers.items()},
+                t.size,
+            )
+            for asset, animation, parents, samplers in sides
+        ]
+        distance = np.linalg.norm(points[0] - points[1], axis=-1)
+        per_time[start : start + t.size] = distance.max(axis=1, initial=0.0)
+    return JointError(times, per_time, float(per_time.max(initial=0.0)))
+
+
+class AnimationEvaluator:
+    """Probe positions of one animation of the original, and of reconstructions from kept
+    frames, at the evaluation times (frames and midpoints; frame i is row 2i).
+
+    `dense` samplers are the ones rebuilt from the kept frames (LINEAR interpolation between
+    kept keys); all others are written losslessly and evaluate as in the original.
+    """
+
+    def __init__(
+        self,
+        asset: Asset,
+        animation_index: int,
+        parents: np.ndarray,
+        probes: Probes,
+        samplers: dict[int, Sampler],
+        frames: np.ndarray,
+        dense: set[int],
+    ) -> None:
+        self.asset, self.parents, self.probes = asset, parents, probes
+        self.animation = asset.gltf["animations"][animation_index]
+        self.samplers, self.frames, self.dense = samplers, frames, dense
+        self.times = midpoints(frames)
+        self.eval_values = {i: sample(s, self.times) for i, s in samplers.items()}
+        self.frame_values = {i: self.eval_values[i][0::2] for i in dense}
+        self._target: np.ndarray | None = None
+        if self.times.size * probes.count <= CACHE_LIMIT:
+            self._target = np.concatenate(
+                [
+                    self._positions({i: v[c : c + self._step] for i, v in self.eval_values.items()})
+                    for c in _chunks(self.times.size, probes)
+                ]
+            ).astype(np.float32)
+
+    @property
+    def _step(self) -> int:
+        return max(1, ROWS_TIMES_PROBES // max(self.probes.count, 1))
+
+    def _positions(self, values: dict[int, np.ndarray]) -> np.ndarray:
+        rows = next(iter(values.values())).shape[0] if values else 0
+        return _probe_positions(self.asset, self.animation, self.parents, self.probes, values, rows)
+
+    def _original(self, rows: np.ndarray) -> np.ndarray:
+        if self._target is not None:
+            return self._target[rows]
+        return self._positions({i: v[rows] for i, v in self.eval_values.items()})
+
+    def reconstruct(self, rows: np.ndarray, before: np.ndarray, after: np.ndarray) -> dict:
+        """Sampler values at evaluation rows when each row's frame span is (before, after)."""
+        t0, t1 = self.frames[before], self.frames[after]
+        u = (self.times[rows] - t0) / (t1 - t0)
+        values = {}
+        for index, sampler in self.samplers.items():
+            if index not in self.dense:
+                values[index] = self.eval_values[index][rows]
+                continue
+            a, b = self.frame_values[index][before], self.frame_values[index][after]
+            if sampler.path == "rotation":
+                values[index] = slerp(a, b, u)
+            else:
+                values[index] = a + (b - a) * u[:, None]
+        return values
+
+    def all_frames_error(self) -> float:
+        """The error when every frame is kept: what LINEAR keys at every frame cost (zero
+        unless a CUBICSPLINE sampler is among the dense ones)."""
+        frames = np.arange(self.frames.size)
+        if frames.size < 2:
+            return 0.0
+        return float(self.interval_error(frames[:-1], frames[1:]).max())
+
+    def span_error(self, frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """For each candidate frame, the largest probe error over the evaluation times
+        strictly between its neighbours `before` and `after` once it is removed."""
+        return self.interval_error(before, after)
+
+    def interval_error(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """For each pair of kept frames, the largest probe error strictly between them when
+        the dense samplers are interpolated linearly from those two frames."""
+        starts, lengths = 2 * before + 1, 2 * (after - before) - 1
+        owner = np.repeat(np.arange(before.size), lengths)
+        offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        rows = starts[owner] + np.arange(owner.size) - offsets[owner]
+        distance = np.empty(rows.size)
+        for c in _chunks(rows.size, self.probes):
+            part = slice(c, c + self._step)
+            values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])
+            got = self._positions(values)
+            distance[part] = np.linalg.norm(got - self._original(rows[part]), axis=-1).max(
+                axis=1, initial=0.0
+            )
+        return np.maximum.reduceat(distance, offsets)

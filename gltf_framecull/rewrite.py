@@ -44,8 +44,10 @@ class NewSampler:
 
     @property
     def output_values(self) -> np.ndarray:
-        """Values as the output accessor stores them: [K, C], or [K · C, 1] for weights."""
-        return self.values.reshape(-1, 1) if self.path == "weights" else self.values
+        """Values as the output accessor stores them: [K, C] ([3K, C] for CUBICSPLINE), and
+        one scalar per element for weights."""
+        width = 1 if self.path == "weights" else self.values.shape[-1]
+        return self.values.reshape(-1, width)
 
 
 def is_constant(sampler: Sampler) -> bool:
@@ -75,10 +77,29 @@ def values_at(sampler: Sampler, times: np.ndarray) -> np.ndarray:
     return values
 
 
+def is_dense(sampler: Sampler, frames: int) -> bool:
+    """True for samplers rebuilt from the kept frames: LINEAR or CUBICSPLINE, not constant,
+    with keys on more than half of the animation's `frames`. The others are written
+    losslessly in the error-bounded mode."""
+    return (
+        sampler.interpolation in ("LINEAR", "CUBICSPLINE")
+        and not is_constant(sampler)
+        and 2 * sampler.times.size > frames
+    )
+
+
 def rewrite_sampler(
-    sampler: Sampler, kept_times: np.ndarray, component_type: int, normalized: bool
+    sampler: Sampler,
+    kept_times: np.ndarray,
+    component_type: int,
+    normalized: bool,
+    lossless: bool = False,
 ) -> NewSampler:
-    """The new form of one sampler given the animation's kept frame times [K]."""
+    """The new form of one sampler given the animation's kept frame times [K].
+
+    lossless: keep the sampler's own keys (only constant values and STEP keys that change
+    nothing are dropped) instead of rebuilding it from the kept frames.
+    """
     if is_constant(sampler):
         span = kept_times[[0, -1]] if kept_times.size > 1 else kept_times
         values = np.repeat(sampler.key_values[:1], span.size, axis=0)
@@ -95,10 +116,15 @@ def rewrite_sampler(
             component_type,
             normalized,
         )
-    if sampler.interpolation == "LINEAR" and sampler.times.size <= kept_times.size:
-        # Its own keys are no more than the kept frames and rebuild it exactly: keep them.
+    if lossless or (sampler.interpolation == "LINEAR" and sampler.times.size <= kept_times.size):
+        # Its own keys rebuild it exactly (and are no more than the kept frames): keep them.
         return NewSampler(
-            sampler.times, sampler.values, "LINEAR", sampler.path, component_type, normalized
+            sampler.times,
+            sampler.values,
+            sampler.interpolation,
+            sampler.path,
+            component_type,
+            normalized,
         )
     values = values_at(sampler, kept_times)
     if sampler.path == "rotation":

@@ -15,6 +15,7 @@ ties are broken by the other score, then by frame order.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,3 +87,61 @@ def select_fraction(sums: np.ndarray, deviations: np.ndarray, keep: float) -> Se
     kept[by_sum] = False
     kept[by_deviation] = False
     return Selection(kept, ta, td, int(by_sum.size), int(by_deviation.size))
+
+
+SpanError = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+def removal_rank(sums: np.ndarray, deviations: np.ndarray) -> np.ndarray:
+    """Rank [F] of every frame as a removal candidate: the paper's criteria as an order.
+
+    Lowest sum of accelerations first (criterion 1), then lowest deviation (criterion 2),
+    then frame order. The ends (NaN scores) rank last; they are never removed anyway.
+    """
+    frames = np.arange(sums.size)
+    order = np.lexsort(
+        (frames, np.nan_to_num(deviations, nan=np.inf), np.nan_to_num(sums, nan=np.inf))
+    )
+    rank = np.empty(sums.size, dtype=np.int64)
+    rank[order] = frames
+    return rank
+
+
+def select_within_bound(rank: np.ndarray, span_error: SpanError, bound: float) -> np.ndarray:
+    """Remove as many frames as the bound allows, in the order of `rank`. Returns kept [F].
+
+    `span_error(frames, before, after)` gives, for each candidate frame, the largest error
+    over the times between its kept neighbours `before` and `after` when it is removed
+    (everything else as it is). Each round evaluates every candidate whose neighbours
+    changed (vectorized in `span_error`), then removes the passing candidates that rank
+    lower than their passing neighbours, so no two neighbours go in the same round and every
+    check stays valid. Rounds repeat until no candidate passes.
+    """
+    frames = rank.size
+    kept = np.ones(frames, dtype=bool)
+    if frames < 3:
+        return kept
+    error = np.full(frames, np.inf)
+    dirty = np.zeros(frames, dtype=bool)
+    dirty[1:-1] = True
+    while True:
+        positions = np.flatnonzero(kept)
+        inner = positions[1:-1]
+        before, after = positions[:-2], positions[2:]
+        check = dirty[inner]
+        if check.any():
+            error[inner[check]] = span_error(inner[check], before[check], after[check])
+            dirty[inner[check]] = False
+        passing = error[inner] <= bound
+        if not passing.any():
+            return kept
+        key = np.where(passing, rank[inner], np.iinfo(np.int64).max)
+        left = np.concatenate([[np.iinfo(np.int64).max], key[:-1]])
+        right = np.concatenate([key[1:], [np.iinfo(np.int64).max]])
+        picked = passing & (key < left) & (key < right)
+        removed = inner[picked]
+        kept[removed] = False
+        neighbours = np.concatenate([before[picked], after[picked]])
+        dirty[neighbours] = True
+        dirty[[0, frames - 1]] = False
+        error[removed] = np.inf

@@ -142,8 +142,11 @@ class Reference:
             value /= np.linalg.norm(value, axis=1, keepdims=True)
         return value
 
-    def world_positions(self, animation: int, times: np.ndarray) -> dict[int, np.ndarray]:
-        """World position [T, 3] of every node while the animation plays."""
+    def world_positions(
+        self, animation: int, times: np.ndarray, matrices: dict | None = None
+    ) -> dict[int, np.ndarray]:
+        """World position [T, 3] of every node while the animation plays (and, into
+        `matrices` when given, the world matrices [T, 4, 4])."""
         nodes = self.gltf.nodes or []
         local_t = {
             i: np.tile(n.translation or [0, 0, 0], (times.size, 1)) for i, n in enumerate(nodes)
@@ -178,7 +181,13 @@ class Reference:
             linear[i], offset[i] = lin, off
             return lin, off
 
-        return {i: world(i)[1] for i in range(len(nodes))}
+        positions = {i: world(i)[1] for i in range(len(nodes))}
+        if matrices is not None:
+            for i in range(len(nodes)):
+                m = np.zeros((times.size, 4, 4))
+                m[:, :3, :3], m[:, :3, 3], m[:, 3, 3] = linear[i], offset[i], 1.0
+                matrices[i] = m
+        return positions
 
     def frame_times(self, animation: int) -> np.ndarray:
         """Sorted union of the animation's sampler key times."""
@@ -194,3 +203,67 @@ def joint_error(original: Path, result: Path, animation: int, nodes: list[int]) 
     times = np.sort(np.concatenate([frames, 0.5 * (frames[1:] + frames[:-1])]))
     pa, pb = ref_a.world_positions(animation, times), ref_b.world_positions(animation, times)
     return max(float(np.linalg.norm(pa[n] - pb[n], axis=1).max()) for n in nodes)
+
+
+def _matrices(ref: Reference, animation: int, times: np.ndarray) -> dict[int, np.ndarray]:
+    """World matrices [T, 4, 4] of every node, from Reference.world_positions' composition."""
+    out = {}
+    ref.world_positions(animation, times, out)
+    return out
+
+
+def vertex_positions(ref: Reference, animation: int, times: np.ndarray) -> np.ndarray:
+    """Every vertex of every mesh node [T, V, 3]: morph targets (animated or default weights),
+    then linear blend skinning with the joints' world matrices and inverse bind matrices, or
+    the node's world matrix for meshes without a skin."""
+    world = _matrices(ref, animation, times)
+    gltf = ref.gltf
+    weights_by_node = {}
+    for ch in gltf.animations[animation].channels:
+        if ch.target.path == "weights":
+            weights_by_node[ch.target.node] = ref.sample(animation, ch.sampler, "weights", times)
+    result = []
+    for index, node in enumerate(gltf.nodes or []):
+        if node.mesh is None:
+            continue
+        mesh = gltf.meshes[node.mesh]
+        for prim in mesh.primitives:
+            attrs = prim.attributes
+            base = ref.accessor(attrs.POSITION)
+            verts = np.broadcast_to(base, (times.size, *base.shape)).copy()
+            targets = prim.targets or []
+            w = weights_by_node.get(index)
+            if w is None and (node.weights or mesh.weights):
+                w = np.tile(node.weights or mesh.weights, (times.size, 1))
+            if targets and w is not None:
+                for m, target in enumerate(targets):
+                    verts += w[:, m, None, None] * ref.accessor(target.POSITION)[None]
+            homogeneous = np.concatenate([verts, np.ones((*verts.shape[:2], 1))], axis=2)
+            if node.skin is None:
+                result.append(np.einsum("tij,tvj->tvi", world[index], homogeneous)[..., :3])
+                continue
+            skin = gltf.skins[node.skin]
+            ibm = ref.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+            skinned = np.zeros_like(verts)
+            n = 0
+            while getattr(attrs, f"JOINTS_{n}") is not None:
+                joints = ref.accessor(getattr(attrs, f"JOINTS_{n}")).astype(int)
+                weights = ref.accessor(getattr(attrs, f"WEIGHTS_{n}"))
+                for k in range(joints.shape[1]):
+                    nodes = np.array(skin.joints)[joints[:, k]]
+                    mats = np.stack([world[j] for j in nodes], axis=1) @ ibm[joints[:, k]]
+                    moved = np.einsum("tvij,tvj->tvi", mats, homogeneous)[..., :3]
+                    skinned += weights[None, :, k, None] * moved
+                n += 1
+            result.append(skinned)
+    return np.concatenate(result, axis=1)
+
+
+def vertex_error(original: Path, result: Path, animation: int) -> float:
+    """Largest distance of any vertex between the two files, at every frame of the
+    original animation and every midpoint between frames."""
+    ref_a, ref_b = Reference(original), Reference(result)
+    frames = ref_a.frame_times(animation)
+    times = np.sort(np.concatenate([frames, 0.5 * (frames[1:] + frames[:-1])]))
+    a, b = vertex_positions(ref_a, animation, times), vertex_positions(ref_b, animation, times)
+    return float(np.linalg.norm(a - b, axis=-1).max())

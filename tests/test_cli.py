@@ -39,7 +39,7 @@ def test_summary(synthetic: Path, tmp_path: Path) -> None:
     done = run(synthetic / "chain.glb", tmp_path / "out.glb", "--keep", "0.5")
     assert done.returncode == 0, done.stderr
     assert "Wave" in done.stdout and "60 -> 30" in done.stdout
-    assert "max joint error" in done.stdout
+    assert "vertex error" in done.stdout and "joint error" in done.stdout
     assert (tmp_path / "out.glb").is_file()
 
 
@@ -57,10 +57,29 @@ def test_json(synthetic: Path, tmp_path: Path) -> None:
         assert animation["frames_after"] <= animation["frames_before"]
 
 
-def test_default_keeps_seventy_percent(synthetic: Path, tmp_path: Path) -> None:
+def test_default_is_the_error_bound_of_a_thousandth_of_the_model(
+    synthetic: Path, tmp_path: Path
+) -> None:
     report = json.loads(run(synthetic / "chain.glb", tmp_path / "o.glb", "--json").stdout)
-    wave = next(a for a in report["animations"] if a["name"] == "Wave")
-    assert wave["frames_after"] == 42  # round(0.7 × 60)
+    assert report["error_bound"] == pytest.approx(0.001 * report["model_size"])
+    assert 0 < report["max_vertex_error"] <= report["error_bound"]
+    assert report["max_vertex_error_rel"] == pytest.approx(
+        report["max_vertex_error"] / report["model_size"]
+    )
+    for a in report["animations"]:
+        assert {"max_vertex_error", "max_vertex_error_rel"} <= a.keys()
+
+
+def test_absolute_bound(synthetic: Path, tmp_path: Path) -> None:
+    loose = json.loads(
+        run(synthetic / "chain.glb", tmp_path / "a.glb", "--max-error", "0.02", "--json").stdout
+    )
+    tight = json.loads(
+        run(synthetic / "chain.glb", tmp_path / "b.glb", "--max-error", "0.002", "--json").stdout
+    )
+    assert loose["error_bound"] == 0.02 and loose["max_vertex_error"] <= 0.02
+    assert tight["max_vertex_error"] <= 0.002
+    assert loose["animation_bytes_after"] < tight["animation_bytes_after"]
 
 
 def garbage(tmp_path: Path) -> Path:

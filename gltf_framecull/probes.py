@@ -1,0 +1,276 @@
+"""The points the error bound is measured on: what the player sees.
+
+- Skinned vertices: linear blend skinning of the real mesh with glTF's joint matrices,
+  v' = Σ_k w_k · (world(joint_k) · inverseBind_k) · v, morph targets applied first.
+- Vertices of non-skinned meshes under an animated node: world(node) · v, morphs first.
+- Virtual points (after ACL's "virtual vertices") for nodes without a mesh under an animated
+  node (bone ends, attachment points, cameras, lights): the node's origin and three points at
+  `virtual_distance` along its local axes, so that a rotation is never invisible.
+
+Big meshes are subsampled deterministically: every k-th vertex, with k chosen so that all
+meshes together give at most `budget` vertices (default 2048). The subsample is the same for
+the original and the result, so both are measured on the same points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .accessors import read_accessor
+from .io import Asset
+
+DEFAULT_BUDGET = 2048
+VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal
+
+
+@dataclass(frozen=True)
+class MeshPoints:
+    """Vertices [V, 3] of one primitive (subsampled), with morph deltas [M, V, 3] and, for
+    skinned meshes, the influences: skin-joint indices [V, K] and weights [V, K]."""
+
+    node: int
+    mesh: int
+    positions: np.ndarray
+    morph_deltas: np.ndarray | None
+    skin: int | None = None
+    joints: np.ndarray | None = None
+    weights: np.ndarray | None = None
+
+
+@dataclass
+class Probes:
+    """Every probe point of an asset. `count` points; evaluate with `probe_positions`."""
+
+    meshes: list[MeshPoints] = field(default_factory=list)
+    virtual_nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    virtual_offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 3)))
+    inverse_binds: dict[int, np.ndarray] = field(default_factory=dict)
+    skin_joints: dict[int, np.ndarray] = field(default_factory=dict)
+    default_weights: dict[int, np.ndarray] = field(default_factory=dict)
+    blends: dict[int, np.ndarray] = field(default_factory=dict)  # blend_matrix by mesh slot
+
+    @property
+    def count(self) -> int:
+        return sum(m.positions.shape[0] for m in self.meshes) + 4 * self.virtual_nodes.size
+
+
+def _influences(asset: Asset, attributes: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    joints, weights, n = [], [], 0
+    while f"JOINTS_{n}" in attributes and f"WEIGHTS_{n}" in attributes:
+        joints.append(read_accessor(asset, attributes[f"JOINTS_{n}"], raw=True).astype(np.int64))
+        weights.append(read_accessor(asset, attributes[f"WEIGHTS_{n}"]))
+        n += 1
+    return np.concatenate(joints, axis=1), np.concatenate(weights, axis=1)
+
+
+def _subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
+    """`roots` and all their descendants."""
+    nodes, found, stack = gltf.get("nodes", []), set(), list(roots)
+    while stack:
+        index = stack.pop()
+        if index not in found:
+            found.add(index)
+            stack.extend(nodes[index].get("children", []))
+    return found
+
+
+def animated_nodes(gltf: dict[str, Any]) -> set[int]:
+    """Nodes that some animation channel targets."""
+    return {
+        c["target"]["node"]
+        for a in gltf.get("animations", [])
+        for c in a.get("channels", [])
+        if "node" in c.get("target", {})
+    }
+
+
+def mesh_points(asset: Asset, subsample: int | None = None) -> list[MeshPoints]:
+    """The vertices of every triangle-or-other primitive of every mesh node (every
+    `subsample`-th vertex; all when None). Skinned nodes carry their influences."""
+    gltf, found = asset.gltf, []
+    for index, node in enumerate(gltf.get("nodes", [])):
+        if "mesh" not in node:
+            continue
+        for primitive in gltf["meshes"][node["mesh"]].get("primitives", []):
+            attributes = primitive.get("attributes", {})
+            if "POSITION" not in attributes:
+                continue
+            positions = read_accessor(asset, attributes["POSITION"])
+            pick = slice(None, None, subsample or 1)
+            targets = [t for t in primitive.get("targets", []) if "POSITION" in t]
+            deltas = (
+                np.stack([read_accessor(asset, t["POSITION"])[pick] for t in targets])
+                if targets and len(targets) == len(primitive.get("targets", []))
+                else None
+            )
+            skin = node.get("skin")
+            if skin is not None and "JOINTS_0" in attributes:
+                joints, weights = _influences(asset, attributes)
+                found.append(
+                    MeshPoints(
+                        index,
+                        node["mesh"],
+                        positions[pick],
+                        deltas,
+                        skin,
+                        joints[pick],
+                        weights[pick],
+                    )
+                )
+            else:
+                found.append(MeshPoints(index, node["mesh"], positions[pick], deltas))
+    return found
+
+
+def _skin_data(asset: Asset) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    inverse_binds, joints = {}, {}
+    for index, skin in enumerate(asset.gltf.get("skins", [])):
+        joints[index] = np.array(skin["joints"], dtype=np.int64)
+        if "inverseBindMatrices" in skin:
+            matrices = read_accessor(asset, skin["inverseBindMatrices"]).reshape(-1, 4, 4)
+            inverse_binds[index] = np.transpose(matrices, (0, 2, 1))  # column-major → rows
+        else:
+            inverse_binds[index] = np.tile(np.eye(4), (len(skin["joints"]), 1, 1))
+    return inverse_binds, joints
+
+
+def _default_weights(gltf: dict[str, Any], node: int) -> np.ndarray | None:
+    data = gltf["nodes"][node]
+    weights = (
+        data.get("weights", gltf["meshes"][data["mesh"]].get("weights")) if "mesh" in data else None
+    )
+    return None if weights is None else np.array(weights, float)
+
+
+def build_probes(
+    asset: Asset, rest_world: np.ndarray, model_size: float, budget: int = DEFAULT_BUDGET
+) -> Probes:
+    """The probe set of an asset. rest_world: [N, 4, 4] world matrices at rest."""
+    gltf = asset.gltf
+    moving = _subtree(gltf, animated_nodes(gltf))
+    every = mesh_points(asset)
+    chosen = [m for m in every if m.skin is not None or m.node in moving]
+    total = sum(m.positions.shape[0] for m in chosen)
+    stride = max(1, -(-total // budget)) if budget else 1
+    meshes = [m for m in mesh_points(asset, stride) if m.skin is not None or m.node in moving]
+    inverse_binds, joints = _skin_data(asset)
+    bare = sorted(i for i in moving if "mesh" not in gltf["nodes"][i])
+    nodes = np.array(bare, dtype=np.int64)
+    offsets = np.zeros((nodes.size, 4, 3))
+    if nodes.size:
+        scale = np.cbrt(np.abs(np.linalg.det(rest_world[nodes, :3, :3])))
+        scale = np.where(scale > 1e-12, scale, 1.0)
+        distance = VIRTUAL_DISTANCE_REL * model_size / scale
+        offsets[:, 1:, :] = np.eye(3)[None] * distance[:, None, None]
+    defaults = {m.node: w for m in meshes if (w := _default_weights(gltf, m.node)) is not None}
+    return Probes(meshes, nodes, offsets, inverse_binds, joints, defaults)
+
+
+def _mesh_vertices(points: MeshPoints, weights: np.ndarray | None, times: int) -> np.ndarray:
+    """Morphed vertices [T, V, 3] (or [1, V, 3] without morph weights)."""
+    if points.morph_deltas is None or weights is None:
+        return points.positions[None]
+    count = min(points.morph_deltas.shape[0], weights.shape[-1])
+    w = np.broadcast_to(np.atleast_2d(weights)[:, :count], (times, count))
+    return points.positions[None] + np.einsum("tm,mvc->tvc", w, points.morph_deltas[:count])
+
+
+def blend_matrix(points: MeshPoints, joint_count: int) -> np.ndarray:
+    """H [V, 4J] with H[v, 4j + c] = weight(v, j) · (x, y, z, 1)[c] of vertex v.
+
+    Skinning is then one matrix product: p[t, v, i] = Σ_{j,c} H[v, 4j + c] · M_j(t)[i, c],
+    the glTF joint-matrix formula summed over every joint at once.
+    """
+    count = points.positions.shape[0]
+    weights = np.zeros((count, joint_count))
+    rows = np.repeat(np.arange(count), points.joints.shape[1])
+    np.add.at(weights, (rows, points.joints.ravel()), points.weights.ravel())
+    homogeneous = np.concatenate([points.positions, np.ones((count, 1))], axis=1)
+    return (weights[:, :, None] * homogeneous[:, None, :]).reshape(count, 4 * joint_count)
+
+
+def _skin_static(blend: np.ndarray, joint_matrices: np.ndarray) -> np.ndarray:
+    """Skinned positions [T, V, 3] of unmorphed vertices: H [V, 4J] @ M [4J, T·3]."""
+    times, joints = joint_matrices.shape[:2]
+    stacked = np.transpose(joint_matrices[..., :3, :4], (1, 3, 0, 2)).reshape(4 * joints, -1)
+    return np.transpose((blend @ stacked).reshape(-1, times, 3), (1, 0, 2))
+
+
+def _skin(vertices: np.ndarray, joint_matrices: np.ndarray, points: MeshPoints) -> np.ndarray:
+    """Linear blend skinning [T, V, 3] of morphed vertices [T, V, 3] with the skin's joint
+    matrices [T, J, 4, 4]; each influence slot only over the vertices it weighs."""
+    times, count = joint_matrices.shape[0], points.positions.shape[0]
+    vertices = np.broadcast_to(vertices, (times, count, 3))
+    result = np.zeros((times, count, 3))
+    for slot in range(points.joints.shape[1]):
+        used = np.flatnonzero(points.weights[:, slot] > 0)
+        if used.size == 0:
+            continue
+        matrices = joint_matrices[:, points.joints[used, slot]]
+        moved = np.einsum("tvij,tvj->tvi", matrices[..., :3, :3], vertices[:, used])
+        moved += matrices[..., :3, 3]
+        result[:, used] += points.weights[used, slot, None] * moved
+    return result
+
+
+def probe_positions(
+    probes: Probes, world: np.ndarray, morph_weights: dict[int, np.ndarray]
+) -> np.ndarray:
+    """World positions [T, P, 3] of every probe, given world matrices [T, N, 4, 4] and the
+    animated morph weights {node: [T, M]}."""
+    times = world.shape[0]
+    parts = []
+    for slot, points in enumerate(probes.meshes):
+        weights = morph_weights.get(points.node, probes.default_weights.get(points.node))
+        vertices = _mesh_vertices(points, weights, times)
+        if points.skin is None:
+            matrix = world[:, points.node]
+            parts.append(
+                np.einsum(
+                    "tij,tvj->tvi",
+                    matrix[:, :3, :3],
+                    np.broadcast_to(vertices, (times, *vertices.shape[1:])),
+                )
+                + matrix[:, None, :3, 3]
+            )
+            continue
+        skin = points.skin
+        joint_matrices = world[:, probes.skin_joints[skin]] @ probes.inverse_binds[skin]
+        if vertices.shape[0] == 1:
+            if slot not in probes.blends:
+                probes.blends[slot] = blend_matrix(points, joint_matrices.shape[1])
+            parts.append(_skin_static(probes.blends[slot], joint_matrices))
+        else:
+            parts.append(_skin(vertices, joint_matrices, points))
+    if probes.virtual_nodes.size:
+        matrix = world[:, probes.virtual_nodes]
+        parts.append(
+            (
+                np.einsum("tnij,npj->tnpi", matrix[..., :3, :3], probes.virtual_offsets)
+                + matrix[:, :, None, :3, 3]
+            ).reshape(times, -1, 3)
+        )
+    return np.concatenate(parts, axis=1) if parts else np.zeros((times, 0, 3))
+
+
+def model_size(asset: Asset, rest_world: np.ndarray) -> float:
+    """Diagonal of the bounding box of the whole model at rest (scene units): every vertex,
+    skinned, or every node's position when there is no mesh."""
+    inverse_binds, joints = _skin_data(asset)
+    meshes = mesh_points(asset)
+    defaults = {
+        m.node: w for m in meshes if (w := _default_weights(asset.gltf, m.node)) is not None
+    }
+    everything = Probes(
+        meshes, inverse_binds=inverse_binds, skin_joints=joints, default_weights=defaults
+    )
+    points = probe_positions(everything, rest_world[None], {})[0]
+    if points.shape[0] < 2:
+        points = rest_world[:, :3, 3]
+    if points.shape[0] == 0:
+        return 1.0
+    size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    return size if size > 0 else 1.0

@@ -1,0 +1,59 @@
+"""The error-bounded mode: the bound holds on the written file, measured independently."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import MOCAP_ASSETS, REAL_ASSETS, assert_valid_output
+from reference import vertex_error
+
+from gltf_framecull import cull
+from gltf_framecull.select import select_within_bound
+
+SYNTHETIC = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
+
+
+def check_bound(source: Path, out: Path, worst: int = 3) -> None:
+    report = cull(source, out)
+    assert report.error_bound == pytest.approx(0.001 * report.model_size)
+    assert report.max_vertex_error <= report.error_bound
+    assert report.animation_bytes_after <= report.animation_bytes_before
+    assert_valid_output(source, out)
+    culled = sorted(
+        (a for a in report.animations if a.status == "culled"), key=lambda a: -a.max_vertex_error
+    )
+    for a in culled[:worst]:
+        assert a.max_vertex_error <= report.error_bound
+        # every vertex of every mesh, by the independent reference (no subsampling)
+        assert vertex_error(source, out, a.index) <= report.error_bound, a.name
+
+
+@pytest.mark.parametrize("name", SYNTHETIC)
+def test_bound_holds_on_synthetic(synthetic: Path, tmp_path: Path, name: str) -> None:
+    check_bound(synthetic / name, tmp_path / name)
+
+
+@pytest.mark.parametrize("source", REAL_ASSETS + MOCAP_ASSETS)
+def test_bound_holds_on_real_assets(source: Path, tmp_path: Path) -> None:
+    check_bound(source, tmp_path / source.name)
+
+
+def test_selection_removes_in_rank_order_while_the_span_passes() -> None:
+    """A straight line with one kink: every frame but the kink's is removable."""
+    times = np.arange(11.0)
+    x = np.where(times <= 6, times, 6 - (times - 6))
+
+    def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        errors = []
+        for a, b in zip(before, after, strict=True):
+            t = np.linspace(a, b, 41)
+            line = np.interp(t, [a, b], [x[a], x[b]])
+            errors.append(np.abs(line - np.interp(t, times, x)).max())
+        return np.array(errors)
+
+    kept = select_within_bound(np.arange(11), span_error, 1e-9)
+    np.testing.assert_array_equal(np.flatnonzero(kept), [0, 6, 10])
+    loose = select_within_bound(np.arange(11), span_error, 10.0)
+    np.testing.assert_array_equal(np.flatnonzero(loose), [0, 10])
