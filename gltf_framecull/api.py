@@ -79,6 +79,7 @@ class Report:
     model_size: float = 0.0
     error_bound: float | None = None
     probe_points: int = 0
+    probe_stride: int = 1
     animations: list[AnimationReport] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
@@ -349,6 +350,7 @@ def cull(
         model_size=size,
         error_bound=bound,
         probe_points=probes.count,
+        probe_stride=probes.stride,
         animations=reports,
         warnings=warnings,
         seconds=time.perf_counter() - started,

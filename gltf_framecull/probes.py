@@ -51,6 +51,7 @@ class Probes:
     skin_joints: dict[int, np.ndarray] = field(default_factory=dict)
     default_weights: dict[int, np.ndarray] = field(default_factory=dict)
     blends: dict[int, np.ndarray] = field(default_factory=dict)  # blend_matrix by mesh slot
+    stride: int = 1  # every stride-th vertex of each mesh is a probe
 
     @property
     def count(self) -> int:
@@ -166,7 +167,7 @@ def build_probes(
         distance = VIRTUAL_DISTANCE_REL * model_size / scale
         offsets[:, 1:, :] = np.eye(3)[None] * distance[:, None, None]
     defaults = {m.node: w for m in meshes if (w := _default_weights(gltf, m.node)) is not None}
-    return Probes(meshes, nodes, offsets, inverse_binds, joints, defaults)
+    return Probes(meshes, nodes, offsets, inverse_binds, joints, defaults, stride=stride)
 
 
 def _mesh_vertices(points: MeshPoints, weights: np.ndarray | None, times: int) -> np.ndarray:

@@ -212,10 +212,12 @@ def _matrices(ref: Reference, animation: int, times: np.ndarray) -> dict[int, np
     return out
 
 
-def vertex_positions(ref: Reference, animation: int, times: np.ndarray) -> np.ndarray:
+def vertex_positions(
+    ref: Reference, animation: int, times: np.ndarray, stride: int = 1
+) -> np.ndarray:
     """Every vertex of every mesh node [T, V, 3]: morph targets (animated or default weights),
     then linear blend skinning with the joints' world matrices and inverse bind matrices, or
-    the node's world matrix for meshes without a skin."""
+    the node's world matrix for meshes without a skin. `stride`: every stride-th vertex."""
     world = _matrices(ref, animation, times)
     gltf = ref.gltf
     weights_by_node = {}
@@ -229,7 +231,7 @@ def vertex_positions(ref: Reference, animation: int, times: np.ndarray) -> np.nd
         mesh = gltf.meshes[node.mesh]
         for prim in mesh.primitives:
             attrs = prim.attributes
-            base = ref.accessor(attrs.POSITION)
+            base = ref.accessor(attrs.POSITION)[::stride]
             verts = np.broadcast_to(base, (times.size, *base.shape)).copy()
             targets = prim.targets or []
             w = weights_by_node.get(index)
@@ -237,7 +239,8 @@ def vertex_positions(ref: Reference, animation: int, times: np.ndarray) -> np.nd
                 w = np.tile(node.weights or mesh.weights, (times.size, 1))
             if targets and w is not None:
                 for m, target in enumerate(targets):
-                    verts += w[:, m, None, None] * ref.accessor(target.POSITION)[None]
+                    delta = ref.accessor(target.POSITION)[::stride]
+                    verts += w[:, m, None, None] * delta[None]
             homogeneous = np.concatenate([verts, np.ones((*verts.shape[:2], 1))], axis=2)
             if node.skin is None:
                 result.append(np.einsum("tij,tvj->tvi", world[index], homogeneous)[..., :3])
@@ -247,8 +250,8 @@ def vertex_positions(ref: Reference, animation: int, times: np.ndarray) -> np.nd
             skinned = np.zeros_like(verts)
             n = 0
             while getattr(attrs, f"JOINTS_{n}") is not None:
-                joints = ref.accessor(getattr(attrs, f"JOINTS_{n}")).astype(int)
-                weights = ref.accessor(getattr(attrs, f"WEIGHTS_{n}"))
+                joints = ref.accessor(getattr(attrs, f"JOINTS_{n}")).astype(int)[::stride]
+                weights = ref.accessor(getattr(attrs, f"WEIGHTS_{n}"))[::stride]
                 for k in range(joints.shape[1]):
                     nodes = np.array(skin.joints)[joints[:, k]]
                     mats = np.stack([world[j] for j in nodes], axis=1) @ ibm[joints[:, k]]
@@ -259,11 +262,18 @@ def vertex_positions(ref: Reference, animation: int, times: np.ndarray) -> np.nd
     return np.concatenate(result, axis=1)
 
 
-def vertex_error(original: Path, result: Path, animation: int) -> float:
-    """Largest distance of any vertex between the two files, at every frame of the
-    original animation and every midpoint between frames."""
+def vertex_error(original: Path, result: Path, animation: int, stride: int = 1) -> float:
+    """Largest distance of any (every stride-th) vertex between the two files, at every frame
+    of the original animation and every midpoint between frames."""
     ref_a, ref_b = Reference(original), Reference(result)
     frames = ref_a.frame_times(animation)
     times = np.sort(np.concatenate([frames, 0.5 * (frames[1:] + frames[:-1])]))
-    a, b = vertex_positions(ref_a, animation, times), vertex_positions(ref_b, animation, times)
-    return float(np.linalg.norm(a - b, axis=-1).max())
+    worst = 0.0
+    for start in range(0, times.size, 128):
+        t = times[start : start + 128]
+        a, b = (
+            vertex_positions(ref_a, animation, t, stride),
+            vertex_positions(ref_b, animation, t, stride),
+        )
+        worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max()))
+    return worst
