@@ -23,7 +23,15 @@ from .io import Asset, AssetError, read_asset, write_asset
 from .metrics import AnimationEvaluator, joint_error, vertex_error
 from .probes import Probes, build_probes, model_size
 from .repack import animation_bytes, repack
-from .rewrite import AccessorWriter, NewSampler, is_dense, rewrite_sampler, write_samplers
+from .rewrite import (
+    AccessorWriter,
+    NewSampler,
+    drop_rest_channels,
+    is_dense,
+    keep_clip_span,
+    rewrite_sampler,
+    write_samplers,
+)
 from .select import (
     Selection,
     removal_rank,
@@ -231,14 +239,28 @@ def _frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) 
     return frames[~plan.kept[frames]]
 
 
+def _driven_elsewhere(doc: dict[str, Any], animation_index: int) -> set[tuple[int, str]]:
+    """(node, path) pairs that animations other than `animation_index` drive."""
+    return {
+        (c["target"]["node"], c["target"].get("path"))
+        for i, a in enumerate(doc.get("animations", []))
+        if i != animation_index
+        for c in a.get("channels", [])
+        if "node" in c.get("target", {})
+    }
+
+
 def _build(original: Asset, plans: list[AnimationPlan], dst: Path, bounded: bool) -> tuple:
     """The rewritten document and its merged buffer; (asset, new samplers, warnings)."""
     doc = copy.deepcopy(original.gltf)
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
     for plan in plans:
-        written[plan.index] = _new_samplers(original, plan, bounded)
-        write_samplers(doc, plan.index, written[plan.index], writer)
+        new = _new_samplers(original, plan, bounded)
+        new = drop_rest_channels(doc, plan.index, new, _driven_elsewhere(doc, plan.index))
+        keep_clip_span(new, float(plan.frames[0]), float(plan.frames[-1]))
+        write_samplers(doc, plan.index, new, writer)
+        written[plan.index] = new
     new_data = writer.finish()
     buffers = list(original.buffers)
     if new_data:

@@ -7,8 +7,10 @@ the removed frames:
 for t between two kept frames t_a < t_b. All of them share one input accessor.
 
 Three kinds of sampler are written losslessly instead:
-- a sampler whose value never changes keeps two keys, the first and last frame (one shared
-  input accessor for all such samplers of the animation), so the clip's duration is kept;
+- a sampler whose value never changes keeps one key (the minimum the spec allows), or two,
+  the first and last frame, when the clip needs it to keep its duration (`keep_clip_span`);
+  where it holds the node's own rest value and no other animation drives that property,
+  its channel is dropped: the node then has that value anyway (`drop_rest_channels`);
 - a STEP sampler stays STEP and keeps the keys where its value changes (plus its last key);
 - a LINEAR sampler with no more keys than the kept frames keeps its own keys (resampling it
   would only add keys and error).
@@ -20,7 +22,7 @@ their component type (normalized integers stay normalized integers).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +43,7 @@ class NewSampler:
     path: str
     component_type: int
     normalized: bool
+    constant: bool = False
 
     @property
     def output_values(self) -> np.ndarray:
@@ -101,9 +104,15 @@ def rewrite_sampler(
     nothing are dropped) instead of rebuilding it from the kept frames.
     """
     if is_constant(sampler):
-        span = kept_times[[0, -1]] if kept_times.size > 1 else kept_times
-        values = np.repeat(sampler.key_values[:1], span.size, axis=0)
-        return NewSampler(span, values, "LINEAR", sampler.path, component_type, normalized)
+        return NewSampler(
+            kept_times[:1],
+            sampler.key_values[:1],
+            "LINEAR",
+            sampler.path,
+            component_type,
+            normalized,
+            constant=True,
+        )
     if sampler.interpolation == "STEP":
         values = sampler.values
         changes = np.concatenate([[True], np.any(values[1:] != values[:-1], axis=1)])
@@ -185,6 +194,71 @@ class AccessorWriter:
                 {"buffer": self.buffer_index, "byteLength": len(self.data)}
             )
         return bytes(self.data)
+
+
+def keep_clip_span(new: dict[int, NewSampler], first: float, last: float) -> None:
+    """Give one constant sampler a second key if otherwise the clip would end before
+    `last` (s): players take a clip's duration from its latest key."""
+    if not new or max(float(n.times[-1]) for n in new.values()) >= last:
+        return
+    for index, sampler in new.items():
+        if sampler.constant:
+            new[index] = replace(
+                sampler,
+                times=np.array([first, last]),
+                values=np.repeat(sampler.values[:1], 2, axis=0),
+            )
+            return
+
+
+def _rest_value(node: dict[str, Any], path: str) -> np.ndarray | None:
+    if "matrix" in node:
+        return None
+    defaults = {"translation": [0, 0, 0], "rotation": [0, 0, 0, 1], "scale": [1, 1, 1]}
+    return np.array(node.get(path, defaults[path]), float) if path in defaults else None
+
+
+def drop_rest_channels(
+    doc: dict[str, Any],
+    animation_index: int,
+    new: dict[int, NewSampler],
+    driven_elsewhere: set[tuple[int, str]],
+) -> dict[int, NewSampler]:
+    """Drop the channels whose constant float value is the node's rest value (equal in
+    float32) when no other animation drives that node property, which makes it exact.
+    At least one channel stays (an animation must have one). Returns `new` renumbered."""
+    animation = doc["animations"][animation_index]
+    users: dict[int, int] = {}
+    for channel in animation["channels"]:
+        users[channel["sampler"]] = users.get(channel["sampler"], 0) + 1
+    keep_channels = []
+    for channel in animation["channels"]:
+        target, sampler = channel.get("target", {}), new.get(channel["sampler"])
+        rest = None
+        if sampler is not None and "node" in target:
+            rest = _rest_value(doc["nodes"][target["node"]], target.get("path", ""))
+        droppable = (
+            rest is not None
+            and sampler.constant
+            and sampler.component_type == FLOAT
+            and users[channel["sampler"]] == 1
+            and (target["node"], target["path"]) not in driven_elsewhere
+            and np.array_equal(sampler.values[0].astype(np.float32), rest.astype(np.float32))
+        )
+        if not droppable:
+            keep_channels.append(channel)
+    if not keep_channels:
+        keep_channels = animation["channels"][-1:]
+    used = sorted(
+        {c["sampler"] for c in keep_channels}
+        | (set(range(len(animation["samplers"]))) - set(users))
+    )
+    remap = {old: i for i, old in enumerate(used)}
+    animation["samplers"] = [animation["samplers"][i] for i in used]
+    for channel in keep_channels:
+        channel["sampler"] = remap[channel["sampler"]]
+    animation["channels"] = keep_channels
+    return {remap[i]: n for i, n in new.items() if i in remap}
 
 
 def write_samplers(

@@ -86,10 +86,29 @@ def test_untouched_parts_are_equal(culled: dict, name: str) -> None:
     before, after = load_document(source)[0], load_document(out)[0]
     for key in UNTOUCHED:
         assert before.get(key) == after.get(key), key
-    for a, b in zip(before.get("animations", []), after["animations"], strict=True):
-        assert a.get("name") == b.get("name") and a.get("extras") == b.get("extras")
-        assert a["channels"] == b["channels"]
     ref_a, ref_b = Reference(source), Reference(out)
+    for index, (a, b) in enumerate(
+        zip(before.get("animations", []), after["animations"], strict=True)
+    ):
+        assert a.get("name") == b.get("name") and a.get("extras") == b.get("extras")
+        targets_b = [c["target"] for c in b["channels"]]
+        for channel in a["channels"]:
+            if channel["target"] in targets_b:
+                continue
+            # A dropped channel held the node's rest value all along, and no other
+            # animation drives that property: the node keeps that value without it.
+            node, path = channel["target"]["node"], channel["target"]["path"]
+            rest = {"translation": [0, 0, 0], "rotation": [0, 0, 0, 1], "scale": [1, 1, 1]}
+            value = before["nodes"][node].get(path, rest[path])
+            keys = ref_a.accessor(a["samplers"][channel["sampler"]]["output"])
+            np.testing.assert_allclose(keys, np.tile(value, (len(keys), 1)), atol=1e-7)
+            others = [
+                c["target"]
+                for i, o in enumerate(before["animations"])
+                if i != index
+                for c in o["channels"]
+            ]
+            assert channel["target"] not in others
     for mesh_a, mesh_b in zip(before.get("meshes", []), after.get("meshes", []), strict=True):
         for prim_a, prim_b in zip(mesh_a["primitives"], mesh_b["primitives"], strict=True):
             pairs = [
@@ -111,12 +130,15 @@ def test_kept_frames_play_exactly_as_the_original(culled: dict, name: str) -> No
     """Read back and sampled at the kept frames, every channel equals the original there."""
     source, out, _ = culled[name]
     ref_a, ref_b = Reference(source), Reference(out)
-    result = read_asset(out)
+    result, original = read_asset(out), read_asset(source)
     for index, animation in enumerate(result.gltf["animations"]):
         samplers = read_samplers(result, animation)
+        source_sampler = {
+            (c.node, c.path): c.sampler for c in channels(original.gltf["animations"][index])
+        }
         for chan in channels(animation):
             kept = samplers[chan.sampler].times
-            a = ref_a.sample(index, chan.sampler, chan.path, kept)
+            a = ref_a.sample(index, source_sampler[chan.node, chan.path], chan.path, kept)
             b = ref_b.sample(index, chan.sampler, chan.path, kept)
             if chan.path == "rotation":  # q and −q are the same rotation
                 b = b * np.sign(np.sum(a * b, axis=1, keepdims=True))
@@ -162,10 +184,23 @@ def test_rewritten_samplers_follow_the_rules(culled: dict) -> None:
     changing = np.concatenate([[True], angles[1:] != angles[:-1]])
     changing[-1] = True
     assert accessors[step["input"]]["count"] == changing.sum()
-    # Hold: constant tracks keep two keys spanning the clip.
+    # Hold: the rest-valued constant translations of J1 and J2 are dropped (no other clip
+    # moves them); their rest-valued rotations stay, as Wave rotates J1 and J2; J3's
+    # constant 25° (not its rest value) keeps one key; the moving track 10; the clip keeps
+    # its length.
     hold = by_name["Hold"]
+    names = [n["name"] for n in doc["nodes"]]
+    targets = {(names[c["target"]["node"]], c["target"]["path"]) for c in hold["channels"]}
+    assert targets == {
+        ("J1", "rotation"),
+        ("J2", "rotation"),
+        ("J3", "rotation"),
+        ("J4", "rotation"),
+    }
     counts = sorted(accessors[s["input"]]["count"] for s in hold["samplers"])
-    assert counts[0] == 2 and counts[-1] == 10
+    assert counts[0] == 1 and counts[-1] == 10
+    end = max(accessors[s["input"]]["max"][0] for s in hold["samplers"])
+    assert end == pytest.approx(float(generate.HOLD_TIMES[-1]))
     # Rotations unit length and sign-continuous.
     ref = Reference(out)
     for animation in doc["animations"]:
