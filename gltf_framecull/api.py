@@ -10,15 +10,15 @@ import copy
 import os
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import criteria
-from .accessors import FLOAT
-from .animation import Sampler, channels, frame_grid, read_samplers, rest_transforms
+from . import criteria, perchannel
+from .accessors import COMPONENT_DTYPES, FLOAT
+from .animation import Sampler, channels, frame_grid, read_samplers, rest_transforms, sample
 from .io import Asset, AssetError, read_asset, write_asset
 from .metrics import AnimationEvaluator, joint_error, vertex_error
 from .probes import Probes, build_probes, model_size
@@ -30,6 +30,7 @@ from .rewrite import (
     is_dense,
     keep_clip_span,
     rewrite_sampler,
+    sign_continuous,
     write_samplers,
 )
 from .select import (
@@ -42,6 +43,7 @@ from .select import (
 from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
 
 DEFAULT_MAX_ERROR_REL = 0.001
+KEY_MODES = ("auto", "shared", "per-channel")
 SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
 UNSUPPORTED_EXTENSIONS = {
@@ -142,10 +144,13 @@ class Mode:
     td: float | None = None
     max_error: float | None = None
     max_error_rel: float | None = None
+    keys: str = "auto"
 
     @classmethod
-    def resolve(cls, **options: float | None) -> Mode:
+    def resolve(cls, keys: str = "auto", **options: float | None) -> Mode:
         """Check the options and fill in the default (max_error_rel = 0.001)."""
+        if keys not in KEY_MODES:
+            raise ValueError(f"keys must be one of {', '.join(KEY_MODES)}")
         given = {k for k, v in options.items() if v is not None}
         groups = [{"keep"}, {"ta", "td"}, {"max_error"}, {"max_error_rel"}]
         if sum(bool(given & g) for g in groups) > 1:
@@ -158,8 +163,10 @@ class Mode:
             if value is not None and not value >= 0.0:
                 raise ValueError(f"{name} must be a non-negative number")
         if not given:
-            return cls(max_error_rel=DEFAULT_MAX_ERROR_REL)
-        return cls(**options)
+            return cls(max_error_rel=DEFAULT_MAX_ERROR_REL, keys=keys)
+        if keys != "auto" and not given & {"max_error", "max_error_rel"}:
+            raise ValueError("keys applies to the error-bounded mode (max_error, max_error_rel)")
+        return cls(**options, keys=keys)
 
     @property
     def bounded(self) -> bool:
@@ -182,15 +189,87 @@ class AnimationPlan:
     kept: np.ndarray
     dense: set[int]
     selection: Selection | None = None
+    per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the error bound is measured on: probes, rest pose [N, 4, 4], lever arms [N]."""
+
+    parents: np.ndarray
+    rest: np.ndarray
+    probes: Probes
+    arms: np.ndarray
+
+
+def _bytes(new: dict[int, NewSampler]) -> int:
+    """Accessor bytes these samplers take (shared input times counted once)."""
+    times = {n.times.astype(np.float32).tobytes() for n in new.values()}
+    outputs = sum(
+        n.output_values.size * COMPONENT_DTYPES[n.component_type].itemsize for n in new.values()
+    )
+    return sum(len(t) for t in times) + outputs
+
+
+def _per_channel_samplers(
+    asset: Asset,
+    plan: AnimationPlan,
+    geometry: Geometry,
+    rank: np.ndarray,
+    evaluator: AnimationEvaluator,
+    bound: float,
+) -> dict[int, NewSampler] | None:
+    """Every sampler simplified on its own share of the bound (perchannel.py). The shares
+    are conservative (errors rarely add up fully), so they start at 8× and halve until the
+    re-measured probes meet the bound; None when even 1/8 does not."""
+    animation = asset.gltf["animations"][plan.index]
+    chans = channels(animation)
+    depths = perchannel.chain_depths(asset.gltf, chans)
+    lossless = _new_samplers(asset, plan, bounded=True, lossless_all=True)
+    for factor in (8.0, 4.0, 2.0, 1.0, 0.5, 0.25, 0.125):
+        share = bound * SELECTION_MARGIN * factor
+        new = dict(lossless)
+        for channel in chans:
+            sampler = plan.samplers[channel.sampler]
+            if sampler.interpolation != "LINEAR" or new[channel.sampler].constant:
+                continue
+            scale = perchannel.displacement_scale(
+                asset.gltf,
+                channel,
+                sampler,
+                geometry.probes,
+                geometry.arms,
+                geometry.rest,
+                geometry.parents,
+            )
+            tolerance = share / depths[channel.node] / max(scale, 1e-12)
+            key_rank = rank[
+                np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
+            ]
+            kept = perchannel.simplify(sampler, key_rank, tolerance)
+            values = sampler.values[kept]
+            if sampler.path == "rotation":
+                values = sign_continuous(values)
+            new[channel.sampler] = replace(
+                new[channel.sampler], times=sampler.times[kept], values=values
+            )
+        rebuilt = {
+            i: sample(Sampler(n.times, n.values, n.interpolation, n.path), evaluator.times)
+            for i, n in new.items()
+        }
+        if evaluator.error_of(rebuilt) <= bound * SELECTION_MARGIN:
+            return new
+    return None
 
 
 def _plan_animation(
-    asset: Asset, index: int, parents: np.ndarray, mode: Mode, probes: Probes, bound: float | None
+    asset: Asset, index: int, mode: Mode, geometry: Geometry, bound: float | None
 ) -> AnimationPlan:
     """Score the frames of one animation (eq. 1, eq. 2) and choose the ones to keep."""
     animation = asset.gltf["animations"][index]
     samplers = read_samplers(asset, animation)
     frames = frame_grid([s.times for s in samplers.values()])
+    parents, probes = geometry.parents, geometry.probes
     world = pose(asset, animation, frames, parents, samplers)
     positions = joint_positions(world, tracked_nodes(asset.gltf, channels(animation)))
     accelerations = criteria.joint_accelerations(positions, frames)  # eq. (1)
@@ -210,13 +289,21 @@ def _plan_animation(
         # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE.
         dense -= splines
         evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
-    kept = select_within_bound(
-        removal_rank(sums, deviations), evaluator.span_error, bound * SELECTION_MARGIN
-    )
-    return AnimationPlan(index, samplers, frames, kept, dense)
+    rank = removal_rank(sums, deviations)
+    plan = AnimationPlan(index, samplers, frames, np.ones(frames.size, bool), dense)
+    if mode.keys != "per-channel":
+        plan.kept = select_within_bound(rank, evaluator.span_error, bound * SELECTION_MARGIN)
+    if mode.keys != "shared":
+        own = _per_channel_samplers(asset, plan, geometry, rank, evaluator, bound)
+        shared = _new_samplers(asset, plan, bounded=True)
+        if own is not None and (mode.keys == "per-channel" or _bytes(own) < _bytes(shared)):
+            plan.per_channel = own
+    return plan
 
 
-def _new_samplers(asset: Asset, plan: AnimationPlan, bounded: bool) -> dict[int, NewSampler]:
+def _new_samplers(
+    asset: Asset, plan: AnimationPlan, bounded: bool, lossless_all: bool = False
+) -> dict[int, NewSampler]:
     animation = asset.gltf["animations"][plan.index]
     kept_times = plan.frames[plan.kept]
     new = {}
@@ -227,7 +314,7 @@ def _new_samplers(asset: Asset, plan: AnimationPlan, bounded: bool) -> dict[int,
             kept_times,
             output.get("componentType", FLOAT),
             bool(output.get("normalized", False)),
-            lossless=bounded and sampler_index not in plan.dense,
+            lossless=lossless_all or (bounded and sampler_index not in plan.dense),
         )
     return new
 
@@ -256,7 +343,9 @@ def _build(original: Asset, plans: list[AnimationPlan], dst: Path, bounded: bool
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
     for plan in plans:
-        new = _new_samplers(original, plan, bounded)
+        new = (
+            plan.per_channel.copy() if plan.per_channel else _new_samplers(original, plan, bounded)
+        )
         new = drop_rest_channels(doc, plan.index, new, _driven_elsewhere(doc, plan.index))
         keep_clip_span(new, float(plan.frames[0]), float(plan.frames[-1]))
         write_samplers(doc, plan.index, new, writer)
@@ -287,6 +376,7 @@ def cull(
     td: float | None = None,
     max_error: float | None = None,
     max_error_rel: float | None = None,
+    keys: str = "auto",
 ) -> Report:
     """Remove animation frames from `src` and write the result to `dst`.
 
@@ -296,10 +386,14 @@ def cull(
     - max_error_rel: the same bound as a fraction of the model's rest bounding-box diagonal;
     - keep: the paper's criteria keep this fraction of each animation's frames;
     - ta, td: the paper's thresholds T_a and T_d (scene units), either or both.
+    keys (error-bounded mode): "shared" frames for all samplers of an animation (the
+    paper), "per-channel" keys, or "auto": whichever writes fewer bytes within the bound.
     Raises `AssetError` for bad input (then nothing is written), `ValueError` for bad options.
     """
     started = time.perf_counter()
-    mode = Mode.resolve(keep=keep, ta=ta, td=td, max_error=max_error, max_error_rel=max_error_rel)
+    mode = Mode.resolve(
+        keys=keys, keep=keep, ta=ta, td=td, max_error=max_error, max_error_rel=max_error_rel
+    )
     original = read_asset(src)
     _check_extensions(original)
     parents = node_parents(original)
@@ -307,6 +401,8 @@ def cull(
     size = model_size(original, rest)
     probes = build_probes(original, rest, size)
     bound = mode.bound(size)
+    arms = perchannel.lever_arms(original.gltf, probes, rest) if mode.keys != "shared" else None
+    geometry = Geometry(parents, rest, probes, arms)
     plans: list[AnimationPlan] = []
     reports: list[AnimationReport] = []
     warnings: list[str] = []
@@ -315,7 +411,7 @@ def cull(
         reason = unprocessable(original, animation)
         if not reason:
             try:
-                plans.append(_plan_animation(original, index, parents, mode, probes, bound))
+                plans.append(_plan_animation(original, index, mode, geometry, bound))
             except AssetError as exc:
                 reason = f"cannot be read ({exc.problem})"
         if reason:
@@ -334,10 +430,14 @@ def cull(
         if bound is None or attempt == MAX_REPAIRS:
             break
         restore = {p.index: _frames_to_restore(p, errors[p.index].per_time, bound) for p in plans}
-        if not any(r.size for r in restore.values()):
+        over = [p for p in plans if p.per_channel and errors[p.index].maximum > bound]
+        if not any(r.size for r in restore.values()) and not over:
             break
         for plan in plans:
-            plan.kept[restore[plan.index]] = True
+            if plan.per_channel and errors[plan.index].maximum > bound:
+                plan.per_channel = None  # fall back to the verified shared frames
+            elif not plan.per_channel:
+                plan.kept[restore[plan.index]] = True
     warnings += build_warnings
     for plan in plans:
         report = reports[plan.index]

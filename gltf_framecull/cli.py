@@ -77,6 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="T_D",
         help="then remove frames whose deviation of joint accelerations is below T_D",
     )
+    parser.add_argument(
+        "--keys",
+        choices=("auto", "shared", "per-channel"),
+        default="auto",
+        help="error-bounded mode: one set of frames for all samplers of an animation "
+        "(shared, the paper), each sampler its own keys (per-channel), or whichever writes "
+        "fewer bytes (auto, the default)",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     return parser
 
@@ -126,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     modes = [args.max_error, args.max_error_rel, args.keep, args.ta if args.td is None else args.td]
     if sum(m is not None for m in modes) > 1:
         parser.error("give one mode: --max-error, --max-error-rel, --keep or --ta/--td")
+    if args.keys != "auto" and any(m is not None for m in modes[2:]):
+        parser.error("--keys applies to the error-bounded mode, not to --keep or --ta/--td")
     if args.output.suffix.lower() not in (".glb", ".gltf"):
         parser.error(f"{args.output}: output must end in .glb or .gltf")
     if not args.output.parent.is_dir():

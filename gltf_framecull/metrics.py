@@ -174,6 +174,17 @@ class AnimationEvaluator:
                 values[index] = a + (b - a) * u[:, None]
         return values
 
+    def error_of(self, values: dict[int, np.ndarray]) -> float:
+        """Largest probe error over all evaluation times of sampler values {i: [E, C]}."""
+        worst = 0.0
+        for c in _chunks(self.times.size, self.probes):
+            rows = np.arange(c, min(c + self._step, self.times.size))
+            got = self._positions({i: v[rows] for i, v in values.items()})
+            worst = max(
+                worst, float(np.linalg.norm(got - self._original(rows), axis=-1).max(initial=0.0))
+            )
+        return worst
+
     def all_frames_error(self) -> float:
         """The error when every frame is kept: what LINEAR keys at every frame cost (zero
         unless a CUBICSPLINE sampler is among the dense ones)."""

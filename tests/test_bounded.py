@@ -15,11 +15,12 @@ from gltf_framecull.select import select_within_bound
 SYNTHETIC = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
 
 
-def check_bound(source: Path, out: Path, worst: int = 3) -> None:
-    report = cull(source, out)
+def check_bound(source: Path, out: Path, worst: int = 3, keys: str = "auto") -> None:
+    report = cull(source, out, keys=keys)
     assert report.error_bound == pytest.approx(0.001 * report.model_size)
     assert report.max_vertex_error <= report.error_bound
-    assert report.animation_bytes_after <= report.animation_bytes_before
+    if keys != "per-channel":  # forced per-channel keys may cost more input accessors
+        assert report.animation_bytes_after <= report.animation_bytes_before
     assert_valid_output(source, out)
     culled = sorted(
         (a for a in report.animations if a.status == "culled"), key=lambda a: -a.max_vertex_error
@@ -34,6 +35,22 @@ def check_bound(source: Path, out: Path, worst: int = 3) -> None:
 @pytest.mark.parametrize("name", SYNTHETIC)
 def test_bound_holds_on_synthetic(synthetic: Path, tmp_path: Path, name: str) -> None:
     check_bound(synthetic / name, tmp_path / name)
+
+
+@pytest.mark.parametrize("keys", ["shared", "per-channel"])
+@pytest.mark.parametrize("name", SYNTHETIC)
+def test_bound_holds_for_each_key_mode(
+    synthetic: Path, tmp_path: Path, name: str, keys: str
+) -> None:
+    check_bound(synthetic / name, tmp_path / name, keys=keys)
+
+
+def test_auto_writes_no_more_than_either_mode(synthetic: Path, tmp_path: Path) -> None:
+    sizes = {
+        k: cull(synthetic / "chain.glb", tmp_path / f"{k}.glb", keys=k).animation_bytes_after
+        for k in ("shared", "per-channel", "auto")
+    }
+    assert sizes["auto"] <= min(sizes["shared"], sizes["per-channel"])
 
 
 @pytest.mark.parametrize("source", REAL_ASSETS + MOCAP_ASSETS)

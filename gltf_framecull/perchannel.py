@@ -1,0 +1,145 @@
+"""Per-channel keys: every sampler keeps its own subset of its keys.
+
+The shared mode (select.select_within_bound) keeps one set of frames for the whole animation
+and checks every removal on the skinned result. Here each sampler is simplified alone, on its
+own curve, against its own share of the error bound, converted from probe displacement to the
+channel's units by the geometry the channel moves (its lever arm), as ACL does:
+
+- a rotation error of angle δ at node n moves a probe at distance r from n by at most r·δ,
+  so r_n is the largest rest-pose distance from n to any probe point n moves;
+- a translation error δt moves everything below by |δt| times the parent's world scale;
+- a relative scale error δs/s moves it by r_n · max |δs / s|;
+- a morph weight error δw moves a vertex by Σ |δw_m| · max |delta_m| (world-scaled).
+
+The bound is split along the hierarchy: the errors of the channels on one root-to-leaf chain
+add up, so a channel on node n gets bound / D(n), D(n) the largest number of animated channels
+on any chain through n. The result is re-measured on the skinned probes (metrics), and the
+shares are halved until it holds.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .animation import Channel, Sampler, midpoints, sample, slerp
+from .probes import Probes, probe_positions
+from .select import select_within_bound
+
+
+def lever_arms(gltf: dict[str, Any], probes: Probes, rest_world: np.ndarray) -> np.ndarray:
+    """r_n [N]: the largest rest-pose distance from node n to a probe point n moves."""
+    count = rest_world.shape[0]
+    points = probe_positions(probes, rest_world[None], {})[0]
+    anchors = np.zeros((points.shape[0], count), dtype=bool)
+    row = 0
+    for mesh in probes.meshes:
+        size = mesh.positions.shape[0]
+        if mesh.skin is None:
+            anchors[row : row + size, mesh.node] = True
+        else:
+            nodes = probes.skin_joints[mesh.skin][mesh.joints]
+            rows = np.repeat(np.arange(row, row + size), mesh.joints.shape[1])
+            used = mesh.weights.ravel() > 0
+            anchors[rows[used], nodes.ravel()[used]] = True
+        row += size
+    for node in probes.virtual_nodes:
+        anchors[row : row + 4, node] = True
+        row += 4
+    nodes = gltf.get("nodes", [])
+    descendants = np.eye(count, dtype=bool)  # descendants[n, d]: d is n or below n
+    for index in reversed(_breadth_first(nodes)):
+        for child in nodes[index].get("children", []):
+            descendants[index] |= descendants[child]
+    moved = (anchors.astype(np.float32) @ descendants.T.astype(np.float32)) > 0  # [P, N]
+    distance = np.linalg.norm(points[:, None, :] - rest_world[None, :, :3, 3], axis=-1)
+    return np.where(moved, distance, 0.0).max(axis=0, initial=0.0)
+
+
+def _breadth_first(nodes: list[dict[str, Any]]) -> list[int]:
+    """Node indices, every parent before its children."""
+    children = {c for n in nodes for c in n.get("children", [])}
+    order = [i for i in range(len(nodes)) if i not in children]
+    for index in order:
+        order.extend(nodes[index].get("children", []))
+    return order
+
+
+def chain_depths(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
+    """D(n) [N]: the most animated channels on any root-to-leaf chain through node n."""
+    nodes = gltf.get("nodes", [])
+    own = np.zeros(len(nodes), dtype=np.int64)
+    for channel in chans:
+        own[channel.node] += 1
+    above = np.zeros(len(nodes), dtype=np.int64)  # channels on the path root..n, n included
+    below = np.zeros(len(nodes), dtype=np.int64)  # most channels on a path n..leaf, n excluded
+    parents = {c: p for p, n in enumerate(nodes) for c in n.get("children", [])}
+    order = _breadth_first(nodes)
+    for index in order:
+        above[index] = own[index] + (above[parents[index]] if index in parents else 0)
+    for index in reversed(order):
+        children = nodes[index].get("children", [])
+        below[index] = max((own[c] + below[c] for c in children), default=0)
+    return np.maximum(above + below, 1)
+
+
+def displacement_scale(
+    gltf: dict[str, Any],
+    channel: Channel,
+    sampler: Sampler,
+    probes: Probes,
+    arms: np.ndarray,
+    rest_world: np.ndarray,
+    parents: np.ndarray,
+) -> float:
+    """Probe displacement per unit of channel error (see the module docstring)."""
+    node = channel.node
+    if channel.path in ("rotation", "scale"):
+        return float(arms[node])
+    if channel.path == "translation":
+        parent = parents[node]
+        return float(np.linalg.norm(rest_world[parent, :3, :3], 2)) if parent >= 0 else 1.0
+    largest = 0.0
+    for mesh in probes.meshes:
+        if mesh.node == node and mesh.morph_deltas is not None:
+            largest = max(largest, float(np.linalg.norm(mesh.morph_deltas, axis=-1).max()))
+    return largest * float(np.linalg.norm(rest_world[node, :3, :3], 2))
+
+
+def channel_error(path: str, rebuilt: np.ndarray, original: np.ndarray) -> np.ndarray:
+    """Error [R] of rebuilt values [R, C] against the original's [R, C] in channel units:
+    radians for rotations, scene units for translations, relative for scales, summed
+    absolute weight for morph weights."""
+    if path == "rotation":
+        dot = np.abs(np.sum(rebuilt * original, axis=-1))
+        norms = np.linalg.norm(rebuilt, axis=-1) * np.linalg.norm(original, axis=-1)
+        return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
+    if path == "translation":
+        return np.linalg.norm(rebuilt - original, axis=-1)
+    if path == "scale":
+        return np.max(np.abs(rebuilt - original) / np.maximum(np.abs(original), 1e-12), axis=-1)
+    return np.sum(np.abs(rebuilt - original), axis=-1)
+
+
+def simplify(sampler: Sampler, rank: np.ndarray, tolerance: float) -> np.ndarray:
+    """Kept keys [K] bool of a LINEAR sampler within `tolerance` (channel units), removing
+    keys in `rank` order; error checked at every key and midpoint between keys."""
+    times, values = sampler.times, sampler.values
+    evaluation = midpoints(times)
+    original = sample(sampler, evaluation)
+
+    def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        starts, lengths = 2 * before + 1, 2 * (after - before) - 1
+        owner = np.repeat(np.arange(frames.size), lengths)
+        offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        rows = starts[owner] + np.arange(owner.size) - offsets[owner]
+        a, b = before[owner], after[owner]
+        u = (evaluation[rows] - times[a]) / (times[b] - times[a])
+        if sampler.path == "rotation":
+            rebuilt = slerp(values[a], values[b], u)
+        else:
+            rebuilt = values[a] + (values[b] - values[a]) * u[:, None]
+        return np.maximum.reduceat(channel_error(sampler.path, rebuilt, original[rows]), offsets)
+
+    return select_within_bound(rank, span_error, tolerance)
