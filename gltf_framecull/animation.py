@@ -148,7 +148,16 @@ def channels(animation: dict[str, Any]) -> list[Channel]:
 
 
 def read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]:
-    """Decode every sampler that a node channel of `animation` uses, by sampler index."""
+    """Decode every sampler that a node channel of `animation` uses, by sampler index.
+
+    Decoded once per asset and animation (the asset's data does not change once read)."""
+    cache = asset.decoded.setdefault("samplers", {})
+    if id(animation) not in cache:
+        cache[id(animation)] = (animation, _read_samplers(asset, animation))
+    return cache[id(animation)][1]
+
+
+def _read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]:
     decoded: dict[int, Sampler] = {}
     for channel in channels(animation):
         if channel.sampler not in decoded:

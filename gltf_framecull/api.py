@@ -220,18 +220,19 @@ def _per_channel_samplers(
     bound: float,
 ) -> dict[int, NewSampler] | None:
     """Every sampler simplified on its own share of the bound (perchannel.py). The shares
-    are conservative (errors rarely add up fully), so they start at 8× and halve until the
-    re-measured probes meet the bound; None when even 1/8 does not."""
+    are conservative (errors rarely add up fully), so they start at 4× and quarter until the
+    re-measured probes meet the bound; None when even 1/4 does not."""
     animation = asset.gltf["animations"][plan.index]
     chans = channels(animation)
     depths = perchannel.chain_depths(asset.gltf, chans)
     lossless = _new_samplers(asset, plan, bounded=True, lossless_all=True)
-    for factor in (8.0, 4.0, 2.0, 1.0, 0.5, 0.25, 0.125):
+    for factor in (4.0, 1.0, 0.25):
         share = bound * SELECTION_MARGIN * factor
         new = dict(lossless)
         for channel in chans:
             sampler = plan.samplers[channel.sampler]
-            if sampler.interpolation != "LINEAR" or new[channel.sampler].constant:
+            if (sampler.interpolation != "LINEAR" or new[channel.sampler].constant
+                    or sampler.times.size < 3):
                 continue
             scale = perchannel.displacement_scale(
                 asset.gltf,

@@ -50,6 +50,7 @@ class Asset:
     pretty_json: bool = False
     embedded_buffers: bool = False
     warnings: list[str] = field(default_factory=list)
+    decoded: dict[str, Any] = field(default_factory=dict)  # caches of decoded data
 
 
 def _is_external_uri(uri: str) -> bool:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .animation import Channel, Sampler, midpoints, sample, slerp
-from .probes import Probes, probe_positions
+from .probes import Probes, probe_anchors, probe_positions
 from .select import select_within_bound
 
 
@@ -32,21 +32,7 @@ def lever_arms(gltf: dict[str, Any], probes: Probes, rest_world: np.ndarray) -> 
     """r_n [N]: the largest rest-pose distance from node n to a probe point n moves."""
     count = rest_world.shape[0]
     points = probe_positions(probes, rest_world[None], {})[0]
-    anchors = np.zeros((points.shape[0], count), dtype=bool)
-    row = 0
-    for mesh in probes.meshes:
-        size = mesh.positions.shape[0]
-        if mesh.skin is None:
-            anchors[row : row + size, mesh.node] = True
-        else:
-            nodes = probes.skin_joints[mesh.skin][mesh.joints]
-            rows = np.repeat(np.arange(row, row + size), mesh.joints.shape[1])
-            used = mesh.weights.ravel() > 0
-            anchors[rows[used], nodes.ravel()[used]] = True
-        row += size
-    for node in probes.virtual_nodes:
-        anchors[row : row + 4, node] = True
-        row += 4
+    anchors = probe_anchors(probes, count)
     nodes = gltf.get("nodes", [])
     descendants = np.eye(count, dtype=bool)  # descendants[n, d]: d is n or below n
     for index in reversed(_breadth_first(nodes)):

@@ -50,12 +50,26 @@ class Probes:
     inverse_binds: dict[int, np.ndarray] = field(default_factory=dict)
     skin_joints: dict[int, np.ndarray] = field(default_factory=dict)
     default_weights: dict[int, np.ndarray] = field(default_factory=dict)
-    blends: dict[int, np.ndarray] = field(default_factory=dict)  # blend_matrix by mesh slot
     stride: int = 1  # every stride-th vertex of each mesh is a probe
+    _layout: tuple[np.ndarray, np.ndarray] | None = None  # (blend, rigid bone nodes), lazily
 
     @property
     def count(self) -> int:
         return sum(m.positions.shape[0] for m in self.meshes) + 4 * self.virtual_nodes.size
+
+    def static_meshes(self) -> list[MeshPoints]:
+        """Meshes whose vertices do not morph: skinned in one matrix product."""
+        return [m for m in self.meshes if not self._morphs(m)]
+
+    def morphed_meshes(self) -> list[MeshPoints]:
+        return [m for m in self.meshes if self._morphs(m)]
+
+    def _morphs(self, mesh: MeshPoints) -> bool:
+        return mesh.morph_deltas is not None and (
+            mesh.node in self.animated_weights or mesh.node in self.default_weights
+        )
+
+    animated_weights: frozenset[int] = frozenset()
 
 
 def _influences(asset: Asset, attributes: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -167,7 +181,22 @@ def build_probes(
         distance = VIRTUAL_DISTANCE_REL * model_size / scale
         offsets[:, 1:, :] = np.eye(3)[None] * distance[:, None, None]
     defaults = {m.node: w for m in meshes if (w := _default_weights(gltf, m.node)) is not None}
-    return Probes(meshes, nodes, offsets, inverse_binds, joints, defaults, stride=stride)
+    weighted = frozenset(
+        c["target"]["node"]
+        for a in gltf.get("animations", [])
+        for c in a.get("channels", [])
+        if c.get("target", {}).get("path") == "weights" and "node" in c["target"]
+    )
+    return Probes(
+        meshes,
+        nodes,
+        offsets,
+        inverse_binds,
+        joints,
+        defaults,
+        stride=stride,
+        animated_weights=weighted,
+    )
 
 
 def _mesh_vertices(points: MeshPoints, weights: np.ndarray | None, times: int) -> np.ndarray:
@@ -179,25 +208,54 @@ def _mesh_vertices(points: MeshPoints, weights: np.ndarray | None, times: int) -
     return points.positions[None] + np.einsum("tm,mvc->tvc", w, points.morph_deltas[:count])
 
 
-def blend_matrix(points: MeshPoints, joint_count: int) -> np.ndarray:
-    """H [V, 4J] with H[v, 4j + c] = weight(v, j) · (x, y, z, 1)[c] of vertex v.
-
-    Skinning is then one matrix product: p[t, v, i] = Σ_{j,c} H[v, 4j + c] · M_j(t)[i, c],
-    the glTF joint-matrix formula summed over every joint at once.
-    """
-    count = points.positions.shape[0]
-    weights = np.zeros((count, joint_count))
-    rows = np.repeat(np.arange(count), points.joints.shape[1])
-    np.add.at(weights, (rows, points.joints.ravel()), points.weights.ravel())
-    homogeneous = np.concatenate([points.positions, np.ones((count, 1))], axis=1)
-    return (weights[:, :, None] * homogeneous[:, None, :]).reshape(count, 4 * joint_count)
+def _bone_layout(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
+    """The static probes as one skin: blend H [P_s, 4B] (float32) over B "bones" (every
+    skin's joints, skin by skin, then one bone per rigid mesh node and virtual-point node),
+    with H[v, 4b + c] = weight(v, b) · (x, y, z, 1)[c]. Returns (H, rigid bone nodes)."""
+    offsets, total = {}, 0
+    for skin in sorted(probes.skin_joints):
+        offsets[skin], total = total, total + probes.skin_joints[skin].size
+    statics = probes.static_meshes()
+    rigid = sorted({m.node for m in statics if m.skin is None} | set(probes.virtual_nodes.tolist()))
+    rigid_bone = {node: total + i for i, node in enumerate(rigid)}
+    bones = total + len(rigid)
+    rows, positions, weights = [], [], []
+    for mesh in statics:
+        count = mesh.positions.shape[0]
+        if mesh.skin is None:
+            rows.append(np.full((count, 1), rigid_bone[mesh.node]))
+            weights.append(np.ones((count, 1)))
+        else:
+            rows.append(mesh.joints + offsets[mesh.skin])
+            weights.append(mesh.weights)
+        positions.append(mesh.positions)
+    for node, points in zip(probes.virtual_nodes, probes.virtual_offsets, strict=True):
+        rows.append(np.full((4, 1), rigid_bone[int(node)]))
+        weights.append(np.ones((4, 1)))
+        positions.append(points)
+    count = sum(p.shape[0] for p in positions)
+    blend = np.zeros((count, bones, 4), dtype=np.float32)
+    start = 0
+    for bone, weight, position in zip(rows, weights, positions, strict=True):
+        size = position.shape[0]
+        homogeneous = np.concatenate([position, np.ones((size, 1))], axis=1)
+        for slot in range(bone.shape[1]):
+            np.add.at(
+                blend,
+                (np.arange(start, start + size), bone[:, slot]),
+                weight[:, slot, None] * homogeneous,
+            )
+        start += size
+    return blend.reshape(count, 4 * bones), np.array(rigid, dtype=np.int64)
 
 
 def _skin_static(blend: np.ndarray, joint_matrices: np.ndarray) -> np.ndarray:
-    """Skinned positions [T, V, 3] of unmorphed vertices: H [V, 4J] @ M [4J, T·3]."""
-    times, joints = joint_matrices.shape[:2]
-    stacked = np.transpose(joint_matrices[..., :3, :4], (1, 3, 0, 2)).reshape(4 * joints, -1)
-    return np.transpose((blend @ stacked).reshape(-1, times, 3), (1, 0, 2))
+    """Skinned positions [T, V, 3]: H [V, 4B] @ M [4B, T·3], one float32 matrix product:
+    p[t, v, i] = Σ_{b,c} H[v, 4b + c] · M_b(t)[i, c], glTF's joint-matrix formula."""
+    times, bones = joint_matrices.shape[:2]
+    stacked = np.transpose(joint_matrices[..., :3, :4], (1, 3, 0, 2)).reshape(4 * bones, -1)
+    product = blend @ stacked.astype(np.float32)
+    return np.transpose(product.reshape(-1, times, 3), (1, 0, 2)).astype(np.float64)
 
 
 def _skin(vertices: np.ndarray, joint_matrices: np.ndarray, points: MeshPoints) -> np.ndarray:
@@ -221,40 +279,62 @@ def probe_positions(
     probes: Probes, world: np.ndarray, morph_weights: dict[int, np.ndarray]
 ) -> np.ndarray:
     """World positions [T, P, 3] of every probe, given world matrices [T, N, 4, 4] and the
-    animated morph weights {node: [T, M]}."""
+    animated morph weights {node: [T, M]}. Order: static mesh vertices, virtual points,
+    morphing mesh vertices (see `probe_anchors`)."""
     times = world.shape[0]
-    parts = []
-    for slot, points in enumerate(probes.meshes):
+    if probes._layout is None:
+        probes._layout = _bone_layout(probes)
+    blend, rigid = probes._layout
+    bones = [
+        world[:, probes.skin_joints[s]] @ probes.inverse_binds[s]
+        for s in sorted(probes.skin_joints)
+    ]
+    bones.append(world[:, rigid])
+    parts = [_skin_static(blend, np.concatenate(bones, axis=1))] if blend.size else []
+    for points in probes.morphed_meshes():
         weights = morph_weights.get(points.node, probes.default_weights.get(points.node))
-        vertices = _mesh_vertices(points, weights, times)
+        vertices = np.broadcast_to(
+            _mesh_vertices(points, weights, times), (times, points.positions.shape[0], 3)
+        )
         if points.skin is None:
             matrix = world[:, points.node]
             parts.append(
-                np.einsum(
-                    "tij,tvj->tvi",
-                    matrix[:, :3, :3],
-                    np.broadcast_to(vertices, (times, *vertices.shape[1:])),
-                )
-                + matrix[:, None, :3, 3]
+                np.einsum("tij,tvj->tvi", matrix[:, :3, :3], vertices) + matrix[:, None, :3, 3]
             )
-            continue
-        skin = points.skin
-        joint_matrices = world[:, probes.skin_joints[skin]] @ probes.inverse_binds[skin]
-        if vertices.shape[0] == 1:
-            if slot not in probes.blends:
-                probes.blends[slot] = blend_matrix(points, joint_matrices.shape[1])
-            parts.append(_skin_static(probes.blends[slot], joint_matrices))
         else:
+            skin = points.skin
+            joint_matrices = world[:, probes.skin_joints[skin]] @ probes.inverse_binds[skin]
             parts.append(_skin(vertices, joint_matrices, points))
-    if probes.virtual_nodes.size:
-        matrix = world[:, probes.virtual_nodes]
-        parts.append(
-            (
-                np.einsum("tnij,npj->tnpi", matrix[..., :3, :3], probes.virtual_offsets)
-                + matrix[:, :, None, :3, 3]
-            ).reshape(times, -1, 3)
-        )
     return np.concatenate(parts, axis=1) if parts else np.zeros((times, 0, 3))
+
+
+def probe_anchors(probes: Probes, nodes: int) -> np.ndarray:
+    """[P, N] bool: the nodes whose transform moves each probe directly (its joints, its
+    mesh node, its virtual point's node), in the order of `probe_positions`."""
+    rows = []
+    statics, morphed = probes.static_meshes(), probes.morphed_meshes()
+    for mesh in statics:
+        rows.append(_mesh_anchors(probes, mesh, nodes))
+    for node in probes.virtual_nodes:
+        anchor = np.zeros((4, nodes), dtype=bool)
+        anchor[:, node] = True
+        rows.append(anchor)
+    for mesh in morphed:
+        rows.append(_mesh_anchors(probes, mesh, nodes))
+    return np.concatenate(rows) if rows else np.zeros((0, nodes), dtype=bool)
+
+
+def _mesh_anchors(probes: Probes, mesh: MeshPoints, nodes: int) -> np.ndarray:
+    size = mesh.positions.shape[0]
+    anchor = np.zeros((size, nodes), dtype=bool)
+    if mesh.skin is None:
+        anchor[:, mesh.node] = True
+        return anchor
+    joint_nodes = probes.skin_joints[mesh.skin][mesh.joints]
+    rows = np.repeat(np.arange(size), mesh.joints.shape[1])
+    used = mesh.weights.ravel() > 0
+    anchor[rows[used], joint_nodes.ravel()[used]] = True
+    return anchor
 
 
 def model_size(asset: Asset, rest_world: np.ndarray) -> float:
