@@ -231,8 +231,11 @@ def _per_channel_samplers(
         new = dict(lossless)
         for channel in chans:
             sampler = plan.samplers[channel.sampler]
-            if (sampler.interpolation != "LINEAR" or new[channel.sampler].constant
-                    or sampler.times.size < 3):
+            if (
+                sampler.interpolation != "LINEAR"
+                or new[channel.sampler].constant
+                or sampler.times.size < 3
+            ):
                 continue
             scale = perchannel.displacement_scale(
                 asset.gltf,

@@ -66,8 +66,10 @@ def joint_error(original: Asset, result: Asset, animation_index: int) -> JointEr
     return JointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
-def _chunks(rows: int, probes: Probes) -> range:
-    return range(0, rows, max(1, ROWS_TIMES_PROBES // max(probes.count, 1)))
+def _row_slices(rows: int, probes: Probes) -> list[slice]:
+    """Slices of `rows` evaluation times small enough to pose all probes at once."""
+    step = max(1, ROWS_TIMES_PROBES // max(probes.count, 1))
+    return [slice(start, min(start + step, rows)) for start in range(0, rows, step)]
 
 
 def _probe_positions(
@@ -94,8 +96,8 @@ def vertex_error(
     for asset in (original, result):
         animation = asset.gltf["animations"][animation_index]
         sides.append((asset, animation, node_parents(asset), read_samplers(asset, animation)))
-    for start in _chunks(times.size, probes):
-        t = times[start : start + ROWS_TIMES_PROBES // max(probes.count, 1)]
+    for part in _row_slices(times.size, probes):
+        t = times[part]
         points = [
             _probe_positions(
                 asset,
@@ -108,7 +110,7 @@ def vertex_error(
             for asset, animation, parents, samplers in sides
         ]
         distance = np.linalg.norm(points[0] - points[1], axis=-1)
-        per_time[start : start + t.size] = distance.max(axis=1, initial=0.0)
+        per_time[part] = distance.max(axis=1, initial=0.0)
     return JointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
@@ -140,14 +142,10 @@ class AnimationEvaluator:
         if self.times.size * probes.count <= CACHE_LIMIT:
             self._target = np.concatenate(
                 [
-                    self._positions({i: v[c : c + self._step] for i, v in self.eval_values.items()})
-                    for c in _chunks(self.times.size, probes)
+                    self._positions({i: v[part] for i, v in self.eval_values.items()})
+                    for part in _row_slices(self.times.size, probes)
                 ]
             ).astype(np.float32)
-
-    @property
-    def _step(self) -> int:
-        return max(1, ROWS_TIMES_PROBES // max(self.probes.count, 1))
 
     def _positions(self, values: dict[int, np.ndarray]) -> np.ndarray:
         rows = next(iter(values.values())).shape[0] if values else 0
@@ -177,8 +175,8 @@ class AnimationEvaluator:
     def error_of(self, values: dict[int, np.ndarray]) -> float:
         """Largest probe error over all evaluation times of sampler values {i: [E, C]}."""
         worst = 0.0
-        for c in _chunks(self.times.size, self.probes):
-            rows = np.arange(c, min(c + self._step, self.times.size))
+        for part in _row_slices(self.times.size, self.probes):
+            rows = np.arange(self.times.size)[part]
             got = self._positions({i: v[rows] for i, v in values.items()})
             worst = max(
                 worst, float(np.linalg.norm(got - self._original(rows), axis=-1).max(initial=0.0))
@@ -206,8 +204,7 @@ class AnimationEvaluator:
         offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
         rows = starts[owner] + np.arange(owner.size) - offsets[owner]
         distance = np.empty(rows.size)
-        for c in _chunks(rows.size, self.probes):
-            part = slice(c, c + self._step)
+        for part in _row_slices(rows.size, self.probes):
             values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])
             got = self._positions(values)
             distance[part] = np.linalg.norm(got - self._original(rows[part]), axis=-1).max(

@@ -1,5 +1,8 @@
 """Choose the frames to keep from the paper's scores.
 
+`select_within_bound` is the error-bounded selection (the default mode): the paper's scores
+give the order in which frames are tried (`removal_rank`), an error oracle decides each.
+
 `select_by_thresholds` is the paper's rule as written: criterion 1 removes the frames whose
 sum of joint accelerations is below T_a; criterion 2 removes, among the frames that remain,
 those whose deviation of accelerations (eq. 2) is below T_d. The first and last frame are
