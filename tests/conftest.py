@@ -75,3 +75,20 @@ def assert_valid_output(source: Path, output: Path) -> None:
         assert after["errors"] == 0, after["messages"][:5]
     for code, count in error_codes(after).items():
         assert count <= error_codes(before).get(code, 0), (code, count)
+
+
+@pytest.fixture(scope="session")
+def default_cull(tmp_path_factory: pytest.TempPathFactory):
+    """`run(source) -> (output, report)`: `cull` in the default mode, once per source per
+    session, shared by the modules that check its outputs (bound, validator, three.js)."""
+    from gltf_framecull import cull
+
+    cache: dict[Path, tuple[Path, object]] = {}
+
+    def run(source: Path) -> tuple[Path, object]:
+        if source not in cache:
+            out = tmp_path_factory.mktemp("default") / source.name
+            cache[source] = (out, cull(source, out))
+        return cache[source]
+
+    return run

@@ -15,8 +15,13 @@ from gltf_framecull.select import select_within_bound
 SYNTHETIC = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
 
 
-def check_bound(source: Path, out: Path, worst: int = 3, keys: str = "auto") -> None:
-    report = cull(source, out, keys=keys)
+def check_bound(
+    source: Path, out: Path, worst: int = 3, keys: str = "auto", default_cull=None
+) -> None:
+    if default_cull is not None:
+        out, report = default_cull(source)
+    else:
+        report = cull(source, out, keys=keys)
     assert report.error_bound == pytest.approx(0.001 * report.model_size)
     assert report.max_vertex_error <= report.error_bound
     if keys != "per-channel":  # forced per-channel keys may cost more input accessors
@@ -33,8 +38,8 @@ def check_bound(source: Path, out: Path, worst: int = 3, keys: str = "auto") -> 
 
 
 @pytest.mark.parametrize("name", SYNTHETIC)
-def test_bound_holds_on_synthetic(synthetic: Path, tmp_path: Path, name: str) -> None:
-    check_bound(synthetic / name, tmp_path / name)
+def test_bound_holds_on_synthetic(synthetic: Path, tmp_path: Path, name: str, default_cull) -> None:
+    check_bound(synthetic / name, tmp_path / name, default_cull=default_cull)
 
 
 @pytest.mark.parametrize("keys", ["shared", "per-channel"])
@@ -54,8 +59,8 @@ def test_auto_writes_no_more_than_either_mode(synthetic: Path, tmp_path: Path) -
 
 
 @pytest.mark.parametrize("source", REAL_ASSETS + MOCAP_ASSETS)
-def test_bound_holds_on_real_assets(source: Path, tmp_path: Path) -> None:
-    check_bound(source, tmp_path / source.name)
+def test_bound_holds_on_real_assets(source: Path, tmp_path: Path, default_cull) -> None:
+    check_bound(source, tmp_path / source.name, default_cull=default_cull)
 
 
 def test_selection_removes_in_rank_order_while_the_span_passes() -> None:
