@@ -183,6 +183,16 @@ def glb_bytes(doc: dict[str, Any], binary: bytes | None) -> bytes:
     return struct.pack("<4sII", GLB_MAGIC, 2, 12 + len(body)) + body
 
 
+def _new_file_mode(target: Path) -> int:
+    """The mode the file would get from a plain open(): the existing file's, or 0666 less
+    the umask (temporary files are created 0600)."""
+    if target.exists():
+        return target.stat().st_mode & 0o777
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def _atomic_write(files: dict[Path, bytes]) -> None:
     """Write every file to a temporary name in its folder, then rename all of them."""
     staged: list[tuple[Path, Path]] = []
@@ -193,6 +203,7 @@ def _atomic_write(files: dict[Path, bytes]) -> None:
             ) as handle:
                 staged.append((Path(handle.name), target))
                 handle.write(content)
+            os.chmod(handle.name, _new_file_mode(target))
         for temp, target in staged:
             os.replace(temp, target)
     finally:

@@ -156,3 +156,21 @@ def test_bad_flags_exit_2_with_one_line(flags: list[str], synthetic: Path, tmp_p
 def test_bad_output_extension(synthetic: Path, tmp_path: Path) -> None:
     done = run(synthetic / "chain.glb", tmp_path / "out.fbx")
     assert done.returncode == 2 and "out.fbx" in done.stderr
+
+
+def test_output_gets_the_usual_file_mode(synthetic: Path, tmp_path: Path) -> None:
+    """Written atomically through a temporary file, but with the mode open() would give."""
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        out = tmp_path / "new.glb"
+        assert run(synthetic / "chain.glb", out).returncode == 0
+        assert out.stat().st_mode & 0o777 == 0o644
+        existing = tmp_path / "existing.glb"
+        existing.write_bytes(b"old")
+        existing.chmod(0o664)
+        assert run(synthetic / "chain.glb", existing).returncode == 0
+        assert existing.stat().st_mode & 0o777 == 0o664
+    finally:
+        os.umask(umask)
