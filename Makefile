@@ -37,3 +37,8 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build tests/js/node_modules fixtures/*.glb fixtures/*.gltf fixtures/*.bin
+
+# Not part of `make test`: installs the peer tools (bench/package.json) and writes bench/results.md.
+bench: $(STAMP)
+	cd bench && npm ci --no-audit --no-fund --loglevel=error
+	$(BIN)/python bench/run.py
