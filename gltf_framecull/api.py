@@ -70,6 +70,7 @@ class AnimationReport:
     td: float | None = None
     removed_by_sum: int = 0
     removed_by_deviation: int = 0
+    keys: str = ""  # "shared" or "per-channel": how the kept keys were chosen
     note: str = ""
 
 
@@ -453,6 +454,7 @@ def cull(
         report.max_joint_error = joint_error(original, readback, plan.index).maximum
         report.max_vertex_error = errors[plan.index].maximum
         report.max_vertex_error_rel = report.max_vertex_error / size
+        report.keys = "per-channel" if plan.per_channel else "shared"
         if plan.selection is not None:
             report.ta, report.td = plan.selection.ta, plan.selection.td
             report.removed_by_sum = plan.selection.removed_by_sum

@@ -56,6 +56,10 @@ def test_auto_writes_no_more_than_either_mode(synthetic: Path, tmp_path: Path) -
         for k in ("shared", "per-channel", "auto")
     }
     assert sizes["auto"] <= min(sizes["shared"], sizes["per-channel"])
+    forced = cull(synthetic / "chain.glb", tmp_path / "p.glb", keys="per-channel")
+    assert {a.keys for a in forced.animations if a.status == "culled"} <= {"per-channel", "shared"}
+    shared = cull(synthetic / "chain.glb", tmp_path / "s.glb", keys="shared")
+    assert {a.keys for a in shared.animations if a.status == "culled"} == {"shared"}
 
 
 @pytest.mark.parametrize("source", REAL_ASSETS + MOCAP_ASSETS)
