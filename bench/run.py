@@ -110,19 +110,14 @@ def _quat_from_vectors(rotvec: np.ndarray) -> np.ndarray:
     return np.concatenate([rotvec * scale, np.cos(half)], axis=-1)
 
 
-def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a · b of (x, y, z, w) quaternions, broadcasting."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
+def _fixtures() -> Any:
+    """The repo's fixture generator module (fixtures/generate.py), for its quaternion helpers."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _matrix(translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -264,7 +259,7 @@ def write_synthetic(path: Path, joints: int, frames: int, fps: float = 60.0, see
     wave = np.sin(2 * math.pi * frequency[None] * times[:, None, None, None] + phase[None])
     rotvec = (amplitude[None] * wave).sum(axis=2)
     rotvec += np.radians(0.002) * rng.standard_normal(rotvec.shape)
-    rotation = _quat_multiply(rest_r[None], _quat_from_vectors(rotvec))  # [F, J, 4]
+    rotation = _fixtures().quat_mul(rest_r[None], _quat_from_vectors(rotvec))  # [F, J, 4]
     root = np.column_stack(
         [
             0.4 * np.sin(2 * math.pi * 0.03 * times),
