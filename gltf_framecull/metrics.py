@@ -34,11 +34,11 @@ CACHE_LIMIT = 1 << 25  # cache the original's probe positions up to this many po
 
 
 @dataclass(frozen=True)
-class JointError:
-    """Joint-position error of one animation, scene units.
+class PointError:
+    """Error of one animation over a set of points (joints or probe points), scene units.
 
     times: [T] the original frames and their midpoints (s); per_time: [T] the largest
-    distance over the tracked joints at each time; maximum: its largest value.
+    distance over the points at each time; maximum: its largest value.
     """
 
     times: np.ndarray
@@ -52,7 +52,7 @@ def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
     return midpoints(frame_grid([s.times for s in read_samplers(asset, animation).values()]))
 
 
-def joint_error(original: Asset, result: Asset, animation_index: int) -> JointError:
+def joint_error(original: Asset, result: Asset, animation_index: int) -> PointError:
     """Largest world-position distance of the tracked joints between the two files."""
     times = evaluation_times(original, animation_index)
     nodes = tracked_nodes(original.gltf, channels(original.gltf["animations"][animation_index]))
@@ -63,7 +63,7 @@ def joint_error(original: Asset, result: Asset, animation_index: int) -> JointEr
         positions.append(joint_positions(world, nodes))
     distance = np.linalg.norm(positions[0] - positions[1], axis=-1)
     per_time = distance.max(axis=1) if distance.size else np.zeros(times.size)
-    return JointError(times, per_time, float(per_time.max(initial=0.0)))
+    return PointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
 def _row_slices(rows: int, probes: Probes) -> list[slice]:
@@ -87,7 +87,7 @@ def _probe_positions(
 
 def vertex_error(
     original: Asset, result: Asset, animation_index: int, probes: Probes
-) -> JointError:
+) -> PointError:
     """Largest probe-point distance (skinned vertices, rigid vertices, virtual points)
     between the two files, at every frame of the original and every midpoint."""
     times = evaluation_times(original, animation_index)
@@ -111,7 +111,7 @@ def vertex_error(
         ]
         distance = np.linalg.norm(points[0] - points[1], axis=-1)
         per_time[part] = distance.max(axis=1, initial=0.0)
-    return JointError(times, per_time, float(per_time.max(initial=0.0)))
+    return PointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
 class AnimationEvaluator:
