@@ -93,6 +93,14 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     return normalize(w0[:, None] * q0 + w1[:, None] * q1)
 
 
+def interpolate(path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """LINEAR interpolation between key values a, b [F, C] at fractions u [F]: slerp for
+    rotations, lerp otherwise (Appendix C; eq. 3 of the paper at playback)."""
+    if path == "rotation":
+        return slerp(a, b, u)
+    return a + (b - a) * u[:, None]
+
+
 def _segments(times: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Key index k [F] with times[k] <= t < times[k+1] and the fraction u [F] in [0, 1].
 
@@ -120,9 +128,7 @@ def sample(sampler: Sampler, t: np.ndarray) -> np.ndarray:
         return values[k]
     k, u = _segments(sampler.times, t)
     if sampler.interpolation == "LINEAR":
-        if sampler.path == "rotation":
-            return slerp(values[k], values[k + 1], u)
-        return values[k] + (values[k + 1] - values[k]) * u[:, None]
+        return interpolate(sampler.path, values[k], values[k + 1], u)
     span = (sampler.times[k + 1] - sampler.times[k])[:, None]
     u = u[:, None]
     u2, u3 = u * u, u * u * u

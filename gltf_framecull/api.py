@@ -239,9 +239,7 @@ def _per_channel_samplers(
             ):
                 continue
             scale = perchannel.displacement_scale(
-                asset.gltf,
                 channel,
-                sampler,
                 geometry.probes,
                 geometry.arms,
                 geometry.rest,
@@ -406,7 +404,8 @@ def cull(
     size = model_size(original, rest)
     probes = build_probes(original, rest, size)
     bound = mode.bound(size)
-    arms = perchannel.lever_arms(original.gltf, probes, rest) if mode.keys != "shared" else None
+    per_channel = bound is not None and mode.keys != "shared"
+    arms = perchannel.lever_arms(original.gltf, probes, rest) if per_channel else None
     geometry = Geometry(parents, rest, probes, arms)
     plans: list[AnimationPlan] = []
     reports: list[AnimationReport] = []

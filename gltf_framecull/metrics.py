@@ -19,14 +19,15 @@ from .animation import (
     Sampler,
     channels,
     frame_grid,
+    interpolate,
     midpoints,
     read_samplers,
     sample,
-    slerp,
     transforms_from_values,
 )
 from .io import Asset
 from .probes import Probes, probe_positions
+from .select import span_rows
 from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
 
 ROWS_TIMES_PROBES = 1 << 19  # times × probe points evaluated at once (bounds memory)
@@ -166,10 +167,7 @@ class AnimationEvaluator:
                 values[index] = self.eval_values[index][rows]
                 continue
             a, b = self.frame_values[index][before], self.frame_values[index][after]
-            if sampler.path == "rotation":
-                values[index] = slerp(a, b, u)
-            else:
-                values[index] = a + (b - a) * u[:, None]
+            values[index] = interpolate(sampler.path, a, b, u)
         return values
 
     def error_of(self, values: dict[int, np.ndarray]) -> float:
@@ -199,10 +197,7 @@ class AnimationEvaluator:
     def interval_error(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """For each pair of kept frames, the largest probe error strictly between them when
         the dense samplers are interpolated linearly from those two frames."""
-        starts, lengths = 2 * before + 1, 2 * (after - before) - 1
-        owner = np.repeat(np.arange(before.size), lengths)
-        offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        rows = starts[owner] + np.arange(owner.size) - offsets[owner]
+        rows, owner, offsets = span_rows(before, after)
         distance = np.empty(rows.size)
         for part in _row_slices(rows.size, self.probes):
             values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from .animation import Channel, Sampler, midpoints, sample, slerp
+from .animation import Channel, Sampler, interpolate, midpoints, sample
 from .probes import Probes, probe_anchors, probe_positions
-from .select import select_within_bound
+from .select import select_within_bound, span_rows
 
 
 def lever_arms(gltf: dict[str, Any], probes: Probes, rest_world: np.ndarray) -> np.ndarray:
@@ -71,9 +71,7 @@ def chain_depths(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
 
 
 def displacement_scale(
-    gltf: dict[str, Any],
     channel: Channel,
-    sampler: Sampler,
     probes: Probes,
     arms: np.ndarray,
     rest_world: np.ndarray,
@@ -116,16 +114,10 @@ def simplify(sampler: Sampler, rank: np.ndarray, tolerance: float) -> np.ndarray
     original = sample(sampler, evaluation)
 
     def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
-        starts, lengths = 2 * before + 1, 2 * (after - before) - 1
-        owner = np.repeat(np.arange(frames.size), lengths)
-        offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        rows = starts[owner] + np.arange(owner.size) - offsets[owner]
+        rows, owner, offsets = span_rows(before, after)
         a, b = before[owner], after[owner]
         u = (evaluation[rows] - times[a]) / (times[b] - times[a])
-        if sampler.path == "rotation":
-            rebuilt = slerp(values[a], values[b], u)
-        else:
-            rebuilt = values[a] + (values[b] - values[a]) * u[:, None]
+        rebuilt = interpolate(sampler.path, values[a], values[b], u)
         return np.maximum.reduceat(channel_error(sampler.path, rebuilt, original[rows]), offsets)
 
     return select_within_bound(rank, span_error, tolerance)
