@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import MOCAP_ASSETS, REAL_ASSETS, assert_valid_output
-from reference import vertex_error
+from reference import load_document, vertex_error
 
 from gltf_framecull import cull
 from gltf_framecull.select import select_within_bound
@@ -57,7 +57,10 @@ def test_auto_writes_no_more_than_either_mode(synthetic: Path, tmp_path: Path) -
     }
     assert sizes["auto"] <= min(sizes["shared"], sizes["per-channel"])
     forced = cull(synthetic / "chain.glb", tmp_path / "p.glb", keys="per-channel")
-    assert {a.keys for a in forced.animations if a.status == "culled"} <= {"per-channel", "shared"}
+    assert {a.keys for a in forced.animations if a.status == "culled"} == {"per-channel"}
+    # Per-channel keys: samplers of one animation no longer share one set of key times.
+    wave = load_document(tmp_path / "p.glb")[0]["animations"][0]
+    assert len({s["input"] for s in wave["samplers"]}) > 1
     shared = cull(synthetic / "chain.glb", tmp_path / "s.glb", keys="shared")
     assert {a.keys for a in shared.animations if a.status == "culled"} == {"shared"}
 
