@@ -149,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             td=args.td,
             max_error=args.max_error,
             max_error_rel=args.max_error_rel,
+            keys=args.keys,
         )
     except AssetError as exc:
         print(f"gltf-framecull: error: {exc}", file=sys.stderr)

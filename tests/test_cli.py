@@ -174,3 +174,10 @@ def test_output_gets_the_usual_file_mode(synthetic: Path, tmp_path: Path) -> Non
         assert existing.stat().st_mode & 0o777 == 0o664
     finally:
         os.umask(umask)
+
+
+@pytest.mark.parametrize("keys", ["shared", "per-channel"])
+def test_keys_flag_reaches_the_library(synthetic: Path, tmp_path: Path, keys: str) -> None:
+    done = run(synthetic / "chain.glb", tmp_path / "o.glb", "--keys", keys, "--json")
+    assert done.returncode == 0, done.stderr
+    assert {a["keys"] for a in json.loads(done.stdout)["animations"]} == {keys}
