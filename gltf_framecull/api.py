@@ -46,6 +46,7 @@ DEFAULT_MAX_ERROR_REL = 0.001
 KEY_MODES = ("auto", "shared", "per-channel")
 SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
+SHARE_START, SHARE_STEP, SHARE_ATTEMPTS = 4.0, 4.0, 5  # per-channel share search
 UNSUPPORTED_EXTENSIONS = {
     "EXT_meshopt_compression": "its compressed bufferViews cannot be read",
     "KHR_meshopt_compression": "its compressed bufferViews cannot be read",
@@ -212,6 +213,44 @@ def _bytes(new: dict[int, NewSampler]) -> int:
     return sum(len(t) for t in times) + outputs
 
 
+def _per_channel_attempt(
+    asset: Asset,
+    plan: AnimationPlan,
+    geometry: Geometry,
+    rank: np.ndarray,
+    share: float,
+    lossless: dict[int, NewSampler],
+) -> dict[int, NewSampler]:
+    """Every LINEAR sampler simplified on its own tolerance: `share` of the bound (scene
+    units) split along its chain and divided by how far its values move the probes."""
+    chans = channels(asset.gltf["animations"][plan.index])
+    depths = perchannel.chain_depths(asset.gltf, chans)
+    new = dict(lossless)
+    for channel in chans:
+        sampler = plan.samplers[channel.sampler]
+        if (
+            sampler.interpolation != "LINEAR"
+            or new[channel.sampler].constant
+            or sampler.times.size < 3
+        ):
+            continue
+        scale = perchannel.displacement_scale(
+            channel, geometry.probes, geometry.arms, geometry.rest, geometry.parents
+        )
+        tolerance = share / depths[channel.node] / max(scale, 1e-12)
+        key_rank = rank[
+            np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
+        ]
+        kept = perchannel.simplify(sampler, key_rank, tolerance)
+        values = sampler.values[kept]
+        if sampler.path == "rotation":
+            values = sign_continuous(values)
+        new[channel.sampler] = replace(
+            new[channel.sampler], times=sampler.times[kept], values=values
+        )
+    return new
+
+
 def _per_channel_samplers(
     asset: Asset,
     plan: AnimationPlan,
@@ -220,49 +259,43 @@ def _per_channel_samplers(
     evaluator: AnimationEvaluator,
     bound: float,
 ) -> dict[int, NewSampler] | None:
-    """Every sampler simplified on its own share of the bound (perchannel.py). The shares
-    are conservative (errors rarely add up fully), so they start at 4× and quarter until the
-    re-measured probes meet the bound; None when even 1/4 does not."""
-    animation = asset.gltf["animations"][plan.index]
-    chans = channels(animation)
-    depths = perchannel.chain_depths(asset.gltf, chans)
+    """Per-channel keys within the bound, re-measured on the probes (None: none found).
+
+    The per-channel tolerances are only a model of how errors add up along the hierarchy,
+    so the share of the bound they are given is searched: it starts at SHARE_START × the
+    bound, is multiplied by SHARE_STEP while the result stays below 1/SHARE_STEP of the
+    bound, or divided by it until the re-measured error meets the bound; one last attempt
+    halfway (geometrically) between the largest passing and the smallest failing share."""
+    target = bound * SELECTION_MARGIN
     lossless = _new_samplers(asset, plan, bounded=True, lossless_all=True)
-    for factor in (4.0, 1.0, 0.25):
-        share = bound * SELECTION_MARGIN * factor
-        new = dict(lossless)
-        for channel in chans:
-            sampler = plan.samplers[channel.sampler]
-            if (
-                sampler.interpolation != "LINEAR"
-                or new[channel.sampler].constant
-                or sampler.times.size < 3
-            ):
-                continue
-            scale = perchannel.displacement_scale(
-                channel,
-                geometry.probes,
-                geometry.arms,
-                geometry.rest,
-                geometry.parents,
-            )
-            tolerance = share / depths[channel.node] / max(scale, 1e-12)
-            key_rank = rank[
-                np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
-            ]
-            kept = perchannel.simplify(sampler, key_rank, tolerance)
-            values = sampler.values[kept]
-            if sampler.path == "rotation":
-                values = sign_continuous(values)
-            new[channel.sampler] = replace(
-                new[channel.sampler], times=sampler.times[kept], values=values
-            )
+
+    def attempt(factor: float) -> tuple[dict[int, NewSampler], float]:
+        new = _per_channel_attempt(asset, plan, geometry, rank, target * factor, lossless)
         rebuilt = {
             i: sample(Sampler(n.times, n.values, n.interpolation, n.path), evaluator.times)
             for i, n in new.items()
         }
-        if evaluator.error_of(rebuilt) <= bound * SELECTION_MARGIN:
-            return new
-    return None
+        return new, evaluator.error_of(rebuilt)
+
+    factor, best = SHARE_START, None
+    passed, failed = 0.0, np.inf
+    for _ in range(SHARE_ATTEMPTS):
+        new, error = attempt(factor)
+        if error <= target:
+            best, passed = new, factor
+            if failed < np.inf or error > target / SHARE_STEP:
+                break
+            factor *= SHARE_STEP
+        else:
+            failed = factor
+            if best is not None:
+                break
+            factor /= SHARE_STEP
+    if best is not None and failed < np.inf:
+        new, error = attempt(float(np.sqrt(passed * failed)))
+        if error <= target:
+            best = new
+    return best
 
 
 def _plan_animation(
