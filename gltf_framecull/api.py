@@ -225,12 +225,12 @@ def _per_channel_attempt(
     units) split along its chain and divided by how far its values move the probes."""
     chans = channels(asset.gltf["animations"][plan.index])
     depths = perchannel.chain_depths(asset.gltf, chans)
-    new = dict(lossless)
+    groups: dict[tuple[str, int], list[tuple[int, np.ndarray, float]]] = {}
     for channel in chans:
         sampler = plan.samplers[channel.sampler]
         if (
             sampler.interpolation != "LINEAR"
-            or new[channel.sampler].constant
+            or lossless[channel.sampler].constant
             or sampler.times.size < 3
         ):
             continue
@@ -241,13 +241,24 @@ def _per_channel_attempt(
         key_rank = rank[
             np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
         ]
-        kept = perchannel.simplify(sampler, key_rank, tolerance)
-        values = sampler.values[kept]
-        if sampler.path == "rotation":
-            values = sign_continuous(values)
-        new[channel.sampler] = replace(
-            new[channel.sampler], times=sampler.times[kept], values=values
+        width = sampler.values.shape[1]
+        groups.setdefault((sampler.path, width), []).append(
+            (channel.sampler, key_rank, tolerance)
         )
+    new = dict(lossless)
+    for members in groups.values():
+        indices = [index for index, _, _ in members]
+        kept_keys = perchannel.simplify(
+            [plan.samplers[i] for i in indices],
+            [key_rank for _, key_rank, _ in members],
+            [tolerance for _, _, tolerance in members],
+        )
+        for index, kept in zip(indices, kept_keys, strict=True):
+            sampler = plan.samplers[index]
+            values = sampler.values[kept]
+            if sampler.path == "rotation":
+                values = sign_continuous(values)
+            new[index] = replace(new[index], times=sampler.times[kept], values=values)
     return new
 
 
@@ -275,7 +286,7 @@ def _per_channel_samplers(
             i: sample(Sampler(n.times, n.values, n.interpolation, n.path), evaluator.times)
             for i, n in new.items()
         }
-        return new, evaluator.error_of(rebuilt)
+        return new, evaluator.error_of(rebuilt, stop_above=target)
 
     factor, best = SHARE_START, None
     passed, failed = 0.0, np.inf

@@ -170,8 +170,9 @@ class AnimationEvaluator:
             values[index] = interpolate(sampler.path, a, b, u)
         return values
 
-    def error_of(self, values: dict[int, np.ndarray]) -> float:
-        """Largest probe error over all evaluation times of sampler values {i: [E, C]}."""
+    def error_of(self, values: dict[int, np.ndarray], stop_above: float = np.inf) -> float:
+        """Largest probe error over all evaluation times of sampler values {i: [E, C]}; it
+        stops at the first slice of times whose error exceeds `stop_above` and returns it."""
         worst = 0.0
         for part in _row_slices(self.times.size, self.probes):
             rows = np.arange(self.times.size)[part]
@@ -179,6 +180,8 @@ class AnimationEvaluator:
             worst = max(
                 worst, float(np.linalg.norm(got - self._original(rows), axis=-1).max(initial=0.0))
             )
+            if worst > stop_above:
+                break
         return worst
 
     def all_frames_error(self) -> float:

@@ -106,18 +106,43 @@ def channel_error(path: str, rebuilt: np.ndarray, original: np.ndarray) -> np.nd
     return np.sum(np.abs(rebuilt - original), axis=-1)
 
 
-def simplify(sampler: Sampler, rank: np.ndarray, tolerance: float) -> np.ndarray:
-    """Kept keys [K] bool of a LINEAR sampler within `tolerance` (channel units), removing
-    keys in `rank` order; error checked at every key and midpoint between keys."""
-    times, values = sampler.times, sampler.values
-    evaluation = midpoints(times)
-    original = sample(sampler, evaluation)
+def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[float]) -> list:
+    """Kept keys ([K_i] bool each) of LINEAR samplers of one path, each within its own
+    tolerance (channel units), removing keys in the order of its rank [K_i]; the error is
+    checked at every key and every midpoint between keys.
+
+    The curves are laid end to end and simplified in one `select_within_bound` run, their
+    first and last keys fixed, so every round is vectorized over all of them; each curve's
+    result is the one it would get alone.
+    """
+    if not samplers:
+        return []
+    path = samplers[0].path
+    sizes = np.array([s.times.size for s in samplers])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    times = np.concatenate([s.times for s in samplers])
+    values = np.concatenate([s.values for s in samplers])
+    # Rows: curve i's keys and midpoints (2 K_i − 1 rows), one unused row between curves.
+    parts = []
+    for sampler in samplers:
+        parts += [sample(sampler, midpoints(sampler.times)), values[:1] * np.nan]
+    original = np.concatenate(parts[:-1])
+    evaluation = np.concatenate(
+        [np.concatenate([midpoints(s.times), [np.nan]]) for s in samplers]
+    )[:-1]
+    fixed = np.zeros(times.size, dtype=bool)
+    fixed[starts] = fixed[starts + sizes - 1] = True
+    order = np.concatenate(ranks).astype(np.int64) * len(samplers) + np.repeat(
+        np.arange(len(samplers)), sizes
+    )
+    limit = np.repeat(np.asarray(tolerances, dtype=float), sizes)
 
     def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         rows, owner, offsets = span_rows(before, after)
         a, b = before[owner], after[owner]
         u = (evaluation[rows] - times[a]) / (times[b] - times[a])
-        rebuilt = interpolate(sampler.path, values[a], values[b], u)
-        return np.maximum.reduceat(channel_error(sampler.path, rebuilt, original[rows]), offsets)
+        rebuilt = interpolate(path, values[a], values[b], u)
+        return np.maximum.reduceat(channel_error(path, rebuilt, original[rows]), offsets)
 
-    return select_within_bound(rank, span_error, tolerance)
+    kept = select_within_bound(order, span_error, limit, fixed)
+    return np.split(kept, starts[1:])

@@ -123,7 +123,12 @@ def removal_rank(sums: np.ndarray, deviations: np.ndarray) -> np.ndarray:
     return rank
 
 
-def select_within_bound(rank: np.ndarray, span_error: SpanError, bound: float) -> np.ndarray:
+def select_within_bound(
+    rank: np.ndarray,
+    span_error: SpanError,
+    bound: float | np.ndarray,
+    fixed: np.ndarray | None = None,
+) -> np.ndarray:
     """Remove as many frames as the bound allows, in the order of `rank`. Returns kept [F].
 
     `span_error(frames, before, after)` gives, for each candidate frame, the largest error
@@ -132,14 +137,19 @@ def select_within_bound(rank: np.ndarray, span_error: SpanError, bound: float) -
     changed (vectorized in `span_error`), then removes the passing candidates that rank
     lower than their passing neighbours, so no two neighbours go in the same round and every
     check stays valid. Rounds repeat until no candidate passes.
+
+    `bound` may be one value or one per frame [F]; `fixed` [F] bool marks frames that are
+    never removed besides the first and last (several curves laid end to end).
     """
     frames = rank.size
     kept = np.ones(frames, dtype=bool)
     if frames < 3:
         return kept
     error = np.full(frames, np.inf)
-    dirty = np.zeros(frames, dtype=bool)
-    dirty[1:-1] = True
+    movable = np.ones(frames, dtype=bool) if fixed is None else ~fixed
+    movable[[0, frames - 1]] = False
+    limit = np.broadcast_to(np.asarray(bound, dtype=float), (frames,))
+    dirty = movable.copy()
     while True:
         positions = np.flatnonzero(kept)
         inner = positions[1:-1]
@@ -148,7 +158,7 @@ def select_within_bound(rank: np.ndarray, span_error: SpanError, bound: float) -
         if check.any():
             error[inner[check]] = span_error(inner[check], before[check], after[check])
             dirty[inner[check]] = False
-        passing = error[inner] <= bound
+        passing = error[inner] <= limit[inner]
         if not passing.any():
             return kept
         key = np.where(passing, rank[inner], np.iinfo(np.int64).max)
@@ -158,6 +168,5 @@ def select_within_bound(rank: np.ndarray, span_error: SpanError, bound: float) -
         removed = inner[picked]
         kept[removed] = False
         neighbours = np.concatenate([before[picked], after[picked]])
-        dirty[neighbours] = True
-        dirty[[0, frames - 1]] = False
+        dirty[neighbours] = movable[neighbours]
         error[removed] = np.inf
