@@ -1,0 +1,666 @@
+"""Mesh decimation (gltf_framecull/decimate.py) on the real assets and a textured synthetic
+fixture: triangle counts, every attribute, skin weights and joints, the animation (unchanged),
+the skinned surface at an animated frame, texture seams, the validator and three.js.
+
+Every decimated file here is culled with `keep=0.5` (the paper's fastest mode) and
+`decimate=0.5`, next to the same culling without decimation. Independent means: the files are
+read back with tests/reference.py's decoder, posed with its forward kinematics and our own
+linear blend skinning written here, and surfaces are compared with trimesh's exact closest
+points, not with the package's measure.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from conftest import JS_DIR, REAL_ASSETS, ROOT, error_codes, validate
+from reference import Reference
+from scipy.spatial import cKDTree
+
+from gltf_framecull import Report, cull, read_asset
+from gltf_framecull.accessors import NORMALIZED_DIVISOR
+from gltf_framecull.cli import main
+from gltf_framecull.decimate import (
+    MIN_TRIANGLES,
+    UNSIGNED_INT,
+    UNSIGNED_SHORT,
+    Unwelded,
+    _new_primitive,
+    _Stored,
+    _weights,
+    surface_deviation,
+)
+
+_spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "generate.py")
+generate = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(generate)
+
+RATIO = 0.5
+TOLERANCE = 0.10  # the issue: the triangles halved ± 10%
+ON_ITS_OWN = 200  # a primitive with at least this many triangles must meet the tolerance alone
+KEEP = 0.5  # the animation mode of these runs
+# Files whose triangles cannot be halved, and why (their report must say so).
+NOT_HALVED = {
+    "RiggedSimple.glb": "its side triangles are 4.6 long and 0.2 wide (2.5° angles); "
+    "fast-simplification rejects every collapse that leaves a triangle under 2.6°",
+    "SimpleSkin.gltf": f"8 triangles, fewer than MIN_TRIANGLES = {MIN_TRIANGLES}",
+    "gltf_simple_skin_step.gltf": f"8 triangles, fewer than MIN_TRIANGLES = {MIN_TRIANGLES}",
+}
+TEXTURED = pytest.param("textured.glb", id="textured.glb")
+SOURCES = [*REAL_ASSETS, TEXTURED]
+FOLLOW_FACTOR, FOLLOW_REL = 2.0, 0.04  # the skinned surface at an animated frame (see test)
+THREE_FILES = ["textured.glb", "CesiumMan.glb", "Fox.glb"]
+THREE_TOLERANCE_REL = 1e-5  # three.js's skinning against ours, of the primitive's diagonal
+
+
+@dataclass(frozen=True)
+class Run:
+    """One source culled with decimation."""
+
+    source: Path
+    output: Path
+    report: Report
+
+
+def resolve(source: Path | str, synthetic: Path) -> Path:
+    return synthetic / source if isinstance(source, str) else source
+
+
+@pytest.fixture(scope="session")
+def decimated(tmp_path_factory: pytest.TempPathFactory, synthetic: Path):
+    """`run(source) -> Run`, once per source per session."""
+    cache: dict[Path, Run] = {}
+
+    def run(source: Path | str) -> Run:
+        path = resolve(source, synthetic)
+        if path not in cache:
+            output = tmp_path_factory.mktemp("decimated") / f"{path.stem}.glb"
+            cache[path] = Run(path, output, cull(path, output, keep=KEEP, decimate=RATIO))
+        return cache[path]
+
+    return run
+
+
+def primitives(ref: Reference):
+    """(mesh index, primitive index, primitive) of every primitive."""
+    for m, mesh in enumerate(ref.gltf.meshes or []):
+        for p, primitive in enumerate(mesh.primitives):
+            yield m, p, primitive
+
+
+def triangles_of(ref: Reference, primitive) -> np.ndarray:
+    """Triangles [T, 3] of a TRIANGLES primitive, from the reference decoder."""
+    if primitive.indices is None:
+        count = ref.gltf.accessors[primitive.attributes.POSITION].count
+        return np.arange(count - count % 3).reshape(-1, 3)
+    return ref.accessor(primitive.indices)[:, 0].astype(np.int64).reshape(-1, 3)
+
+
+def counted_triangles(path: Path) -> int:
+    ref = Reference(path)
+    return sum(triangles_of(ref, p).shape[0] for _, _, p in primitives(ref) if (p.mode or 4) == 4)
+
+
+# --------------------------------------------------------------------------------------------
+# counts, attributes, skin
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_triangles_are_halved(source, decimated) -> None:
+    run = decimated(source)
+    before, after = counted_triangles(run.source), counted_triangles(run.output)
+    assert (run.report.triangles_before, run.report.triangles_after) == (before, after)
+    reports = run.report.primitives
+    assert sum(r.triangles_after for r in reports) == after
+    if run.source.name in NOT_HALVED:
+        assert after == before, NOT_HALVED[run.source.name]
+        assert all(r.status == "unchanged" and r.note for r in reports)
+        return
+    assert abs(after / before - RATIO) <= TOLERANCE, (before, after)
+    for r in reports:
+        if r.triangles_before >= ON_ITS_OWN:
+            assert r.status == "decimated", r
+            assert abs(r.triangles_after / r.triangles_before - RATIO) <= TOLERANCE, r
+        if r.triangles_before < MIN_TRIANGLES:
+            assert r.status == "unchanged" and r.triangles_after == r.triangles_before
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_every_attribute_is_kept(source, decimated) -> None:
+    run = decimated(source)
+    before, after = Reference(run.source), Reference(run.output)
+    for (m, p, old), (_, _, new) in zip(primitives(before), primitives(after), strict=True):
+        report = next(r for r in run.report.primitives if (r.mesh, r.primitive) == (m, p))
+        if report.status != "decimated":
+            continue
+        names = vars(old.attributes).keys()
+        assert vars(new.attributes).keys() == names
+        count = after.gltf.accessors[new.attributes.POSITION].count
+        assert count == report.vertices_after
+        for name in names:
+            a = before.gltf.accessors[getattr(old.attributes, name)]
+            b = after.gltf.accessors[getattr(new.attributes, name)]
+            assert (b.type, b.componentType, bool(b.normalized)) == (
+                a.type,
+                a.componentType,
+                bool(a.normalized),
+            ), name
+            assert b.count == count, name
+            assert np.isfinite(after.accessor(getattr(new.attributes, name))).all(), name
+        assert len(new.targets or []) == len(old.targets or [])
+        for t_old, t_new in zip(old.targets or [], new.targets or [], strict=True):
+            assert vars(t_new).keys() == vars(t_old).keys()
+            assert all(after.gltf.accessors[i].count == count for i in vars(t_new).values())
+        indices = after.gltf.accessors[new.indices]
+        flat = triangles_of(after, new).ravel()
+        assert indices.componentType == (UNSIGNED_SHORT if count < 0xFFFF else UNSIGNED_INT)
+        assert flat.max() < count and np.unique(flat).size == count  # no unused vertex
+        position = after.gltf.accessors[new.attributes.POSITION]
+        values = after.accessor(new.attributes.POSITION)
+        np.testing.assert_array_equal(position.min, values.min(axis=0).astype(np.float32))
+        np.testing.assert_array_equal(position.max, values.max(axis=0).astype(np.float32))
+        if "NORMAL" in names:
+            normals = after.accessor(new.attributes.NORMAL)
+            np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-3)
+        if "TANGENT" in names:
+            tangents = after.accessor(new.attributes.TANGENT)
+            assert set(np.unique(tangents[:, 3])) <= {-1.0, 1.0}
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_skin_weights_sum_to_one_and_joints_exist(source, decimated) -> None:
+    run = decimated(source)
+    after = Reference(run.output)
+    checked = 0
+    for node in after.gltf.nodes or []:
+        if node.skin is None or node.mesh is None:
+            continue
+        joints_in_skin = len(after.gltf.skins[node.skin].joints)
+        for primitive in after.gltf.meshes[node.mesh].primitives:
+            attributes, n = primitive.attributes, 0
+            total = 0.0
+            while getattr(attributes, f"WEIGHTS_{n}", None) is not None:
+                accessor = after.gltf.accessors[getattr(attributes, f"WEIGHTS_{n}")]
+                weights = after.accessor(getattr(attributes, f"WEIGHTS_{n}"))
+                joints = after.accessor(getattr(attributes, f"JOINTS_{n}")).astype(int)
+                assert joints.min() >= 0 and joints.max() < joints_in_skin
+                total = total + weights
+                single = getattr(attributes, "WEIGHTS_1", None) is None
+                if accessor.normalized and single:  # stored integers: sum exactly the maximum
+                    divisor = NORMALIZED_DIVISOR[accessor.componentType]
+                    assert np.all(np.round(weights * divisor).sum(axis=1) == divisor)
+                n += 1
+                checked += 1
+            if n:
+                np.testing.assert_allclose(np.sum(total, axis=1), 1.0, atol=2e-6)
+    skinned = any(n.skin is not None for n in Reference(run.source).gltf.nodes or [])
+    assert checked or not skinned
+
+
+def test_weights_are_renormalized_in_their_component_type() -> None:
+    raw = np.array([[200, 40, 10, 0], [100, 100, 0, 0], [0, 0, 0, 0]], np.uint8)
+    stored = _Stored({"componentType": 5121, "normalized": True}, raw, raw / 255.0)
+    (encoded,) = _weights([stored], np.array([0, 1, 2]))
+    assert encoded.dtype == np.uint8
+    assert encoded[:2].astype(int).sum(axis=1).tolist() == [255, 255]  # largest remainder
+    assert encoded[1].tolist() == [128, 127, 0, 0] or encoded[1].tolist() == [127, 128, 0, 0]
+    assert encoded[2].tolist() == [0, 0, 0, 0]  # nothing to normalize
+    floats = _Stored({"componentType": 5126}, raw / 300.0, raw / 300.0)
+    (encoded,) = _weights([floats], np.array([0, 1]))
+    assert encoded.dtype == np.float32
+    np.testing.assert_allclose(encoded.sum(axis=1), 1.0, atol=1e-7)
+    np.testing.assert_allclose(encoded[0], [200 / 250, 40 / 250, 10 / 250, 0], atol=1e-7)
+
+
+def test_indices_take_the_smallest_type_from_unsigned_short() -> None:
+    position = _Stored({"componentType": 5126}, np.zeros((1, 3), np.float32), np.zeros((1, 3)))
+    for top, expected in ((65534, UNSIGNED_SHORT), (65535, UNSIGNED_INT)):
+        result = Unwelded(
+            np.array([[0, 1, top]]),
+            np.zeros((top + 1, 3)),
+            np.zeros(top + 1, int),
+            np.zeros(top + 1, int),
+        )
+        new = _new_primitive({"POSITION": position}, [], result)
+        assert new.indices.component_type == expected
+        assert new.indices.values.max() == top
+
+
+# --------------------------------------------------------------------------------------------
+# the animation and the skinned surface
+
+
+@pytest.mark.parametrize("name", THREE_FILES)
+def test_animation_is_the_same_as_without_decimation(name, decimated, tmp_path) -> None:
+    """The same culling without decimation writes the same animation, and measures the same
+    errors (metrics.vertex_error poses the original's geometry on both sides)."""
+    run = decimated(name if name == "textured.glb" else real_asset(name))
+    plain = tmp_path / "plain.glb"
+    plain_report = cull(run.source, plain, keep=KEEP)
+    for a, b in zip(run.report.animations, plain_report.animations, strict=True):
+        assert (a.status, a.frames_after, a.keys_after) == (b.status, b.frames_after, b.keys_after)
+        assert a.max_vertex_error == b.max_vertex_error  # measured on the original geometry
+        assert a.max_joint_error == b.max_joint_error
+    ref_a, ref_b = Reference(run.output), Reference(plain)
+    for index, report in enumerate(run.report.animations):
+        if report.status != "culled":
+            continue
+        times = ref_b.frame_times(index)
+        times = np.sort(np.concatenate([times, 0.5 * (times[1:] + times[:-1])]))[:200]
+        pa, pb = ref_a.world_positions(index, times), ref_b.world_positions(index, times)
+        for node in pa:
+            np.testing.assert_array_equal(pa[node], pb[node])
+        break  # the first culled animation: every channel decoded and posed
+
+
+def posed(
+    path: Path, animation: int, time: float, played: Path | None = None
+) -> dict[tuple[int, int, int], tuple]:
+    """Every primitive of every mesh node of `path` at `time` of `animation` of `played`
+    (default: `path`; a file with the same nodes):
+    {(node, mesh, primitive): (world positions [V, 3], triangles [T, 3], skinned)}.
+    Morph targets first (animated or default weights), then linear blend skinning with the
+    weights normalized to sum 1, as three.js's GLTFLoader does, or the node's matrix."""
+    ref = Reference(path)
+    player = Reference(played or path)
+    nodes = ref.gltf.nodes or []
+    times = np.array([time])
+    world: dict[int, np.ndarray] = {}
+    player.world_positions(animation, times, world)
+    morph = {
+        ch.target.node: player.sample(animation, ch.sampler, "weights", times)[0]
+        for ch in player.gltf.animations[animation].channels
+        if ch.target.path == "weights"
+    }
+    found = {}
+    for index, node in enumerate(nodes):
+        if node.mesh is None:
+            continue
+        mesh = ref.gltf.meshes[node.mesh]
+        for p, primitive in enumerate(mesh.primitives):
+            if (primitive.mode or 4) != 4:
+                continue
+            attributes = primitive.attributes
+            vertices = ref.accessor(attributes.POSITION).copy()
+            weights = morph.get(index, node.weights or mesh.weights)
+            for m, target in enumerate(primitive.targets or []):
+                if weights is not None and target.POSITION is not None:
+                    vertices += weights[m] * ref.accessor(target.POSITION)
+            homogeneous = np.concatenate([vertices, np.ones((vertices.shape[0], 1))], axis=1)
+            if node.skin is None:
+                moved = (homogeneous @ world[index][0].T)[:, :3]
+            else:
+                skin = ref.gltf.skins[node.skin]
+                ibm = ref.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+                joint_matrices = np.stack([world[j][0] for j in skin.joints]) @ ibm
+                sets = []
+                n = 0
+                while getattr(attributes, f"JOINTS_{n}", None) is not None:
+                    joints = ref.accessor(getattr(attributes, f"JOINTS_{n}")).astype(int)
+                    sets.append((joints, ref.accessor(getattr(attributes, f"WEIGHTS_{n}"))))
+                    n += 1
+                joints = np.concatenate([j for j, _ in sets], axis=1)
+                blend = np.concatenate([w for _, w in sets], axis=1)
+                blend /= blend.sum(axis=1, keepdims=True)
+                moved = np.einsum("vk,vkij,vj->vi", blend, joint_matrices[joints], homogeneous)[
+                    :, :3
+                ]
+            found[(index, node.mesh, p)] = (
+                moved,
+                triangles_of(ref, primitive),
+                node.skin is not None,
+            )
+    return found
+
+
+def two_sided(a: tuple, b: tuple, samples: int = 2000) -> float:
+    """Sampled two-sided distance of two (positions, triangles) surfaces: trimesh's exact
+    closest points from samples and vertices of each to the other."""
+    meshes = [trimesh.Trimesh(x[0], x[1], process=False) for x in (a, b)]
+    worst = 0.0
+    for one, other in (meshes, meshes[::-1]):
+        points = np.concatenate(
+            [
+                trimesh.sample.sample_surface(one, samples, seed=3)[0],
+                one.vertices[np.unique(one.faces)],
+            ]
+        )
+        worst = max(worst, float(trimesh.proximity.closest_point(other, points)[1].max()))
+    return worst
+
+
+def animated_time(run: Run) -> tuple[int, float] | None:
+    """The first culled animation and a time between two of its frames, halfway through."""
+    ref = Reference(run.source)
+    for index, report in enumerate(run.report.animations):
+        if report.status == "culled":
+            frames = ref.frame_times(index)
+            middle = frames.size // 2
+            return index, float(0.5 * (frames[middle] + frames[min(middle + 1, frames.size - 1)]))
+    return None
+
+
+def influences(path: Path) -> dict[tuple[int, int], np.ndarray]:
+    """Dense skin weights [V, joints of the skin], normalized to sum 1, of every skinned
+    primitive: {(mesh, primitive): weights}."""
+    ref = Reference(path)
+    found = {}
+    for node in ref.gltf.nodes or []:
+        if node.skin is None or node.mesh is None:
+            continue
+        width = len(ref.gltf.skins[node.skin].joints)
+        for p, primitive in enumerate(ref.gltf.meshes[node.mesh].primitives):
+            attributes, n = primitive.attributes, 0
+            count = ref.gltf.accessors[attributes.POSITION].count
+            dense = np.zeros((count, width))
+            while getattr(attributes, f"JOINTS_{n}", None) is not None:
+                joints = ref.accessor(getattr(attributes, f"JOINTS_{n}")).astype(int)
+                weights = ref.accessor(getattr(attributes, f"WEIGHTS_{n}"))
+                for k in range(joints.shape[1]):
+                    np.add.at(dense, (np.arange(count), joints[:, k]), weights[:, k])
+                n += 1
+            found[(node.mesh, p)] = dense / dense.sum(axis=1, keepdims=True)
+    return found
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_skinned_vertices_follow_the_skeleton(source, decimated) -> None:
+    """Every decimated vertex carries the skin influences of an original vertex (to one unit
+    of 8-bit storage), and posed at an animated time (the output's animation for both), the
+    decimated skinned surface stays on the original one: the sampled two-sided distance,
+    relative to the posed primitive's diagonal, is at most FOLLOW_FACTOR times the largest
+    deviation the tool reported for that primitive (at rest, or in the most bent frames it
+    measured), or FOLLOW_REL, whichever is larger."""
+    run = decimated(source)
+    reports = {(r.mesh, r.primitive): r for r in run.report.primitives}
+    originals, results = influences(run.source), influences(run.output)
+    for key, weights in results.items():
+        if reports[key].status != "decimated":
+            continue
+        gap, _ = cKDTree(originals[key]).query(weights, p=np.inf)
+        assert gap.max() <= 1 / 255 + 1e-6, (key, gap.max())
+    when = animated_time(run)
+    if when is None:
+        pytest.skip("no culled animation")
+    before = posed(run.source, *when, played=run.output)
+    after = posed(run.output, *when)
+    for key, original in before.items():
+        report = reports[key[1:]]
+        if report.status != "decimated" or not original[2]:
+            continue
+        diagonal = float(np.linalg.norm(np.ptp(original[0], axis=0)))  # posed, world units
+        moved = two_sided(original, after[key]) / diagonal
+        reported = max(report.deviation_rel, report.posed_deviation_rel or 0.0)
+        assert moved <= max(FOLLOW_FACTOR * reported, FOLLOW_REL), (key, moved, reported)
+
+
+# --------------------------------------------------------------------------------------------
+# seams, cracks, the measure
+
+
+def test_texture_seams_are_kept_on_the_textured_fixture(decimated) -> None:
+    """textured.glb (fixtures/generate.py): a vase with a UV seam down its side (u = 0 and
+    u = 1 at the same positions) and two caps, each its own UV island behind a hard edge.
+    Every decimated vertex keeps UVs of its own place on its own island, every triangle has
+    all three corners on one island, the seam stays split, and no crack opens."""
+    run = decimated("textured.glb")
+    ref = Reference(run.output)
+    primitive = ref.gltf.meshes[0].primitives[0]
+    positions = ref.accessor(primitive.attributes.POSITION)
+    uv = ref.accessor(primitive.attributes.TEXCOORD_0)
+    normals = ref.accessor(primitive.attributes.NORMAL)
+    triangles = triangles_of(ref, primitive)
+    top = generate.TEXTURED_SIDE_UV_TOP
+    caps = [
+        np.linalg.norm(uv - c, axis=1) <= generate.TEXTURED_CAP_UV_RADIUS + 1e-6
+        for c in generate.TEXTURED_CAP_CENTRES
+    ]
+    side = uv[:, 1] <= top + 1e-6
+    island = np.select([side, caps[0], caps[1]], [0, 1, 2], -1)
+    assert (island >= 0).all()  # every UV is on one of the three islands
+    assert np.all(island[triangles] == island[triangles][:, :1])  # no triangle spans two
+    # side vertices: u follows the angle around the axis, v the height; so every vertex's UV
+    # is the one of its own place (a vertex with UVs from across the seam is 360° off)
+    on_side = np.flatnonzero(side & (np.linalg.norm(positions[:, [0, 2]], axis=1) > 1e-6))
+    angle = np.arctan2(positions[on_side, 2], positions[on_side, 0])
+    turn = np.angle(np.exp(1j * (angle - 2 * np.pi * uv[on_side, 0])))
+    assert np.abs(turn).max() < np.radians(20.0)
+    height = positions[on_side, 1] / 0.8 * top
+    assert np.abs((top - uv[on_side, 1]) - height).max() < 0.1
+    # per triangle on the side: no wrap-around smear across the texture
+    side_triangles = triangles[island[triangles[:, 0]] == 0]
+    assert np.ptp(uv[side_triangles][..., 0], axis=1).max() < 0.25
+    # the seam is still split: positions with both u = 0 and u = 1
+    seam = {tuple(p) for p in np.round(positions[side & (uv[:, 0] == 0.0)], 6)}
+    assert seam and seam == {tuple(p) for p in np.round(positions[side & (uv[:, 0] == 1.0)], 6)}
+    # caps keep their hard edge: cap normals are ±Y, side normals are not
+    assert np.all(np.abs(normals[island > 0][:, 1]) > 0.999)
+    assert np.all(np.abs(normals[island == 0][:, 1]) < 0.5)
+    # no crack: welded by position, the decimated vase is closed
+    welded = trimesh.Trimesh(positions, triangles, process=True)
+    assert welded.is_watertight and welded.is_winding_consistent
+    assert (
+        run.report.primitives[0].triangles_after == run.report.primitives[0].triangles_before // 2
+    )
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_no_crack_opens(source, decimated) -> None:
+    """Welded by position, no decimated primitive has an open edge the original did not
+    have: every boundary vertex of the result is a boundary vertex of the original."""
+    run = decimated(source)
+    before, after = Reference(run.source), Reference(run.output)
+    for (m, p, old), (_, _, new) in zip(primitives(before), primitives(after), strict=True):
+        if (new.mode or 4) != 4:
+            continue
+        ends = []
+        for ref, primitive in ((before, old), (after, new)):
+            positions = ref.accessor(primitive.attributes.POSITION)
+            _, welded = np.unique(positions.astype(np.float32), axis=0, return_inverse=True)
+            triangles = welded.ravel()[triangles_of(ref, primitive)]
+            edges = np.sort(triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+            unique, counts = np.unique(edges, axis=0, return_counts=True)
+            ends.append(
+                {
+                    tuple(positions[np.flatnonzero(welded.ravel() == v)[0]].astype(np.float32))
+                    for v in np.unique(unique[counts == 1])
+                }
+            )
+        assert ends[1] <= ends[0], (m, p, len(ends[1] - ends[0]))
+
+
+def test_surface_deviation_against_known_distances() -> None:
+    square = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    lifted = square + np.array([0.0, 0.0, 0.3])
+    assert surface_deviation(square, faces, lifted, faces) == pytest.approx(0.3, abs=1e-12)
+    # a square against its half: the far corner (1, 1) is sqrt(0.5² + 0) = 0.5 from the half
+    half = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.5, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    assert surface_deviation(square, faces, half, faces) == pytest.approx(0.5, abs=1e-12)
+    # against trimesh's exact closest point on a sphere pair
+    inner, outer = trimesh.creation.icosphere(2), trimesh.creation.icosphere(1, radius=1.05)
+    got = surface_deviation(inner.vertices, inner.faces, outer.vertices, outer.faces)
+    points = np.concatenate([inner.vertices, outer.vertices])
+    exact = max(
+        trimesh.proximity.closest_point(outer, inner.vertices)[1].max(),
+        trimesh.proximity.closest_point(inner, outer.vertices)[1].max(),
+    )
+    assert points.size and got >= exact - 1e-12  # samples include every vertex
+    assert got <= exact * 1.2  # and surface samples add little beyond them
+
+
+@pytest.mark.parametrize("source", ["textured.glb", "CesiumMan.glb"])
+def test_decimate_error_stops_earlier(source, tmp_path, synthetic) -> None:
+    path = synthetic / source if source == "textured.glb" else real_asset(source)
+    bound = 0.002
+    free = cull(path, tmp_path / "free.glb", keep=KEEP, decimate=0.2)
+    held = cull(path, tmp_path / "held.glb", keep=KEEP, decimate=0.2, decimate_error=bound)
+    assert held.triangles_after > free.triangles_after
+    assert max(max(p.deviation_rel, p.posed_deviation_rel or 0.0) for p in free.primitives) > bound
+    before, after = Reference(path), Reference(tmp_path / "held.glb")
+    for report in held.primitives:
+        assert report.deviation_rel <= bound
+        assert report.posed_deviation_rel is None or report.posed_deviation_rel <= bound
+        if report.status != "decimated":
+            continue
+        old = before.gltf.meshes[report.mesh].primitives[report.primitive]
+        new = after.gltf.meshes[report.mesh].primitives[report.primitive]
+        surfaces = []
+        for ref, primitive in ((before, old), (after, new)):
+            base = ref.accessor(primitive.attributes.POSITION)
+            shapes = [base] + [base + ref.accessor(t.POSITION) for t in primitive.targets or []]
+            surfaces.append([(shape, triangles_of(ref, primitive)) for shape in shapes])
+        diagonal = float(np.linalg.norm(np.ptp(surfaces[0][0][0], axis=0)))
+        for a, b in zip(*surfaces, strict=True):  # re-measured independently: the base
+            assert two_sided(a, b) <= 1.05 * bound * diagonal  # and every morph target
+
+
+def real_asset(name: str) -> Path:
+    """The shared real asset of that file name (the test is skipped without it)."""
+    found = [
+        p.values[0] for p in REAL_ASSETS if p.values[0] is not None and p.values[0].name == name
+    ]
+    if not found:
+        pytest.skip(f"{name} is not among the shared assets")
+    return found[0]
+
+
+# --------------------------------------------------------------------------------------------
+# validator, three.js, options
+
+
+def test_outputs_have_no_validator_error(decimated) -> None:
+    sources = [p.values[0] for p in SOURCES if p.values[0] is not None]
+    runs = [decimated(s) for s in sources]
+    reports = validate(*[r.source for r in runs], *[r.output for r in runs])
+    for run, before, after in zip(runs, reports[: len(runs)], reports[len(runs) :], strict=True):
+        if before["errors"] == 0:
+            assert after["errors"] == 0, (run.source.name, after["messages"][:5])
+        for code, count in error_codes(after).items():
+            assert count <= error_codes(before).get(code, 0), (run.source.name, code, count)
+
+
+def three_meshes(path: Path, animation: int, time: float) -> list[dict]:
+    node = shutil.which("node")
+    if node is None or not (JS_DIR / "node_modules" / "three").is_dir():
+        pytest.fail("node or three.js (tests/js/node_modules) is missing: run `make test`")
+    done = subprocess.run(
+        [node, str(JS_DIR / "three_mesh.mjs"), str(path), str(animation), repr(time)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+@pytest.mark.parametrize("name", THREE_FILES)
+def test_threejs_reads_the_decimated_file(name, decimated) -> None:
+    """three.js loads the decimated file: the triangles we wrote, skinned meshes with their
+    skin attributes, and, posed by the animation, the vertices where our skinning puts them."""
+    source = name if name == "textured.glb" else real_asset(name)
+    run = decimated(source)
+    animation, time = animated_time(run)
+    ours = posed(run.output, animation, time)
+    meshes = three_meshes(run.output, animation, time)
+    reports = {(r.mesh, r.primitive): r for r in run.report.primitives}
+    assert sum(m["triangles"] for m in meshes) == run.report.triangles_after
+    for mesh in meshes:
+        report = reports[(mesh["mesh"], mesh["primitive"])]
+        assert mesh["triangles"] == report.triangles_after
+        assert mesh["vertices"] == report.vertices_after
+        key = next(k for k in ours if k[1:] == (mesh["mesh"], mesh["primitive"]))
+        positions, _, skinned = ours[key]
+        assert mesh["skinned"] == skinned
+        if skinned:
+            assert {"skinIndex", "skinWeight"} <= mesh["attributes"].keys()
+        diagonal = float(np.linalg.norm(np.ptp(positions, axis=0)))
+        np.testing.assert_allclose(mesh["posed"], positions, atol=THREE_TOLERANCE_REL * diagonal)
+
+
+def test_options_are_checked(tmp_path, synthetic) -> None:
+    source = synthetic / "textured.glb"
+    for bad in ({"decimate": 0.0}, {"decimate": 1.5}, {"decimate_error": -0.1}):
+        with pytest.raises(ValueError):
+            cull(source, tmp_path / "out.glb", **bad)
+    assert not (tmp_path / "out.glb").exists()
+    for flags in (["--decimate", "0"], ["--decimate", "2"], ["--decimate-error", "-1"]):
+        with pytest.raises(SystemExit) as stop:
+            main([str(source), str(tmp_path / "out.glb"), *flags])
+        assert stop.value.code == 2
+    assert not (tmp_path / "out.glb").exists()
+
+
+def test_preset_mobile(tmp_path, synthetic, capsys) -> None:
+    source = synthetic / "textured.glb"
+    assert main([str(source), str(tmp_path / "a.glb"), "--preset", "mobile", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    settings = summary["settings"]
+    assert (settings["max_error_rel"], settings["decimate"], settings["decimate_error"]) == (
+        0.002,
+        0.5,
+        0.02,
+    )
+    assert summary["triangles_after"] < summary["triangles_before"]
+    assert {"deviation", "deviation_rel", "triangles_before", "triangles_after"} <= summary[
+        "primitives"
+    ][0].keys()
+    # options given as flags win; a mode given replaces the preset's
+    assert (
+        main(
+            [
+                str(source),
+                str(tmp_path / "b.glb"),
+                "--preset",
+                "mobile",
+                "--keep",
+                "0.5",
+                "--decimate",
+                "0.3",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    settings = json.loads(capsys.readouterr().out)["settings"]
+    assert (settings["keep"], settings["max_error_rel"], settings["decimate"]) == (0.5, None, 0.3)
+    assert settings["decimate_error"] == 0.02
+    assert main([str(source), str(tmp_path / "c.glb"), "--decimate", "0.5"]) == 0
+    assert "triangles        816 -> 408 (50%)" in capsys.readouterr().out
+
+
+def test_small_and_non_triangle_primitives_pass_through(tmp_path, synthetic) -> None:
+    """rigid.gltf's cube (12 triangles) is too small; a LINES copy of the vase is not
+    triangles: both are written as they were."""
+    asset = read_asset(synthetic / "textured.glb")
+    mesh = asset.gltf["meshes"][0]
+    lines = dict(mesh["primitives"][0], mode=1)
+    lines.pop("targets")
+    mesh["primitives"].append(lines)
+    mesh.pop("weights")
+    mesh.pop("extras")
+    mesh["primitives"][0].pop("targets")
+    from gltf_framecull import write_asset
+
+    write_asset(asset, tmp_path / "mixed.glb")
+    report = cull(tmp_path / "mixed.glb", tmp_path / "out.glb", keep=KEEP, decimate=RATIO)
+    first, second = report.primitives
+    assert first.status == "decimated"
+    assert second.status == "unchanged" and "mode 1" in second.note
+    ref_in, ref_out = Reference(tmp_path / "mixed.glb"), Reference(tmp_path / "out.glb")
+    old, new = ref_in.gltf.meshes[0].primitives[1], ref_out.gltf.meshes[0].primitives[1]
+    np.testing.assert_array_equal(ref_in.accessor(old.indices), ref_out.accessor(new.indices))
+    np.testing.assert_array_equal(
+        ref_in.accessor(old.attributes.POSITION), ref_out.accessor(new.attributes.POSITION)
+    )
+    rigid = cull(synthetic / "rigid.gltf", tmp_path / "rigid.glb", keep=KEEP, decimate=RATIO)
+    assert all(p.status == "unchanged" and "fewer than" in p.note for p in rigid.primitives)
+    assert rigid.triangles_after == rigid.triangles_before
