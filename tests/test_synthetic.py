@@ -84,6 +84,10 @@ def test_reader_decodes_what_the_generator_wrote(synthetic: Path) -> None:
 def test_untouched_parts_are_equal(culled: dict, name: str) -> None:
     source, out, _ = culled[name]
     before, after = load_document(source)[0], load_document(out)[0]
+    extras = after["asset"].pop("extras")
+    assert "gltf-framecull" in extras  # the record of what was done (settings.py)
+    if len(extras) > 1 or "extras" in before["asset"]:
+        after["asset"]["extras"] = {k: v for k, v in extras.items() if k != "gltf-framecull"}
     for key in UNTOUCHED:
         assert before.get(key) == after.get(key), key
     ref_a, ref_b = Reference(source), Reference(out)

@@ -1,0 +1,136 @@
+"""What was done to a file, recorded in the file itself, so that the tool is idempotent.
+
+Every output carries `asset.extras["gltf-framecull"] = {"version", "settings", "animations"}`:
+- `settings`: every keyword option of `cull` that shapes the output and is not None, with
+  the mode filled in with its default (`cull()` and `cull(max_error_rel=0.001)` both record
+  `{"max_error_rel": 0.001, "keys": "auto"}`). Options added to `cull` are recorded by that
+  alone; `RUN_OPTIONS` lists the ones that do not shape the output. An option missing from
+  a record had its default there;
+- `animations`: a SHA-256 of the animation data as written (channels, interpolations and the
+  stored key times and values), so an animation edited afterwards, by a tool that keeps
+  `asset.extras`, is processed again;
+- `version`: the tool's version, for information only. A newer version does not process a
+  file again, since that would add its error to the first run's.
+
+A file whose record has the same settings and whose animations still hash the same is passed
+through unchanged. Processing again (other settings, or `force`) starts from the file as it
+is: its error is measured against that input, not against the file before the first run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+from typing import Any
+
+from .accessors import read_accessor
+from .io import Asset, AssetError
+
+RECORD_KEY = "gltf-framecull"
+RUN_OPTIONS = frozenset({"force", "report"})  # keyword options of `cull` not shaping the output
+MODE_OPTIONS = ("keep", "ta", "td", "max_error", "max_error_rel")  # give one (api.Mode)
+BOUNDED_OPTIONS = ("max_error", "max_error_rel")
+NO_RECORD = "not processed by gltf-framecull yet"
+
+
+def cull_options() -> dict[str, Any]:
+    """`cull`'s keyword options and their defaults: the CLI flags, config keys and batch
+    options (option `max_error_rel` is flag `--max-error-rel` and config key
+    `max-error-rel`)."""
+    from .api import cull
+
+    return {
+        p.name: p.default
+        for p in inspect.signature(cull).parameters.values()
+        if p.kind is p.KEYWORD_ONLY
+    }
+
+
+def output_options() -> dict[str, Any]:
+    """The options of `cull_options()` that shape the output, with their defaults."""
+    return {k: v for k, v in cull_options().items() if k not in RUN_OPTIONS}
+
+
+def output_settings(options: dict[str, Any]) -> dict[str, Any]:
+    """The settings record of `cull` called with `options` (missing ones take their
+    defaults; names that are not output options are ignored). JSON-normalized, so it
+    compares equal to a record read back from a file. Raises ValueError for bad options."""
+    from .api import Mode
+
+    settings = {name: options.get(name, default) for name, default in output_options().items()}
+    mode = Mode.resolve(keys=settings["keys"], **{n: settings[n] for n in MODE_OPTIONS})
+    settings.update({n: getattr(mode, n) for n in (*MODE_OPTIONS, "keys")})
+    return json.loads(json.dumps(settings))
+
+
+def _accessor_digest(digest: Any, asset: Asset, index: Any) -> None:
+    try:
+        values = read_accessor(asset, int(index), raw=True)
+    except (AssetError, KeyError, TypeError, ValueError):
+        accessors = asset.gltf.get("accessors", [])
+        known = isinstance(index, int) and 0 <= index < len(accessors)
+        digest.update(json.dumps(accessors[index] if known else index, sort_keys=True).encode())
+        return
+    digest.update(f"{values.dtype.str}{values.shape}".encode())
+    digest.update(values.tobytes())
+
+
+def animation_digest(asset: Asset) -> str:
+    """SHA-256 of every animation's channels, interpolations and stored keys (as stored:
+    the same data written in another layout hashes the same)."""
+    digest = hashlib.sha256()
+    for animation in asset.gltf.get("animations", []):
+        targets = [(c.get("sampler"), c.get("target")) for c in animation.get("channels", [])]
+        digest.update(json.dumps(targets, sort_keys=True).encode())
+        for sampler in animation.get("samplers", []):
+            digest.update(json.dumps(sampler.get("interpolation", "LINEAR")).encode())
+            _accessor_digest(digest, asset, sampler.get("input"))
+            _accessor_digest(digest, asset, sampler.get("output"))
+    return "sha256:" + digest.hexdigest()
+
+
+def read_record(asset: Asset) -> dict[str, Any] | None:
+    """The record in `asset.extras`, or None."""
+    meta = asset.gltf.get("asset")
+    extras = meta.get("extras") if isinstance(meta, dict) else None
+    record = extras.get(RECORD_KEY) if isinstance(extras, dict) else None
+    return record if isinstance(record, dict) else None
+
+
+def stamp(asset: Asset, settings: dict[str, Any]) -> str:
+    """Write the record into `asset.gltf` (call it on the final document: the digest is
+    of its animations). Returns a warning, or '' when the record was written."""
+    from . import __version__
+
+    extras = asset.gltf.setdefault("asset", {}).setdefault("extras", {})
+    if not isinstance(extras, dict):
+        return "asset.extras is not an object: no record written, the file will be processed again"
+    extras[RECORD_KEY] = {
+        "version": __version__,
+        "settings": {k: v for k, v in settings.items() if v is not None},
+        "animations": animation_digest(asset),
+    }
+    return ""
+
+
+def why_process(asset: Asset, settings: dict[str, Any]) -> str:
+    """'' when `asset` was already processed with `settings` and its animations are as
+    written then; otherwise why it is to be processed."""
+    record = read_record(asset)
+    if record is None:
+        return NO_RECORD
+    recorded = record.get("settings")
+    recorded = recorded if isinstance(recorded, dict) else {}
+    defaults = json.loads(json.dumps(output_options()))
+    recorded = {name: recorded.get(name, defaults.get(name)) for name in settings}
+    differ = [
+        f"{name} {recorded[name]!r} -> {value!r}"
+        for name, value in settings.items()
+        if recorded[name] != value
+    ]
+    if differ:
+        return f"processed before with other settings ({', '.join(differ)})"
+    if record.get("animations") != animation_digest(asset):
+        return "its animations changed after gltf-framecull processed them"
+    return ""
