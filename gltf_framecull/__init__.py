@@ -7,7 +7,19 @@ their deviation (eq. 2) → frame removal → LINEAR samplers that any runtime i
 """
 
 from .api import AnimationReport, Report, cull
+from .batch import FileResult, check_many, cull_many
 from .io import Asset, AssetError, read_asset, write_asset
 
-__all__ = ["AnimationReport", "Asset", "AssetError", "Report", "cull", "read_asset", "write_asset"]
+__all__ = [
+    "AnimationReport",
+    "Asset",
+    "AssetError",
+    "FileResult",
+    "Report",
+    "check_many",
+    "cull",
+    "cull_many",
+    "read_asset",
+    "write_asset",
+]
 __version__ = "0.1.0"

@@ -15,11 +15,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from . import criteria, perchannel
 from .accessors import COMPONENT_DTYPES, FLOAT
 from .animation import Sampler, channels, frame_grid, read_samplers, rest_transforms, sample
-from .io import Asset, AssetError, read_asset, write_asset
+from .decimate import (
+    Decimation,
+    PrimitiveReport,
+    animated_poses,
+    check_options,
+    decimate_asset,
+    triangle_count,
+)
+from .io import Asset, AssetError, atomic_write, read_asset, write_asset
 from .metrics import AnimationEvaluator, joint_error, vertex_error
 from .probes import Probes, build_probes, model_size
 from .repack import animation_bytes, repack
@@ -40,9 +49,18 @@ from .select import (
     select_fraction,
     select_within_bound,
 )
+from .settings import NO_RECORD, output_settings, stamp, why_process
 from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
 
 DEFAULT_MAX_ERROR_REL = 0.001
+# Named sets of `cull` options (the CLI's --preset; explicit options override them).
+# mobile: animation error 0.2% of the model's size (0.6 px on a character 300 px tall) and
+# half the triangles of every primitive, where that moves its surface by at most 2% of its
+# own size, at rest and in the most bent frames of its animations (6 px at that height for
+# a part as tall as the character; at 1%, skinned characters keep three quarters).
+PRESETS: dict[str, dict[str, float]] = {
+    "mobile": {"max_error_rel": 0.002, "decimate": 0.5, "decimate_error": 0.02},
+}
 KEY_MODES = ("auto", "shared", "per-channel")
 SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
@@ -95,6 +113,11 @@ class Report:
     animations: list[AnimationReport] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    status: str = "processed"  # or "already processed": passed through unchanged (settings.py)
+    settings: dict[str, Any] = field(default_factory=dict)  # the record written (settings.py)
+    triangles_before: int = 0  # every primitive of every mesh (decimate.triangle_count)
+    triangles_after: int = 0
+    primitives: list[PrimitiveReport] = field(default_factory=list)  # with decimate options
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -192,6 +215,8 @@ class AnimationPlan:
     dense: set[int]
     selection: Selection | None = None
     per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
+    sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
+    deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
 
 
 @dataclass(frozen=True)
@@ -328,7 +353,16 @@ def _plan_animation(
             if mode.keep is None
             else select_fraction(sums, deviations, mode.keep)
         )
-        return AnimationPlan(index, samplers, frames, selection.kept, set(samplers), selection)
+        return AnimationPlan(
+            index,
+            samplers,
+            frames,
+            selection.kept,
+            set(samplers),
+            selection,
+            sums=sums,
+            deviations=deviations,
+        )
     dense = {i for i, s in samplers.items() if is_dense(s, frames.size)}
     evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
     splines = {i for i in dense if samplers[i].interpolation == "CUBICSPLINE"}
@@ -337,7 +371,15 @@ def _plan_animation(
         dense -= splines
         evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
     rank = removal_rank(sums, deviations)
-    plan = AnimationPlan(index, samplers, frames, np.ones(frames.size, bool), dense)
+    plan = AnimationPlan(
+        index,
+        samplers,
+        frames,
+        np.ones(frames.size, bool),
+        dense,
+        sums=sums,
+        deviations=deviations,
+    )
     if mode.keys != "per-channel":
         plan.kept = select_within_bound(rank, evaluator.span_error, bound * SELECTION_MARGIN)
     if mode.keys != "shared":
@@ -384,8 +426,15 @@ def _driven_elsewhere(doc: dict[str, Any], animation_index: int) -> set[tuple[in
     }
 
 
-def _build(original: Asset, plans: list[AnimationPlan], dst: Path, bounded: bool) -> tuple:
-    """The rewritten document and its merged buffer; (asset, new samplers, warnings)."""
+def _build(
+    original: Asset,
+    plans: list[AnimationPlan],
+    dst: Path,
+    bounded: bool,
+    decimation: Decimation | None = None,
+) -> tuple:
+    """The rewritten document and its merged buffer; (asset, new samplers, warnings).
+    `decimation`: simplified mesh primitives to write too (the old geometry is pruned)."""
     doc = copy.deepcopy(original.gltf)
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
@@ -402,6 +451,10 @@ def _build(original: Asset, plans: list[AnimationPlan], dst: Path, bounded: bool
     if new_data:
         doc.setdefault("buffers", []).append({"byteLength": len(new_data)})
         buffers.append(new_data)
+    mesh_data = decimation.apply(doc, buffer_index=len(buffers)) if decimation else b""
+    if mesh_data:
+        doc.setdefault("buffers", []).append({"byteLength": len(mesh_data)})
+        buffers.append(mesh_data)
     merged, warnings = repack(doc, buffers)
     result = Asset(
         dst,
@@ -414,6 +467,61 @@ def _build(original: Asset, plans: list[AnimationPlan], dst: Path, bounded: bool
     return result, written, warnings
 
 
+_ALREADY = "already processed with these settings"
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    return a.exists() and b.exists() and os.path.samefile(a, b)
+
+
+def _in_place_buffer_uri(original: Asset, dst: Path) -> str | None:
+    """A .gltf written over itself keeps its external buffer's name (None: `dst`-stem.bin)."""
+    if dst.suffix.lower() != ".gltf" or not _same_file(original.path, dst):
+        return None
+    uris = [b.get("uri", "") for b in original.gltf.get("buffers", [])]
+    return next((u for u in uris if u and not u.startswith("data:")), None)
+
+
+def _pass_through(original: Asset, dst: Path, settings: dict[str, Any], started: float) -> Report:
+    """The input is already processed with these settings: `dst` gets it unchanged (a .glb
+    byte for byte; a .gltf re-serialized with its buffer as `dst`-stem.bin); nothing is
+    written when `dst` is the input."""
+    size = _file_bytes(original)
+    if not _same_file(original.path, dst):
+        if original.path.suffix.lower() == dst.suffix.lower() == ".glb":
+            atomic_write({dst: original.path.read_bytes()})
+        else:
+            write_asset(original, dst)
+    reports = []
+    for index, animation in enumerate(original.gltf.get("animations", [])):
+        try:
+            samplers = read_samplers(original, animation).values()
+        except (AssetError, KeyError, TypeError, IndexError):
+            samplers = []
+        frames = int(frame_grid([s.times for s in samplers]).size) if samplers else 0
+        keys = sum(s.times.size for s in samplers)
+        name = animation.get("name") or f"animation {index}"
+        reports.append(
+            AnimationReport(index, name, "unchanged", frames, frames, keys, keys, note=_ALREADY)
+        )
+    return Report(
+        input=str(original.path),
+        output=str(dst),
+        file_bytes_before=size,
+        file_bytes_after=size,
+        animation_bytes_before=animation_bytes(original.gltf),
+        animation_bytes_after=animation_bytes(original.gltf),
+        max_joint_error=0.0,
+        animations=reports,
+        seconds=time.perf_counter() - started,
+        status="already processed",
+        settings=settings,
+        triangles_before=triangle_count(original.gltf),
+        triangles_after=triangle_count(original.gltf),
+    )
+
+
+@threadpool_limits.wrap(limits=1, user_api="blas")  # small products: threads only spin
 def cull(
     src: str | os.PathLike[str],
     dst: str | os.PathLike[str],
@@ -424,6 +532,10 @@ def cull(
     max_error: float | None = None,
     max_error_rel: float | None = None,
     keys: str = "auto",
+    decimate: float | None = None,
+    decimate_error: float | None = None,
+    report: str | os.PathLike[str] | None = None,
+    force: bool = False,
 ) -> Report:
     """Remove animation frames from `src` and write the result to `dst`.
 
@@ -435,13 +547,38 @@ def cull(
     - ta, td: the paper's thresholds T_a and T_d (scene units), either or both.
     keys (error-bounded mode): "shared" frames for all samplers of an animation (the
     paper), "per-channel" keys, or "auto": whichever writes fewer bytes within the bound.
+    report: also write a self-contained HTML report of the run to this path (report.py;
+    needs matplotlib, the `report` extra).
+    The output records these settings in `asset.extras["gltf-framecull"]` (settings.py):
+    every keyword option but force and report counts. An input that already carries a record
+    with the same settings is passed through unchanged (copied to `dst`, nothing to do when
+    `dst` is `src`) and the report says "already processed"; force: process it again, from
+    the file as it is. `dst` may be `src` (in place: a .gltf keeps its .bin's name).
+    decimate: also simplify every triangle primitive to this fraction (0 < F ≤ 1) of its
+    triangles (decimate.py: skin, texture seams and every attribute kept); decimate_error:
+    stop earlier where the surface would move more than this fraction of the primitive's
+    bounding-box diagonal (alone: simplify as far as that allows).
     Raises `AssetError` for bad input (then nothing is written), `ValueError` for bad options.
     """
+    options = dict(locals())  # first: the arguments only; every keyword option is recorded
     started = time.perf_counter()
+    settings = output_settings(options)
+    report_path = None if report is None else Path(report)
+    if report_path is not None:
+        from .report import write_report  # needs matplotlib: fails before anything is written
     mode = Mode.resolve(
         keys=keys, keep=keep, ta=ta, td=td, max_error=max_error, max_error_rel=max_error_rel
     )
+    check_options(decimate, decimate_error)
     original = read_asset(src)
+    bytes_before = _file_bytes(original)  # before `dst`, which may be `src`, is written
+    why = "processed again from scratch (force)" if force else why_process(original, settings)
+    if not why:
+        passed = _pass_through(original, Path(dst), settings, started)
+        if report_path is not None:
+            write_report(report_path, passed, original, original, [], {})
+        return passed
+    buffer_uri = _in_place_buffer_uri(original, Path(dst))
     _check_extensions(original)
     parents = node_parents(original)
     rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
@@ -469,10 +606,15 @@ def cull(
                 index, name, "unchanged" if reason else "culled", 0, 0, 0, 0, note=reason
             )
         )
+    decimation = None
+    if decimate is not None or decimate_error is not None:
+        poses = animated_poses(original, parents, [p.index for p in plans])
+        decimation = decimate_asset(original, decimate, decimate_error, poses)
     dst = Path(dst)
     for attempt in range(MAX_REPAIRS + 1):
-        result, written, build_warnings = _build(original, plans, dst, mode.bounded)
-        write_asset(result, dst)
+        result, written, build_warnings = _build(original, plans, dst, mode.bounded, decimation)
+        stamp_warning = stamp(result, settings)
+        write_asset(result, dst, buffer_uri=buffer_uri)
         readback = read_asset(dst)
         errors = {p.index: vertex_error(original, readback, p.index, probes) for p in plans}
         if bound is None or attempt == MAX_REPAIRS:
@@ -486,7 +628,10 @@ def cull(
                 plan.per_channel = None  # fall back to the verified shared frames
             elif not plan.per_channel:
                 plan.kept[restore[plan.index]] = True
-    warnings += build_warnings
+    warnings += (decimation.warnings if decimation else []) + build_warnings
+    if why != NO_RECORD:
+        warnings.append(f"{why}; errors are measured against this input")
+    warnings += [stamp_warning] if stamp_warning else []
     for plan in plans:
         report = reports[plan.index]
         new = written[plan.index]
@@ -508,10 +653,10 @@ def cull(
                 f"exceeds the bound {bound:.3g} (quantized output)"
             )
     culled = [r for r in reports if r.status == "culled"]
-    return Report(
+    summary = Report(
         input=str(src),
         output=str(dst),
-        file_bytes_before=_file_bytes(original),
+        file_bytes_before=bytes_before,
         file_bytes_after=_file_bytes(readback),
         animation_bytes_before=animation_bytes(original.gltf),
         animation_bytes_after=animation_bytes(readback.gltf),
@@ -525,4 +670,11 @@ def cull(
         animations=reports,
         warnings=warnings,
         seconds=time.perf_counter() - started,
+        settings=settings,
+        triangles_before=triangle_count(original.gltf),
+        triangles_after=triangle_count(readback.gltf),
+        primitives=decimation.reports if decimation else [],
     )
+    if report_path is not None:
+        write_report(report_path, summary, original, readback, plans, errors)
+    return summary

@@ -212,13 +212,19 @@ def _atomic_write(files: dict[Path, bytes]) -> None:
                 temp.unlink()
 
 
-def write_asset(asset: Asset, path: str | os.PathLike[str]) -> None:
+atomic_write = _atomic_write
+
+
+def write_asset(
+    asset: Asset, path: str | os.PathLike[str], *, buffer_uri: str | None = None
+) -> None:
     """Write `asset` to `path`: GLB for `.glb`, JSON + buffers for `.gltf`.
 
     The asset must have at most one buffer (the rewrite stage merges buffers). For `.gltf`
     the buffer is embedded as a data URI when the input's buffers were embedded, otherwise
-    written next to the file as `<stem>.bin`. External images are copied next to the output
-    when it goes to another folder. Nothing is written unless everything can be.
+    written next to the file as `<stem>.bin`, or at the relative `buffer_uri` when given.
+    External images are copied next to the output when it goes to another folder. Nothing
+    is written unless everything can be.
     """
     path = Path(path)
     doc = json.loads(json.dumps(asset.gltf))
@@ -238,9 +244,9 @@ def write_asset(asset: Asset, path: str | os.PathLike[str]) -> None:
             if asset.embedded_buffers:
                 buffer["uri"] = DATA_URI_PREFIX + base64.b64encode(binary).decode("ascii")
             else:
-                bin_name = path.stem + ".bin"
-                buffer["uri"] = urllib.parse.quote(bin_name)
-                files[path.with_name(bin_name)] = binary
+                uri = buffer_uri or urllib.parse.quote(path.stem + ".bin")
+                buffer["uri"] = uri
+                files[resolve_uri(path, path.parent, uri)] = binary
         files[path] = _json_bytes(doc, asset.pretty_json) + (b"\n" if asset.pretty_json else b"")
     _copy_images(asset, path.parent)
     _atomic_write(files)

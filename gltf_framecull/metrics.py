@@ -31,7 +31,8 @@ from .select import span_rows
 from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
 
 ROWS_TIMES_PROBES = 1 << 19  # times × probe points evaluated at once (bounds memory)
-CACHE_LIMIT = 1 << 25  # cache the original's probe positions up to this many points × times
+JOINT_ROWS_TIMES_NODES = 1 << 18  # times × nodes posed at once by joint_error
+CACHE_BYTES = 1 << 29  # cache the original's probe positions (float32) up to this size
 
 
 @dataclass(frozen=True)
@@ -57,13 +58,20 @@ def joint_error(original: Asset, result: Asset, animation_index: int) -> PointEr
     """Largest world-position distance of the tracked joints between the two files."""
     times = evaluation_times(original, animation_index)
     nodes = tracked_nodes(original.gltf, channels(original.gltf["animations"][animation_index]))
-    positions = []
-    for asset in (original, result):
-        animation = asset.gltf["animations"][animation_index]
-        world = pose(asset, animation, times, node_parents(asset))
-        positions.append(joint_positions(world, nodes))
-    distance = np.linalg.norm(positions[0] - positions[1], axis=-1)
-    per_time = distance.max(axis=1) if distance.size else np.zeros(times.size)
+    per_time = np.zeros(times.size)
+    sides = [
+        (asset, asset.gltf["animations"][animation_index], node_parents(asset))
+        for asset in (original, result)
+    ]
+    step = max(1, JOINT_ROWS_TIMES_NODES // max(len(original.gltf.get("nodes", [])), 1))
+    for start in range(0, times.size, step):
+        t = times[start : start + step]
+        positions = [
+            joint_positions(pose(asset, animation, t, parents), nodes)
+            for asset, animation, parents in sides
+        ]
+        distance = np.linalg.norm(positions[0] - positions[1], axis=-1)
+        per_time[start : start + step] = distance.max(axis=1, initial=0.0)
     return PointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
@@ -90,7 +98,12 @@ def vertex_error(
     original: Asset, result: Asset, animation_index: int, probes: Probes
 ) -> PointError:
     """Largest probe-point distance (skinned vertices, rigid vertices, virtual points)
-    between the two files, at every frame of the original and every midpoint."""
+    between the two files, at every frame of the original and every midpoint.
+
+    Both sides pose the same `probes`, built from the original (its vertices, skin
+    influences, inverse bind matrices and morph offsets); the result gives only its nodes
+    and its animation. This is the animation's error alone: a result whose meshes were
+    decimated is measured on the original's geometry, as the selection was."""
     times = evaluation_times(original, animation_index)
     per_time = np.zeros(times.size)
     sides = []
@@ -140,13 +153,12 @@ class AnimationEvaluator:
         self.eval_values = {i: sample(s, self.times) for i, s in samplers.items()}
         self.frame_values = {i: self.eval_values[i][0::2] for i in dense}
         self._target: np.ndarray | None = None
-        if self.times.size * probes.count <= CACHE_LIMIT:
-            self._target = np.concatenate(
-                [
-                    self._positions({i: v[part] for i, v in self.eval_values.items()})
-                    for part in _row_slices(self.times.size, probes)
-                ]
-            ).astype(np.float32)
+        if self.times.size * probes.count * 3 * 4 <= CACHE_BYTES:
+            self._target = np.empty((self.times.size, probes.count, 3), dtype=np.float32)
+            for part in _row_slices(self.times.size, probes):
+                self._target[part] = self._positions(
+                    {i: v[part] for i, v in self.eval_values.items()}
+                )
 
     def _positions(self, values: dict[int, np.ndarray]) -> np.ndarray:
         rows = next(iter(values.values())).shape[0] if values else 0

@@ -27,6 +27,8 @@ from .animation import Channel, Sampler, interpolate, midpoints, sample
 from .probes import Probes, probe_anchors, probe_positions
 from .select import select_within_bound, span_rows
 
+SPAN_ROWS = 1 << 18  # evaluation rows rebuilt at once (bounds memory)
+
 
 def lever_arms(gltf: dict[str, Any], probes: Probes, rest_world: np.ndarray) -> np.ndarray:
     """r_n [N]: the largest rest-pose distance from node n to a probe point n moves."""
@@ -139,10 +141,14 @@ def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[
 
     def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         rows, owner, offsets = span_rows(before, after)
-        a, b = before[owner], after[owner]
-        u = (evaluation[rows] - times[a]) / (times[b] - times[a])
-        rebuilt = interpolate(path, values[a], values[b], u)
-        return np.maximum.reduceat(channel_error(path, rebuilt, original[rows]), offsets)
+        error = np.empty(rows.size)
+        for start in range(0, rows.size, SPAN_ROWS):
+            part = slice(start, start + SPAN_ROWS)
+            a, b = before[owner[part]], after[owner[part]]
+            u = (evaluation[rows[part]] - times[a]) / (times[b] - times[a])
+            rebuilt = interpolate(path, values[a], values[b], u)
+            error[part] = channel_error(path, rebuilt, original[rows[part]])
+        return np.maximum.reduceat(error, offsets)
 
     kept = select_within_bound(order, span_error, limit, fixed)
     return np.split(kept, starts[1:])
