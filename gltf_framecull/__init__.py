@@ -6,7 +6,7 @@ their deviation (eq. 2) → frame removal → LINEAR samplers that any runtime i
 (eq. 3).
 """
 
-from .api import AnimationReport, Report, cull
+from .api import AnimationReport, Report, Result, cull, transform
 from .batch import FileResult, check_many, cull_many
 from .io import Asset, AssetError, read_asset, write_asset
 
@@ -16,10 +16,12 @@ __all__ = [
     "AssetError",
     "FileResult",
     "Report",
+    "Result",
     "check_many",
     "cull",
     "cull_many",
     "read_asset",
+    "transform",
     "write_asset",
 ]
 __version__ = "0.1.0"

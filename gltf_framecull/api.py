@@ -1,7 +1,9 @@
-"""The library entry point: `cull(src, dst, ...)` runs the whole pipeline and reports.
+"""The library entry points: `cull(src, dst, ...)` on files, `transform(asset, ...)` on a
+document in memory. Both run the whole pipeline and report.
 
-read → sample → pose → score → select → rewrite → repack → write, then the written file is
-read back from disk and measured against the original (metrics.py).
+read → sample → pose → score → select → rewrite → repack → (decimate) → write; the bytes
+that are written are parsed back (io.round_trip) and measured against the original
+(metrics.py), and frames are restored until the bound holds.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ from .decimate import (
     decimate_asset,
     triangle_count,
 )
-from .io import Asset, AssetError, atomic_write, read_asset, write_asset
-from .metrics import AnimationEvaluator, joint_error, vertex_error
+from .io import Asset, AssetError, atomic_write, file_bytes, read_asset, round_trip, write_asset
+from .metrics import AnimationEvaluator, PointError, joint_error, vertex_error
 from .probes import Probes, build_probes, model_size
 from .repack import animation_bytes, repack
 from .rewrite import (
@@ -482,16 +484,20 @@ def _in_place_buffer_uri(original: Asset, dst: Path) -> str | None:
     return next((u for u in uris if u and not u.startswith("data:")), None)
 
 
-def _pass_through(original: Asset, dst: Path, settings: dict[str, Any], started: float) -> Report:
-    """The input is already processed with these settings: `dst` gets it unchanged (a .glb
-    byte for byte; a .gltf re-serialized with its buffer as `dst`-stem.bin); nothing is
-    written when `dst` is the input."""
-    size = _file_bytes(original)
-    if not _same_file(original.path, dst):
-        if original.path.suffix.lower() == dst.suffix.lower() == ".glb":
-            atomic_write({dst: original.path.read_bytes()})
-        else:
-            write_asset(original, dst)
+def _pass_through(original: Asset, dst: Path) -> None:
+    """Give `dst` the already processed input unchanged: a .glb byte for byte, a .gltf
+    re-serialized with its buffer as `dst`-stem.bin; nothing is written when `dst` is it."""
+    if _same_file(original.path, dst):
+        return
+    if original.path.suffix.lower() == dst.suffix.lower() == ".glb":
+        atomic_write({dst: original.path.read_bytes()})
+    else:
+        write_asset(original, dst)
+
+
+def _passed_report(original: Asset, settings: dict[str, Any], started: float) -> Report:
+    """The report of an input already processed with these settings."""
+    size = _file_bytes(original) if original.path.exists() else 0
     reports = []
     for index, animation in enumerate(original.gltf.get("animations", [])):
         try:
@@ -506,7 +512,7 @@ def _pass_through(original: Asset, dst: Path, settings: dict[str, Any], started:
         )
     return Report(
         input=str(original.path),
-        output=str(dst),
+        output=str(original.path),
         file_bytes_before=size,
         file_bytes_after=size,
         animation_bytes_before=animation_bytes(original.gltf),
@@ -521,10 +527,21 @@ def _pass_through(original: Asset, dst: Path, settings: dict[str, Any], started:
     )
 
 
+@dataclass
+class Result:
+    """What `transform` gives: the new document (in memory), its report, and for the HTML
+    report the plans and errors [per animation index] behind it."""
+
+    asset: Asset
+    report: Report
+    plans: list[AnimationPlan] = field(default_factory=list)
+    errors: dict[int, PointError] = field(default_factory=dict)
+    measured: Asset | None = None  # `asset` as parsed back from its bytes (io.round_trip)
+
+
 @threadpool_limits.wrap(limits=1, user_api="blas")  # small products: threads only spin
-def cull(
-    src: str | os.PathLike[str],
-    dst: str | os.PathLike[str],
+def transform(
+    asset: Asset,
     *,
     keep: float | None = None,
     ta: float | None = None,
@@ -534,51 +551,27 @@ def cull(
     keys: str = "auto",
     decimate: float | None = None,
     decimate_error: float | None = None,
-    report: str | os.PathLike[str] | None = None,
     force: bool = False,
-) -> Report:
-    """Remove animation frames from `src` and write the result to `dst`.
+) -> Result:
+    """The whole pipeline on a document in memory; `asset` itself is not changed.
 
-    Give one mode (default: max_error_rel=0.001):
-    - max_error: keep the fewest frames with which no probe point (skinned vertex, rigid
-      vertex, virtual point) moves more than this from the original (scene units);
-    - max_error_rel: the same bound as a fraction of the model's rest bounding-box diagonal;
-    - keep: the paper's criteria keep this fraction of each animation's frames;
-    - ta, td: the paper's thresholds T_a and T_d (scene units), either or both.
-    keys (error-bounded mode): "shared" frames for all samplers of an animation (the
-    paper), "per-channel" keys, or "auto": whichever writes fewer bytes within the bound.
-    report: also write a self-contained HTML report of the run to this path (report.py;
-    needs matplotlib, the `report` extra).
-    The output records these settings in `asset.extras["gltf-framecull"]` (settings.py):
-    every keyword option but force and report counts. An input that already carries a record
-    with the same settings is passed through unchanged (copied to `dst`, nothing to do when
-    `dst` is `src`) and the report says "already processed"; force: process it again, from
-    the file as it is. `dst` may be `src` (in place: a .gltf keeps its .bin's name).
-    decimate: also simplify every triangle primitive to this fraction (0 < F ≤ 1) of its
-    triangles (decimate.py: skin, texture seams and every attribute kept); decimate_error:
-    stop earlier where the surface would move more than this fraction of the primitive's
-    bounding-box diagonal (alone: simplify as far as that allows).
-    Raises `AssetError` for bad input (then nothing is written), `ValueError` for bad options.
+    The options are `cull`'s (see there). The result is measured as a reader sees it: it is
+    serialized to GLB bytes and parsed back (`io.round_trip`), and frames are restored
+    until the bound holds. An asset already processed with the same settings comes back as
+    it is, with `report.status == "already processed"` (unless `force`).
+    Raises `AssetError` for bad input and `ValueError` for bad options.
     """
     options = dict(locals())  # first: the arguments only; every keyword option is recorded
     started = time.perf_counter()
     settings = output_settings(options)
-    report_path = None if report is None else Path(report)
-    if report_path is not None:
-        from .report import write_report  # needs matplotlib: fails before anything is written
     mode = Mode.resolve(
         keys=keys, keep=keep, ta=ta, td=td, max_error=max_error, max_error_rel=max_error_rel
     )
     check_options(decimate, decimate_error)
-    original = read_asset(src)
-    bytes_before = _file_bytes(original)  # before `dst`, which may be `src`, is written
+    original = asset
     why = "processed again from scratch (force)" if force else why_process(original, settings)
     if not why:
-        passed = _pass_through(original, Path(dst), settings, started)
-        if report_path is not None:
-            write_report(report_path, passed, original, original, [], {})
-        return passed
-    buffer_uri = _in_place_buffer_uri(original, Path(dst))
+        return Result(original, _passed_report(original, settings, started), measured=original)
     _check_extensions(original)
     parents = node_parents(original)
     rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
@@ -610,12 +603,12 @@ def cull(
     if decimate is not None or decimate_error is not None:
         poses = animated_poses(original, parents, [p.index for p in plans])
         decimation = decimate_asset(original, decimate, decimate_error, poses)
-    dst = Path(dst)
     for attempt in range(MAX_REPAIRS + 1):
-        result, written, build_warnings = _build(original, plans, dst, mode.bounded, decimation)
+        result, written, build_warnings = _build(
+            original, plans, original.path, mode.bounded, decimation
+        )
         stamp_warning = stamp(result, settings)
-        write_asset(result, dst, buffer_uri=buffer_uri)
-        readback = read_asset(dst)
+        readback = round_trip(result)
         errors = {p.index: vertex_error(original, readback, p.index, probes) for p in plans}
         if bound is None or attempt == MAX_REPAIRS:
             break
@@ -633,31 +626,24 @@ def cull(
         warnings.append(f"{why}; errors are measured against this input")
     warnings += [stamp_warning] if stamp_warning else []
     for plan in plans:
-        report = reports[plan.index]
-        new = written[plan.index]
-        report.frames_before = int(plan.frames.size)
-        report.frames_after = int(frame_grid([n.times for n in new.values()]).size)
-        report.keys_before = sum(s.times.size for s in plan.samplers.values())
-        report.keys_after = sum(n.times.size for n in new.values())
-        report.max_joint_error = joint_error(original, readback, plan.index).maximum
-        report.max_vertex_error = errors[plan.index].maximum
-        report.max_vertex_error_rel = report.max_vertex_error / size
-        report.keys = "per-channel" if plan.per_channel else "shared"
-        if plan.selection is not None:
-            report.ta, report.td = plan.selection.ta, plan.selection.td
-            report.removed_by_sum = plan.selection.removed_by_sum
-            report.removed_by_deviation = plan.selection.removed_by_deviation
-        if bound is not None and report.max_vertex_error > bound:
+        animation_report = reports[plan.index]
+        _fill_animation_report(animation_report, plan, written[plan.index])
+        animation_report.max_joint_error = joint_error(original, readback, plan.index).maximum
+        animation_report.max_vertex_error = errors[plan.index].maximum
+        animation_report.max_vertex_error_rel = animation_report.max_vertex_error / size
+        if bound is not None and animation_report.max_vertex_error > bound:
             warnings.append(
-                f"animation {report.name!r}: error {report.max_vertex_error:.3g} "
-                f"exceeds the bound {bound:.3g} (quantized output)"
+                f"animation {animation_report.name!r}: error "
+                f"{animation_report.max_vertex_error:.3g} exceeds the bound {bound:.3g} "
+                "(quantized output)"
             )
     culled = [r for r in reports if r.status == "culled"]
+    glb = readback.path
     summary = Report(
-        input=str(src),
-        output=str(dst),
-        file_bytes_before=bytes_before,
-        file_bytes_after=_file_bytes(readback),
+        input=str(original.path),
+        output=str(glb),
+        file_bytes_before=_file_bytes(original) if original.path.exists() else 0,
+        file_bytes_after=sum(len(b) for b in file_bytes(result, glb).values()),
         animation_bytes_before=animation_bytes(original.gltf),
         animation_bytes_after=animation_bytes(readback.gltf),
         max_joint_error=max((r.max_joint_error for r in culled), default=0.0),
@@ -675,6 +661,93 @@ def cull(
         triangles_after=triangle_count(readback.gltf),
         primitives=decimation.reports if decimation else [],
     )
+    return Result(result, summary, plans, errors, readback)
+
+
+def _fill_animation_report(report: AnimationReport, plan: AnimationPlan, new: dict) -> None:
+    """Frames, keys and the selection's thresholds of one planned animation."""
+    report.frames_before = int(plan.frames.size)
+    report.frames_after = int(frame_grid([n.times for n in new.values()]).size)
+    report.keys_before = sum(s.times.size for s in plan.samplers.values())
+    report.keys_after = sum(n.times.size for n in new.values())
+    report.keys = "per-channel" if plan.per_channel else "shared"
+    if plan.selection is not None:
+        report.ta, report.td = plan.selection.ta, plan.selection.td
+        report.removed_by_sum = plan.selection.removed_by_sum
+        report.removed_by_deviation = plan.selection.removed_by_deviation
+
+
+def cull(
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str] | None = None,
+    *,
+    keep: float | None = None,
+    ta: float | None = None,
+    td: float | None = None,
+    max_error: float | None = None,
+    max_error_rel: float | None = None,
+    keys: str = "auto",
+    decimate: float | None = None,
+    decimate_error: float | None = None,
+    report: str | os.PathLike[str] | None = None,
+    force: bool = False,
+) -> Report:
+    """Remove animation frames from `src` and write the result to `dst` (default: `src`,
+    in place; a .gltf keeps its .bin's name).
+
+    Give one mode (default: max_error_rel=0.001):
+    - max_error: keep the fewest frames with which no probe point (skinned vertex, rigid
+      vertex, virtual point) moves more than this from the original (scene units);
+    - max_error_rel: the same bound as a fraction of the model's rest bounding-box diagonal;
+    - keep: the paper's criteria keep this fraction of each animation's frames;
+    - ta, td: the paper's thresholds T_a and T_d (scene units), either or both.
+    keys (error-bounded mode): "shared" frames for all samplers of an animation (the
+    paper), "per-channel" keys, or "auto": whichever writes fewer bytes within the bound.
+    decimate: also simplify every triangle primitive to this fraction (0 < F ≤ 1) of its
+    triangles (decimate.py: skin, texture seams and every attribute kept); decimate_error:
+    stop earlier where the surface would move more than this fraction of the primitive's
+    bounding-box diagonal (alone: simplify as far as that allows).
+    report: also write a self-contained HTML report of the run to this path (report.py;
+    needs matplotlib, the `report` extra).
+    The output records these settings in `asset.extras["gltf-framecull"]` (settings.py):
+    every keyword option but force and report counts. An input that already carries a record
+    with the same settings is passed through unchanged (copied to `dst`, nothing to do when
+    `dst` is `src`) and the report says "already processed"; force: process it again, from
+    the file as it is.
+    Raises `AssetError` for bad input (then nothing is written), `ValueError` for bad options.
+    """
+    report_path = None if report is None else Path(report)
     if report_path is not None:
-        write_report(report_path, summary, original, readback, plans, errors)
+        from .report import write_report  # needs matplotlib: fails before anything is written
+    started = time.perf_counter()
+    original = read_asset(src)
+    dst = Path(src if dst is None else dst)
+    bytes_before = _file_bytes(original)  # before `dst`, which may be `src`, is written
+    done = transform(
+        original,
+        keep=keep,
+        ta=ta,
+        td=td,
+        max_error=max_error,
+        max_error_rel=max_error_rel,
+        keys=keys,
+        decimate=decimate,
+        decimate_error=decimate_error,
+        force=force,
+    )
+    summary = done.report
+    if summary.status == "already processed":
+        _pass_through(original, dst)
+    else:
+        buffer_uri = _in_place_buffer_uri(original, dst)
+        written = file_bytes(done.asset, dst, buffer_uri=buffer_uri)
+        write_asset(done.asset, dst, buffer_uri=buffer_uri)
+        summary.file_bytes_after = sum(len(b) for b in written.values())
+    summary.input, summary.output = str(src), str(dst)
+    summary.file_bytes_before = bytes_before
+    if summary.status == "already processed":
+        summary.file_bytes_after = bytes_before
+    summary.seconds = time.perf_counter() - started
+    if report_path is not None:
+        write_report(report_path, summary, original, done.measured, done.plans, done.errors)
     return summary

@@ -227,6 +227,25 @@ def write_asset(
     is written unless everything can be.
     """
     path = Path(path)
+    files = file_bytes(asset, path, buffer_uri=buffer_uri)
+    _copy_images(asset, path.parent)
+    _atomic_write(files)
+
+
+def round_trip(asset: Asset) -> Asset:
+    """`asset` as a reader sees it once written: serialized to GLB bytes and parsed back,
+    in memory (the buffer bytes and JSON numbers are exactly those `write_asset` writes)."""
+    path = asset.path.with_suffix(".glb")
+    result = parse_asset(path, file_bytes(asset, path)[path])
+    result.source_dir = asset.source_dir
+    return result
+
+
+def file_bytes(
+    asset: Asset, path: str | os.PathLike[str], *, buffer_uri: str | None = None
+) -> dict[Path, bytes]:
+    """The files `write_asset(asset, path)` writes and their bytes (see there)."""
+    path = Path(path)
     doc = json.loads(json.dumps(asset.gltf))
     binary = asset.buffers[0] if asset.buffers else None
     if len(asset.buffers) > 1:
@@ -248,8 +267,7 @@ def write_asset(
                 buffer["uri"] = uri
                 files[resolve_uri(path, path.parent, uri)] = binary
         files[path] = _json_bytes(doc, asset.pretty_json) + (b"\n" if asset.pretty_json else b"")
-    _copy_images(asset, path.parent)
-    _atomic_write(files)
+    return files
 
 
 def _copy_images(asset: Asset, out_dir: Path) -> None:
