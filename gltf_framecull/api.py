@@ -296,19 +296,26 @@ def _per_channel_samplers(
     rank: np.ndarray,
     evaluator: AnimationEvaluator,
     bound: float,
+    beat_bytes: int | None = None,
 ) -> dict[int, NewSampler] | None:
-    """Per-channel keys within the bound, re-measured on the probes (None: none found).
+    """Per-channel keys within the bound, re-measured on the probes (None: none found, or
+    none that writes fewer than `beat_bytes` bytes).
 
     The per-channel tolerances are only a model of how errors add up along the hierarchy,
     so the share of the bound they are given is searched: it starts at SHARE_START × the
     bound, is multiplied by SHARE_STEP while the result stays below 1/SHARE_STEP of the
     bound, or divided by it until the re-measured error meets the bound; one last attempt
-    halfway (geometrically) between the largest passing and the smallest failing share."""
+    halfway (geometrically) between the largest passing and the smallest failing share.
+    Going down, and halfway, an attempt that does not beat `beat_bytes` is not measured:
+    going down it ends the search (smaller shares only keep more keys) but for the attempt
+    halfway up to the failing share."""
     target = bound * SELECTION_MARGIN
     lossless = _new_samplers(asset, plan, bounded=True, lossless_all=True)
 
-    def attempt(factor: float) -> tuple[dict[int, NewSampler], float]:
+    def attempt(factor: float, bytes_first: bool) -> tuple[dict[int, NewSampler], float]:
         new = _per_channel_attempt(asset, plan, geometry, rank, target * factor, lossless)
+        if bytes_first and beat_bytes is not None and _bytes(new) >= beat_bytes:
+            return new, np.nan
         rebuilt = {
             i: sample(Sampler(n.times, n.values, n.interpolation, n.path), evaluator.times)
             for i, n in new.items()
@@ -316,21 +323,24 @@ def _per_channel_samplers(
         return new, evaluator.error_of(rebuilt, stop_above=target)
 
     factor, best = SHARE_START, None
-    passed, failed = 0.0, np.inf
+    low, high = 0.0, np.inf  # largest share that passed or cannot win; smallest that failed
     for _ in range(SHARE_ATTEMPTS):
-        new, error = attempt(factor)
+        new, error = attempt(factor, bytes_first=high < np.inf)
+        if np.isnan(error):  # too many bytes here: only a share above this one can win
+            low = factor
+            break
         if error <= target:
-            best, passed = new, factor
-            if failed < np.inf or error > target / SHARE_STEP:
+            best, low = new, factor
+            if high < np.inf or error > target / SHARE_STEP:
                 break
             factor *= SHARE_STEP
         else:
-            failed = factor
+            high = factor
             if best is not None:
                 break
             factor /= SHARE_STEP
-    if best is not None and failed < np.inf:
-        new, error = attempt(float(np.sqrt(passed * failed)))
+    if low > 0 and high < np.inf:
+        new, error = attempt(float(np.sqrt(low * high)), bytes_first=True)
         if error <= target:
             best = new
     return best
@@ -385,9 +395,9 @@ def _plan_animation(
     if mode.keys != "per-channel":
         plan.kept = select_within_bound(rank, evaluator.span_error, bound * SELECTION_MARGIN)
     if mode.keys != "shared":
-        own = _per_channel_samplers(asset, plan, geometry, rank, evaluator, bound)
-        shared = _new_samplers(asset, plan, bounded=True)
-        if own is not None and (mode.keys == "per-channel" or _bytes(own) < _bytes(shared)):
+        beat = None if mode.keys == "per-channel" else _bytes(_new_samplers(asset, plan, True))
+        own = _per_channel_samplers(asset, plan, geometry, rank, evaluator, bound, beat)
+        if own is not None and (beat is None or _bytes(own) < beat):
             plan.per_channel = own
     return plan
 
