@@ -441,7 +441,6 @@ def _driven_elsewhere(doc: dict[str, Any], animation_index: int) -> set[tuple[in
 def _build(
     original: Asset,
     plans: list[AnimationPlan],
-    dst: Path,
     bounded: bool,
     decimation: Decimation | None = None,
 ) -> tuple:
@@ -469,7 +468,7 @@ def _build(
         buffers.append(mesh_data)
     merged, warnings = repack(doc, buffers)
     result = Asset(
-        dst,
+        original.path,
         doc,
         [merged] if merged else [],
         original.source_dir,
@@ -614,9 +613,7 @@ def transform(
         poses = animated_poses(original, parents, [p.index for p in plans])
         decimation = decimate_asset(original, decimate, decimate_error, poses)
     for attempt in range(MAX_REPAIRS + 1):
-        result, written, build_warnings = _build(
-            original, plans, original.path, mode.bounded, decimation
-        )
+        result, written, build_warnings = _build(original, plans, mode.bounded, decimation)
         stamp_warning = stamp(result, settings)
         readback = round_trip(result)
         errors = {p.index: vertex_error(original, readback, p.index, probes) for p in plans}
@@ -732,8 +729,7 @@ def cull(
     started = time.perf_counter()
     original = read_asset(src)
     dst = Path(src if dst is None else dst)
-    bytes_before = _file_bytes(original)  # before `dst`, which may be `src`, is written
-    done = transform(
+    done = transform(  # its report's byte counts are taken before `dst` (maybe `src`) changes
         original,
         keep=keep,
         ta=ta,
@@ -750,13 +746,8 @@ def cull(
         _pass_through(original, dst)
     else:
         buffer_uri = _in_place_buffer_uri(original, dst)
-        written = file_bytes(done.asset, dst, buffer_uri=buffer_uri)
-        write_asset(done.asset, dst, buffer_uri=buffer_uri)
-        summary.file_bytes_after = sum(len(b) for b in written.values())
+        summary.file_bytes_after = write_asset(done.asset, dst, buffer_uri=buffer_uri)
     summary.input, summary.output = str(src), str(dst)
-    summary.file_bytes_before = bytes_before
-    if summary.status == "already processed":
-        summary.file_bytes_after = bytes_before
     summary.seconds = time.perf_counter() - started
     if report_path is not None:
         write_report(report_path, summary, original, done.measured, done.plans, done.errors)

@@ -54,6 +54,7 @@ from .animation import (
     rest_transforms,
 )
 from .io import Asset, AssetError
+from .probes import skin_data
 from .skeleton import skin_joints, world_matrices
 
 if TYPE_CHECKING:
@@ -918,17 +919,6 @@ def animated_poses(
     return world_matrices(asset, local, parents)
 
 
-def _joint_matrices(asset: Asset, skin: int, world: np.ndarray) -> np.ndarray:
-    """A skin's joint matrices [P, J, 4, 4] (world of the joint × inverse bind matrix) from
-    the world matrices of every node [P, N, 4, 4]."""
-    data = asset.gltf["skins"][skin]
-    joints = np.array(data["joints"], dtype=np.int64)
-    if "inverseBindMatrices" not in data:
-        return world[:, joints]
-    inverse = read_accessor(asset, data["inverseBindMatrices"]).reshape(-1, 4, 4)
-    return world[:, joints] @ np.transpose(inverse, (0, 2, 1))  # column-major → rows
-
-
 def _mesh_skins(gltf: dict[str, Any]) -> dict[int, int]:
     """The skin each mesh is drawn with (the first node that skins it)."""
     found: dict[int, int] = {}
@@ -953,16 +943,16 @@ def decimate_asset(
     done = Decimation()
     cache: dict[str, tuple[NewPrimitive, Simplified] | None] = {}
     skins = _mesh_skins(gltf) if world is not None and len(world) else {}
-    matrices = {}
+    matrices: dict[int, np.ndarray] = {}
+    if skins:
+        try:
+            inverse_binds, joints = skin_data(asset)
+            matrices = {s: world[:, joints[s]] @ inverse_binds[s] for s in set(skins.values())}
+        except (AssetError, ValueError) as exc:
+            done.warnings.append(f"the skins cannot be posed ({exc}); measured at rest")
     for mesh_index, mesh in enumerate(gltf.get("meshes", [])):
         name = mesh.get("name") or f"mesh {mesh_index}"
-        skin = skins.get(mesh_index)
-        try:
-            if skin is not None and skin not in matrices:
-                matrices[skin] = _joint_matrices(asset, skin, world)
-        except (AssetError, ValueError) as exc:
-            done.warnings.append(f"{name}: skin {skin} cannot be posed ({exc}); measured at rest")
-            skin = None
+        skin = skins.get(mesh_index) if matrices else None
         for index, primitive in enumerate(mesh.get("primitives", [])):
             triangles = primitive_triangles(gltf, primitive)
             vertices = (

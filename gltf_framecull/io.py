@@ -217,8 +217,9 @@ atomic_write = _atomic_write
 
 def write_asset(
     asset: Asset, path: str | os.PathLike[str], *, buffer_uri: str | None = None
-) -> None:
-    """Write `asset` to `path`: GLB for `.glb`, JSON + buffers for `.gltf`.
+) -> int:
+    """Write `asset` to `path`: GLB for `.glb`, JSON + buffers for `.gltf`. Returns the
+    bytes written (the file and its buffer file; copied images not counted).
 
     The asset must have at most one buffer (the rewrite stage merges buffers). For `.gltf`
     the buffer is embedded as a data URI when the input's buffers were embedded, otherwise
@@ -230,6 +231,7 @@ def write_asset(
     files = file_bytes(asset, path, buffer_uri=buffer_uri)
     _copy_images(asset, path.parent)
     _atomic_write(files)
+    return sum(len(content) for content in files.values())
 
 
 def round_trip(asset: Asset) -> Asset:

@@ -14,7 +14,7 @@ the original and the result, so both are measured on the same points.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -28,16 +28,32 @@ VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal
 
 @dataclass(frozen=True)
 class MeshPoints:
-    """Vertices [V, 3] of one primitive (subsampled), with morph deltas [M, V, 3] and, for
-    skinned meshes, the influences: skin-joint indices [V, K] and weights [V, K]."""
+    """Vertices [V, 3] of primitive `primitive` of mesh `mesh` drawn by `node` (subsampled),
+    with morph deltas [M, V, 3] and, for skinned meshes, the influences: skin-joint indices
+    [V, K] and weights [V, K]."""
 
     node: int
     mesh: int
+    primitive: int
     positions: np.ndarray
     morph_deltas: np.ndarray | None
     skin: int | None = None
     joints: np.ndarray | None = None
     weights: np.ndarray | None = None
+
+    def every(self, stride: int) -> MeshPoints:
+        """Every `stride`-th vertex of these points."""
+        pick = slice(None, None, stride)
+        deltas = None if self.morph_deltas is None else self.morph_deltas[:, pick]
+        joints = None if self.joints is None else self.joints[pick]
+        weights = None if self.weights is None else self.weights[pick]
+        return replace(
+            self,
+            positions=self.positions[pick],
+            morph_deltas=deltas,
+            joints=joints,
+            weights=weights,
+        )
 
 
 @dataclass
@@ -102,45 +118,39 @@ def animated_nodes(gltf: dict[str, Any]) -> set[int]:
     }
 
 
-def mesh_points(asset: Asset, subsample: int | None = None) -> list[MeshPoints]:
-    """The vertices of every triangle-or-other primitive of every mesh node (every
-    `subsample`-th vertex; all when None). Skinned nodes carry their influences."""
+def mesh_points(asset: Asset) -> list[MeshPoints]:
+    """The vertices of every triangle-or-other primitive of every mesh node (subsample them
+    with `MeshPoints.every`). Skinned nodes carry their influences."""
     gltf, found = asset.gltf, []
     for index, node in enumerate(gltf.get("nodes", [])):
         if "mesh" not in node:
             continue
-        for primitive in gltf["meshes"][node["mesh"]].get("primitives", []):
+        for number, primitive in enumerate(gltf["meshes"][node["mesh"]].get("primitives", [])):
             attributes = primitive.get("attributes", {})
             if "POSITION" not in attributes:
                 continue
             positions = read_accessor(asset, attributes["POSITION"])
-            pick = slice(None, None, subsample or 1)
             targets = [t for t in primitive.get("targets", []) if "POSITION" in t]
             deltas = (
-                np.stack([read_accessor(asset, t["POSITION"])[pick] for t in targets])
+                np.stack([read_accessor(asset, t["POSITION"]) for t in targets])
                 if targets and len(targets) == len(primitive.get("targets", []))
                 else None
             )
             skin = node.get("skin")
             if skin is not None and "JOINTS_0" in attributes:
                 joints, weights = _influences(asset, attributes)
+                mesh = node["mesh"]
                 found.append(
-                    MeshPoints(
-                        index,
-                        node["mesh"],
-                        positions[pick],
-                        deltas,
-                        skin,
-                        joints[pick],
-                        weights[pick],
-                    )
+                    MeshPoints(index, mesh, number, positions, deltas, skin, joints, weights)
                 )
             else:
-                found.append(MeshPoints(index, node["mesh"], positions[pick], deltas))
+                found.append(MeshPoints(index, node["mesh"], number, positions, deltas))
     return found
 
 
-def _skin_data(asset: Asset) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+def skin_data(asset: Asset) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """Per skin index: inverse bind matrices [J, 4, 4] (row-major; identity when absent) and
+    joint node indices [J]."""
     inverse_binds, joints = {}, {}
     for index, skin in enumerate(asset.gltf.get("skins", [])):
         joints[index] = np.array(skin["joints"], dtype=np.int64)
@@ -166,12 +176,11 @@ def build_probes(
     """The probe set of an asset. rest_world: [N, 4, 4] world matrices at rest."""
     gltf = asset.gltf
     moving = _subtree(gltf, animated_nodes(gltf))
-    every = mesh_points(asset)
-    chosen = [m for m in every if m.skin is not None or m.node in moving]
+    chosen = [m for m in mesh_points(asset) if m.skin is not None or m.node in moving]
     total = sum(m.positions.shape[0] for m in chosen)
     stride = max(1, -(-total // budget)) if budget else 1
-    meshes = [m for m in mesh_points(asset, stride) if m.skin is not None or m.node in moving]
-    inverse_binds, joints = _skin_data(asset)
+    meshes = [m.every(stride) for m in chosen] if stride > 1 else chosen
+    inverse_binds, joints = skin_data(asset)
     bare = sorted(i for i in moving if "mesh" not in gltf["nodes"][i])
     nodes = np.array(bare, dtype=np.int64)
     offsets = np.zeros((nodes.size, 4, 3))
@@ -340,7 +349,7 @@ def _mesh_anchors(probes: Probes, mesh: MeshPoints, nodes: int) -> np.ndarray:
 def model_size(asset: Asset, rest_world: np.ndarray) -> float:
     """Diagonal of the bounding box of the whole model at rest (scene units): every vertex,
     skinned, or every node's position when there is no mesh."""
-    inverse_binds, joints = _skin_data(asset)
+    inverse_binds, joints = skin_data(asset)
     meshes = mesh_points(asset)
     defaults = {
         m.node: w for m in meshes if (w := _default_weights(asset.gltf, m.node)) is not None

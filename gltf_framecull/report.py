@@ -120,20 +120,9 @@ def mesh_view(asset: Asset, model_size: float) -> MeshView:
     probes = replace(
         probes, virtual_nodes=np.zeros(0, np.int64), virtual_offsets=np.zeros((0, 4, 3))
     )
-    # mesh_points lists a node's primitives with POSITION in order: the k-th MeshPoints of
-    # a (node, mesh) pair is the k-th such primitive of that mesh.
-    primitive: dict[int, int] = {}
-    seen: dict[tuple[int, int], int] = {}
-    for points in probes.meshes:
-        k = seen.get((points.node, points.mesh), 0)
-        seen[(points.node, points.mesh)] = k + 1
-        listed = asset.gltf["meshes"][points.mesh]["primitives"]
-        primitive[id(points)] = [
-            i for i, p in enumerate(listed) if "POSITION" in p.get("attributes", {})
-        ][k]
     triangles, parts, start = [], [], 0
     for points in probes.static_meshes() + probes.morphed_meshes():  # probe_positions' order
-        count, index = points.positions.shape[0], primitive[id(points)]
+        count, index = points.positions.shape[0], points.primitive
         spec = asset.gltf["meshes"][points.mesh]["primitives"][index]
         triangles.append(_primitive_triangles(asset, spec, count) + start)
         parts.append((points.node, index, count))
