@@ -15,7 +15,12 @@ One primitive goes through four steps, each a pure function over arrays:
    one (a head on a neck) or where vertices with other skin influences touch it, and moving
    it would open a crack. Each welded vertex follows its collapses to the vertex that
    survives; that vertex takes fast-simplification's quadric-optimal position. Collapses
-   that fold two triangles onto the same three vertices, same winding, keep one.
+   that fold two triangles onto the same three vertices, same winding, keep one. When that
+   stops short of the target, `attempts` lists the next tries: the bounding box's unit cube
+   (long thin triangles block every collapse otherwise) and, for the only primitive of its
+   mesh, borders that slide along themselves (`border_walls`). A skinned primitive is also
+   collapsed as its most bent pose shows it (`posed_collapses`); `simplify_primitive` keeps
+   whichever of the two deviates least at rest and posed.
 3. `unweld`: every corner of a surviving triangle takes the attributes of an original vertex
    of its triangle's chart: the surviving vertex's own wedge on that chart (the one nearest
    in attribute space to the corner's original wedge, when a seam runs inside the chart) or,
@@ -65,7 +70,7 @@ if TYPE_CHECKING:
 
 TRIANGLES = 4
 POSES = 4  # animated poses skinned primitives are measured at (the most bent frames)
-MIN_TRIANGLES = 32  # smaller primitives pass through: they save little and lose their shape
+MIN_TRIANGLES = 8  # smaller primitives (a card, a quad) pass through: halved, they lose shape
 WELD_TOLERANCE_REL = 1e-6  # positions this close (× the primitive's diagonal) are one vertex
 WEIGHT_QUANTUM = 1e-4  # skin weights this close are the same influence when welding
 # fast-simplification's aggressiveness, tried in this order: lower is closer to collapsing
@@ -74,6 +79,7 @@ WEIGHT_QUANTUM = 1e-4  # skin weights this close are the same influence when wel
 # 0.09% → 0.01% of its size at rest (2.1% → 1.3% posed), RobotExpressive's worst part
 # 13.7% → 6.8%.
 AGGRESSIVENESS = (3.0, 5.0, 7.0)
+MAX_BLEND_CONDITION = 1e6  # a blended skinning matrix worse conditioned is not inverted
 REACHED_REL = 0.02  # a target is reached within 2% of its triangles
 SAMPLES_PER_TRIANGLE = 4  # deviation samples per original triangle, on each surface ...
 MIN_SAMPLES, MAX_SAMPLES = 2_000, 20_000  # ... within these bounds
@@ -81,6 +87,10 @@ SEED = 0  # the samples are the same on every run
 SEARCH_STEP_REL = 0.02  # decimate_error: target counts are searched to 2% of the triangles
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 UNSIGNED_SHORT, UNSIGNED_INT = 5123, 5125
+# attributes a moved vertex takes from its place on the surface (`reproject`); the others
+# (skin, custom "_" attributes, ids) from the vertex it came from
+REPROJECT_RINGS = 3  # how far from its source a moved vertex's place is searched (triangles)
+INTERPOLATED = ("NORMAL", "TANGENT", "TEXCOORD_", "COLOR_")
 ACCESSOR_TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 KNOWN_PRIMITIVE_EXTENSIONS = frozenset({"KHR_materials_variants"})  # no geometry inside
 
@@ -140,24 +150,65 @@ def weld(
 ) -> Welded:
     """Weld the vertices [V] of triangles [T, 3] with equal `weld_key` rows [V, ...] (position,
     skin, morph offsets); wedges are the distinct `wedge_key` rows [V, ...] at a welded vertex.
-    Triangles that weld to fewer than three vertices are dropped."""
-    vertex = row_ids(weld_key)
-    count = int(vertex.max()) + 1 if vertex.size else 0
-    welded = vertex[triangles]
-    whole = (
-        (welded[:, 0] != welded[:, 1])
-        & (welded[:, 1] != welded[:, 2])
-        & (welded[:, 2] != welded[:, 0])
-    )
-    corners, welded = triangles[whole], welded[whole]
+    Triangles that weld to fewer than three vertices are dropped. Along a seam cut into its
+    own chart (`_cut_vertices`) vertices are welded per wedge: the simplifier sees an open
+    border there, and locks it."""
     import trimesh
 
+    vertex = row_ids(weld_key)
     wedge = row_ids(vertex[:, None], wedge_key)
+    whole = (
+        (vertex[triangles[:, 0]] != vertex[triangles[:, 1]])
+        & (vertex[triangles[:, 1]] != vertex[triangles[:, 2]])
+        & (vertex[triangles[:, 2]] != vertex[triangles[:, 0]])
+    )
+    corners = triangles[whole]
     adjacency = trimesh.graph.face_adjacency(wedge[corners])
     chart = trimesh.graph.connected_component_labels(adjacency, node_count=corners.shape[0])
+    count = int(vertex.max()) + 1 if vertex.size else 0
+    cut = _cut_vertices(vertex[corners], wedge[corners], np.asarray(chart), count)
+    if cut.any():  # split by wedge there: the cut becomes an open border, locked
+        vertex = row_ids(vertex[:, None], np.where(cut[vertex], wedge, -1)[:, None])
+    count = int(vertex.max()) + 1 if vertex.size else 0
     return Welded(
-        vertex, wedge, positions[first_of(vertex, count)], corners, welded, np.asarray(chart)
+        vertex,
+        wedge,
+        positions[first_of(vertex, count)],
+        corners,
+        vertex[corners],
+        np.asarray(chart),
     )
+
+
+def _cut_vertices(
+    welded: np.ndarray, wedges: np.ndarray, chart: np.ndarray, count: int
+) -> np.ndarray:
+    """Which of the `count` welded vertices are on a seam cut into a chart: the ends of an
+    edge whose two triangles (welded [T, 3], their corners' wedges [T, 3]) are on one chart
+    but meet there with other wedges, as a UV island wrapped round a cylinder meets itself.
+    Unlike a seam between charts, whose sides `unweld` tells apart by chart, both sides of
+    such a cut are one chart: a vertex collapsing across it would take texture coordinates
+    from the other side."""
+    import trimesh
+
+    cut = np.zeros(count, bool)
+    pairs, edges = trimesh.graph.face_adjacency(welded, return_edges=True)
+    if not len(pairs):
+        return cut
+    same = chart[pairs[:, 0]] == chart[pairs[:, 1]]
+    pairs, edges = pairs[same], edges[same]
+    for end in range(2):
+        v = edges[:, end]
+        sides = [
+            np.take_along_axis(
+                wedges[pairs[:, k]],
+                np.argmax(welded[pairs[:, k]] == v[:, None], axis=1)[:, None],
+                axis=1,
+            )[:, 0]
+            for k in range(2)
+        ]
+        cut[v[sides[0] != sides[1]]] = True
+    return cut
 
 
 @dataclass(frozen=True)
@@ -171,6 +222,7 @@ class Collapsed:
     positions: np.ndarray
     kept: np.ndarray
     triangles: np.ndarray
+    seen_positions: np.ndarray | None = None  # [W, 3] where the simplifier put them, seen
 
 
 def _roots(parent: np.ndarray) -> np.ndarray:
@@ -183,48 +235,175 @@ def _roots(parent: np.ndarray) -> np.ndarray:
         root = up
 
 
-def collapse(welded: Welded, target: int) -> Collapsed:
-    """Simplify the welded surface to `target` triangles: with the lowest AGGRESSIVENESS
-    that reaches it (fewer collapses when the simplifier finds none that keep the surface
-    from folding)."""
+@dataclass(frozen=True)
+class Attempt:
+    """How one simplifier run sees the welded surface. scale [3]: positions are multiplied by
+    it (and the results divided); walls: the open border may slide along itself
+    (`border_walls`) instead of being locked."""
+
+    aggressiveness: float
+    scale: np.ndarray
+    walls: bool
+
+
+def attempts(positions: np.ndarray, free_border: bool) -> list[Attempt]:
+    """The simplifier runs `collapse` tries, in order, for welded positions [W, 3]:
+
+    - as they are, at every AGGRESSIVENESS;
+    - in the unit cube of their bounding box (each axis scaled to length 1). fast-simplification
+      refuses any collapse that leaves a triangle with an angle under 2.6° (|cos| > 0.999), so
+      long thin triangles (a cylinder's sides, a fan of slivers on its caps) block every
+      collapse; scaled to the cube they are not thin. Its quadrics are then anisotropic, which
+      changes the order of collapses, not how they are measured (`surface_deviation`);
+    - only for a `free_border` primitive (the only one of its mesh, so its border meets no
+      other primitive's): both again with the border sliding along itself.
+    """
+    extent = np.ptp(positions, axis=0)
+    cube = np.where(extent > 0, 1.0 / np.where(extent > 0, extent, 1.0), 1.0)
+    spaces = [np.ones(3), cube]
+    walls = (False, True) if free_border else (False,)
+    return [Attempt(a, s, w) for w in walls for s in spaces for a in AGGRESSIVENESS]
+
+
+def border_walls(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Walls standing on the open border of triangles [T, 3] over positions [W, 3].
+
+    Each border edge (an edge of one triangle) gets a quad of two triangles, perpendicular to
+    its triangle and as tall as the edge is long, over new top vertices [B, 3] (one per border
+    vertex, numbered W, W + 1, ...). Given to fast-simplification with the surface, the walls'
+    planes join the border vertices' quadrics (Garland and Heckbert's border planes), so a
+    border vertex may slide along its border but not off it, and a corner stays put. The tops
+    are the new open border, which `preserve_border` locks. Returns (tops, wall triangles
+    [2E, 3]); both empty without a border.
+    """
+    directed = triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    undirected = np.sort(directed, axis=1)
+    _, inverse, counts = np.unique(undirected, axis=0, return_inverse=True, return_counts=True)
+    border = counts[inverse.ravel()] == 1
+    if not border.any():
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    edges = directed[border]  # [E, 2], in their triangle's winding
+    face = np.flatnonzero(border) // 3
+    a, b, c = (positions[triangles[face, k]] for k in range(3))
+    normal = np.cross(b - a, c - a)
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+    length = np.linalg.norm(positions[edges[:, 1]] - positions[edges[:, 0]], axis=1)
+    ends, top = np.unique(edges, return_inverse=True)
+    top = top.reshape(-1, 2)
+    up = np.zeros((ends.size, 3))
+    height = np.zeros(ends.size)
+    share = np.zeros(ends.size)
+    for side in range(2):
+        np.add.at(up, top[:, side], normal)
+        np.add.at(height, top[:, side], length)
+        np.add.at(share, top[:, side], 1.0)
+    up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-30)
+    tops = positions[ends] + up * (height / share)[:, None]
+    top = top + positions.shape[0]
+    walls = np.concatenate(
+        [
+            np.stack([edges[:, 1], edges[:, 0], top[:, 0]], axis=1),
+            np.stack([edges[:, 1], top[:, 0], top[:, 1]], axis=1),
+        ]
+    )
+    return tops, walls
+
+
+def collapse(
+    welded: Welded, target: int, free_border: bool = False, seen: np.ndarray | None = None
+) -> Collapsed:
+    """Simplify the welded surface to `target` triangles with the first of `attempts` that
+    reaches it (within REACHED_REL); the one with the fewest triangles when none does.
+    seen [W, 3]: the positions the simplifier chooses its collapses on (the welded ones
+    when None, or a posed surface: `posed_collapses`); the survivors' positions are always
+    quadric-optimal for the welded ones."""
     target = int(np.clip(target, 0, welded.triangles.shape[0]))
-    for aggressiveness in AGGRESSIVENESS:
-        done = _collapse(welded, target, aggressiveness)
-        if done.triangles.shape[0] <= target + REACHED_REL * welded.triangles.shape[0]:
-            break
-    return done
+    slack = REACHED_REL * welded.triangles.shape[0]
+    best = None
+    for attempt in attempts(welded.positions if seen is None else seen, free_border):
+        done = _collapse(welded, target, attempt, seen)
+        if best is None or done.triangles.shape[0] < best.triangles.shape[0]:
+            best = done
+        if done.triangles.shape[0] <= target + slack:
+            return done
+    return best
 
 
-def _collapse(welded: Welded, target: int, aggressiveness: float) -> Collapsed:
+def _with_walls(
+    positions: np.ndarray, triangles: np.ndarray, walls: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The surface fast-simplification is given: with `border_walls` appended, or as it is."""
+    if not walls:
+        return positions, triangles
+    tops, faces = border_walls(positions, triangles)
+    return np.concatenate([positions, tops]), np.concatenate([triangles, faces])
+
+
+def _collapse(
+    welded: Welded,
+    target: int,
+    attempt: Attempt,
+    seen: np.ndarray | None = None,
+    rounds: int = 3,
+) -> Collapsed:
+    """One simplifier run (see `attempts`) on the `seen` positions [W, 3] (the welded ones
+    when None), scaled by the attempt. Where those are not the welded positions as they
+    are, fast-simplification replays the same collapses on the welded positions, which
+    places the survivors where the welded surface's quadrics put them. With walls, the
+    simplifier counts the wall triangles too: its target is corrected by the surface
+    triangles it missed, up to `rounds` runs."""
     import fast_simplification
 
-    points, faces, collapses = fast_simplification.simplify(
-        welded.positions,
-        welded.triangles,
-        target_count=target,
-        agg=aggressiveness,
-        return_collapses=True,
-        preserve_border=True,
-    )
-    parent = np.arange(welded.positions.shape[0])
-    if collapses.size:
-        parent[collapses[:, 1]] = collapses[:, 0]  # vertex i1 went into vertex i0
-    survivor = _roots(parent)
-    mapped = survivor[welded.triangles]
-    kept = (mapped[:, 0] != mapped[:, 1]) & (mapped[:, 1] != mapped[:, 2])
-    kept &= mapped[:, 2] != mapped[:, 0]
-    alive = np.unique(mapped[kept])  # fast-simplification returns them in this order
-    if alive.size != points.shape[0] or int(kept.sum()) != faces.shape[0]:
-        raise RuntimeError("fast-simplification's collapses do not match its result")
+    size, surface = welded.positions.shape[0], welded.triangles.shape[0]
+    as_is = seen is None and np.all(attempt.scale == 1.0)
+    seen = welded.positions if seen is None else seen
+    points, faces = _with_walls(seen * attempt.scale, welded.triangles, attempt.walls)
+    goal = target + faces.shape[0] - surface
+    for _ in range(rounds):
+        result, kept_faces, collapses = fast_simplification.simplify(
+            points,
+            faces,
+            target_count=max(goal, 1),
+            agg=attempt.aggressiveness,
+            return_collapses=True,
+            preserve_border=True,
+        )
+        parent = np.arange(points.shape[0])
+        if collapses.size:
+            parent[collapses[:, 1]] = collapses[:, 0]  # vertex i1 went into vertex i0
+        survivor = _roots(parent)
+        mapped = survivor[faces]
+        kept = (mapped[:, 0] != mapped[:, 1]) & (mapped[:, 1] != mapped[:, 2])
+        kept &= mapped[:, 2] != mapped[:, 0]
+        alive = np.unique(mapped[kept])  # fast-simplification returns them in this order
+        if alive.size != result.shape[0] or int(kept.sum()) != kept_faces.shape[0]:
+            raise RuntimeError("fast-simplification's collapses do not match its result")
+        if np.any(survivor[:size] >= size):  # the tops are locked: nothing collapses into them
+            raise RuntimeError("fast-simplification moved a locked border")
+        missed = int(kept[:surface].sum()) - target
+        if not attempt.walls or missed <= 0 or len(collapses) == 0:
+            break
+        goal -= missed
+    placed = seen.copy()
+    placed[alive[alive < size]] = result[alive < size] / attempt.scale
     positions = welded.positions.copy()
-    positions[alive] = points
+    if as_is:
+        positions = placed
+    elif len(collapses):
+        rest, rest_faces = _with_walls(welded.positions, welded.triangles, attempt.walls)
+        replayed, _, mapping = fast_simplification.replay_simplification(
+            rest, rest_faces, collapses
+        )
+        survivors = np.unique(survivor[:size][mapped[:surface][kept[:surface]]])
+        positions[survivors] = replayed[mapping[survivors]]
+    survivor, mapped, kept = survivor[:size], mapped[:surface], kept[:surface]
     # collapses can fold two triangles onto the same three vertices: keep the first
     turned = np.argmin(mapped, axis=1)[:, None]
     canonical = np.take_along_axis(mapped, (turned + np.arange(3)) % 3, axis=1)
     first = np.zeros(kept.size, bool)
     first[np.unique(row_ids(canonical), return_index=True)[1]] = True
     kept &= first
-    return Collapsed(survivor, positions, kept, mapped[kept])
+    return Collapsed(survivor, positions, kept, mapped[kept], placed)
 
 
 @dataclass(frozen=True)
@@ -232,12 +411,17 @@ class Unwelded:
     """A simplified primitive: triangles [T', 3] over new vertices [V']. Each new vertex has
     its position [V', 3], an `anchor` [V'] (the original vertex whose skin influences and
     morph-target position offsets it takes: one of the surviving welded vertex) and a
-    `source` [V'] (the original vertex whose other attributes it takes)."""
+    `source` [V'] (the original vertex whose other attributes it takes). A vertex that moved
+    takes its interpolated attributes (`INTERPOLATED`) at the closest point of its own chart
+    instead: corners [V', 3] (original vertices) and barycentric [V', 3] weights; None, or
+    a vertex that stayed (its source three times, weights 1, 0, 0): copied from the source."""
 
     triangles: np.ndarray
     positions: np.ndarray
     anchor: np.ndarray
     source: np.ndarray
+    corners: np.ndarray | None = None
+    barycentric: np.ndarray | None = None
 
 
 def unweld(welded: Welded, collapsed: Collapsed, wedge_values: np.ndarray) -> Unwelded:
@@ -295,12 +479,65 @@ def unweld(welded: Welded, collapsed: Collapsed, wedge_values: np.ndarray) -> Un
     renumber[order] = np.arange(order.size)
     first = first[order]
     anchor = welded.first[corner_vertex[first]]
-    return Unwelded(
-        renumber[ids].reshape(-1, 3),
-        collapsed.positions[corner_vertex[first]],
-        anchor,
-        chosen[first],
+    positions = collapsed.positions[corner_vertex[first]]
+    source = chosen[first]
+    corners, barycentric = reproject(welded, positions, corner_chart[first], source)
+    return Unwelded(renumber[ids].reshape(-1, 3), positions, anchor, source, corners, barycentric)
+
+
+def reproject(
+    welded: Welded, positions: np.ndarray, chart: np.ndarray, source: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where on its own chart each new vertex lies: the original triangle's corners [N, 3]
+    and barycentric weights [N, 3] of the closest point to positions [N, 3].
+
+    A collapse moves a vertex along the surface, and its texture coordinates, normal and
+    colour should be those of the place it moved to, not of the vertex it came from (or a
+    texture swims). The place is searched among the original triangles within
+    REPROJECT_RINGS steps, across edges of its chart, of the triangles around its source
+    [N] (that wedge): never across a seam, even one cut into its chart (a UV island wrapped
+    round a cylinder), and never on another chart. Vertices that did not move keep their
+    source (weights 1, 0, 0).
+    """
+    import scipy.sparse
+    import trimesh
+
+    corners = np.repeat(source[:, None], 3, axis=1)
+    barycentric = np.zeros((source.size, 3))
+    barycentric[:, 0] = 1.0
+    original = welded.positions[welded.vertex]  # [V, 3], as welded
+    scale = float(np.linalg.norm(np.ptp(original, axis=0))) or 1.0
+    moved = np.flatnonzero(np.linalg.norm(positions - original[source], axis=1) > 1e-9 * scale)
+    if not moved.size:
+        return corners, barycentric
+    wedges = welded.wedge[welded.corners]  # [T, 3]
+    count = welded.corners.shape[0]
+    pairs = trimesh.graph.face_adjacency(wedges)  # triangles sharing an edge of equal wedges
+    step = scipy.sparse.coo_matrix(
+        (np.ones(2 * len(pairs)), (pairs.ravel(), pairs[:, ::-1].ravel())), (count, count)
+    ).tocsr()
+    rows = np.repeat(np.arange(count), 3)
+    around = scipy.sparse.csr_matrix(  # wedge → the triangles it is a corner of
+        (np.ones(rows.size), (wedges.ravel(), rows)), (int(welded.wedge.max()) + 1, count)
     )
+    reach = around[welded.wedge[source[moved]]]
+    for _ in range(REPROJECT_RINGS):
+        reach = reach + reach @ step
+    owner, ids = reach.nonzero()
+    same = welded.chart[ids] == chart[moved][owner]
+    owner, ids = owner[same], ids[same].astype(np.int64)
+    points = positions[moved][owner]
+    triangles = original[welded.corners[ids]]
+    closest = trimesh.triangles.closest_point(triangles, points)
+    distance = np.linalg.norm(closest - points, axis=1)
+    best = _group_firsts(np.lexsort((distance, owner)), owner)
+    found = moved[owner[best]]
+    weights = trimesh.triangles.points_to_barycentric(triangles[best], closest[best])
+    weights = np.clip(np.nan_to_num(weights, nan=1.0 / 3), 0.0, None)
+    weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1e-30)
+    corners[found] = welded.corners[ids[best]]
+    barycentric[found] = weights
+    return corners, barycentric
 
 
 def _upper_bounds(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
@@ -416,6 +653,30 @@ def _skinned(blend: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return np.einsum("vij,vj->vi", blend[..., :3], positions) + blend[..., 3]
 
 
+def posed_collapses(
+    welded: Welded, blend: np.ndarray, target: int, free_border: bool = False
+) -> list[Collapsed]:
+    """`collapse` the welded surface with its collapses chosen as one animated pose shows it
+    (each vertex moved by its blended skinning matrix, blend [W, 3, 4]), so that they fall
+    where the posed surface is flat, not only where the rest pose is (an elbow is flat at
+    rest and folds when bent). Two placements of the survivors: replayed at rest, and where
+    the simplifier put them in the pose, moved back through their blend's inverse (left out
+    when a survivor's blend is degenerate)."""
+    import dataclasses
+
+    seen = _skinned(blend, welded.positions)
+    done = collapse(welded, target, free_border, seen)
+    moved = np.unique(done.triangles)
+    moved = moved[np.any(done.seen_positions[moved] != seen[moved], axis=1)]  # the rest stay
+    linear = blend[moved, :, :3]
+    if moved.size and np.linalg.cond(linear).max() > MAX_BLEND_CONDITION:
+        return [done]
+    offset = done.seen_positions[moved] - blend[moved, :, 3]
+    positions = welded.positions.copy()
+    positions[moved] = np.linalg.solve(linear, offset[..., None])[..., 0]
+    return [done, dataclasses.replace(done, positions=positions)]
+
+
 def simplify_primitive(
     positions: np.ndarray,
     triangles: np.ndarray,
@@ -426,6 +687,7 @@ def simplify_primitive(
     max_error_rel: float | None,
     offsets: np.ndarray | None = None,
     poses: np.ndarray | None = None,
+    free_border: bool = False,
 ) -> Simplified | None:
     """Simplify one primitive: positions [V, 3], triangles [T, 3]; the keys as in `weld`.
 
@@ -435,7 +697,9 @@ def simplify_primitive(
     position offsets; the deviation is the largest of the base surface and every target at
     full weight, each against its own original. poses [P, V, 3, 4]: each vertex's blended
     skinning matrix (sum of weight × joint matrix) at P animated poses; the bound then holds
-    at those poses too, relative to the posed diagonal. None when nothing was collapsed.
+    at those poses too, relative to the posed diagonal. free_border: the open border may
+    slide along itself when locked it stops short of the ratio (see `attempts`; not when
+    welded vertices share a position). None when nothing was collapsed.
     """
     diagonal = float(np.linalg.norm(np.ptp(positions[np.unique(triangles)], axis=0)))
     welded = weld(positions, triangles, weld_key, wedge_key)
@@ -445,6 +709,10 @@ def simplify_primitive(
     shapes = np.zeros((1, *welded.positions.shape))
     if offsets is not None and offsets.size:
         shapes = np.concatenate([shapes, offsets[:, welded.first]])  # equal per welded vertex
+    # vertices at one position that did not weld (other skin or morph offsets) leave a
+    # border inside the surface: it must stay locked, or it would open
+    distinct = np.unique(welded.positions, axis=0).shape[0] == welded.positions.shape[0]
+    free_border = free_border and distinct
     samples = sample_count(total)
     deviations = [Deviation(welded.positions + s, welded.triangles, samples) for s in shapes]
     blends = [] if poses is None else list(poses[:, welded.first])  # a welded vertex's skin
@@ -454,10 +722,8 @@ def simplify_primitive(
         size = float(np.linalg.norm(np.ptp(moved[np.unique(welded.triangles)], axis=0)))
         posed.append((Deviation(moved, welded.triangles, samples), max(size, 1e-30)))
 
-    def attempt(target: int) -> tuple[Collapsed, float, float | None]:
-        """The collapse to `target` triangles, its deviation (scene units) and the largest
-        posed one (relative)."""
-        done = collapse(welded, target)
+    def measured(done: Collapsed) -> tuple[Collapsed, float, float | None]:
+        """A collapse, its deviation (scene units) and the largest posed one (relative)."""
         if not done.triangles.size:  # collapsed to nothing
             return done, np.inf, np.inf
         rest = max(
@@ -470,8 +736,21 @@ def simplify_primitive(
         ]
         return done, rest, max(moved) if moved else None
 
+    def worst(found: tuple[Collapsed, float, float | None]) -> float:
+        return max(found[1] / diagonal, found[2] or 0.0)
+
+    def attempt(target: int) -> tuple[Collapsed, float, float | None]:
+        """The collapse to `target` triangles chosen at rest and, when skinned, at the most
+        bent pose (`posed_collapses`): of those that reach the target, the one whose worst
+        deviation, at rest or posed, is the smallest."""
+        found = [measured(collapse(welded, target, free_border))]
+        if blends:
+            found += [measured(c) for c in posed_collapses(welded, blends[0], target, free_border)]
+        slack = REACHED_REL * total
+        return min(found, key=lambda f: (f[0].triangles.shape[0] > target + slack, worst(f)))
+
     def within(found: tuple[Collapsed, float, float | None]) -> bool:
-        return max(found[1] / diagonal, found[2] or 0.0) <= max_error_rel
+        return worst(found) <= max_error_rel
 
     lowest = 0 if ratio is None else round(ratio * triangles.shape[0])
     found = attempt(lowest)
@@ -758,12 +1037,40 @@ def _new(stored: _Stored, values: np.ndarray, bounds: bool | None = None) -> New
     )
 
 
+def _interpolated(name: str, stored: _Stored, result: Unwelded) -> np.ndarray:
+    """An attribute's values [V', C] for the new vertices, in its own storage type: for
+    INTERPOLATED attributes, blended at each vertex's place on its chart (`reproject`;
+    normals and tangent directions renormalized, a tangent's handedness from the source),
+    everything else copied from the source vertex."""
+    if result.corners is None or not name.startswith(INTERPOLATED):
+        return stored.raw[result.source]
+    moved = np.flatnonzero(result.barycentric[:, 0] < 1.0)
+    values = stored.raw[result.source]
+    if not moved.size:
+        return values
+    blended = np.einsum(
+        "vk,vkc->vc", result.barycentric[moved], stored.decoded[result.corners[moved]]
+    )
+    if name in ("NORMAL", "TANGENT") and stored.decoded.shape[1] >= 3:
+        length = np.linalg.norm(blended[:, :3], axis=1, keepdims=True)
+        fallback = stored.decoded[result.source[moved], :3]
+        blended[:, :3] = np.where(
+            length > 1e-12, blended[:, :3] / np.maximum(length, 1e-30), fallback
+        )
+    if name == "TANGENT" and stored.decoded.shape[1] == 4:
+        blended[:, 3] = stored.decoded[result.source[moved], 3]
+    accessor = stored.accessor
+    values = values.copy()
+    values[moved] = _encode(blended, accessor["componentType"], bool(accessor.get("normalized")))
+    return values
+
+
 def _new_primitive(
     attributes: dict[str, _Stored], targets: list[dict[str, _Stored]], result: Unwelded
 ) -> NewPrimitive:
     """The accessors of a simplified primitive: POSITION the new positions, skin influences
-    and morph position offsets from the anchor vertex, everything else from the source."""
-    anchor, source = result.anchor, result.source
+    and morph position offsets from the anchor vertex, everything else `_interpolated`."""
+    anchor = result.anchor
     new: dict[str, NewAccessor] = {}
     for name, stored in attributes.items():
         if name == "POSITION":
@@ -775,7 +1082,7 @@ def _new_primitive(
         elif name.startswith("JOINTS_"):
             new[name] = _new(stored, stored.raw[anchor])
         elif not name.startswith("WEIGHTS_"):
-            new[name] = _new(stored, stored.raw[source])
+            new[name] = _new(stored, _interpolated(name, stored, result))
     weight_names = _numbered(attributes, "WEIGHTS_")
     if weight_names:
         encoded = _weights([attributes[n] for n in weight_names], anchor)
@@ -786,7 +1093,7 @@ def _new_primitive(
         {
             name: _new(
                 stored,
-                stored.raw[anchor if name == "POSITION" else source],
+                stored.raw[anchor] if name == "POSITION" else _interpolated(name, stored, result),
                 name == "POSITION" or None,
             )
             for name, stored in target.items()
@@ -821,9 +1128,11 @@ def _simplify_stored(
     ratio: float | None,
     max_error_rel: float | None,
     joint_matrices: np.ndarray | None = None,
+    free_border: bool = False,
 ) -> tuple[NewPrimitive, Simplified] | None:
     """Read one primitive, simplify it, and build its new accessors (None: unchanged).
-    joint_matrices [P, J, 4, 4]: its skin's joint matrices at P animated poses."""
+    joint_matrices [P, J, 4, 4]: its skin's joint matrices at P animated poses; free_border
+    as in `simplify_primitive`."""
     gltf = asset.gltf
     count = _vertex_count(gltf, primitive)
     attributes = {n: _read(asset, i, count) for n, i in primitive["attributes"].items()}
@@ -868,6 +1177,7 @@ def _simplify_stored(
         None
         if joint_matrices is None or "JOINTS_0" not in attributes
         else _blends(attributes, joint_matrices),
+        free_border,
     )
     if simplified is None:
         return None
@@ -967,14 +1277,26 @@ def decimate_asset(
             report.note = _unsupported(gltf, primitive)
             if report.note:
                 continue
+            free_border = len(mesh["primitives"]) == 1
             key = json.dumps(
-                [primitive["attributes"], primitive.get("indices"), primitive.get("targets"), skin],
+                [
+                    primitive["attributes"],
+                    primitive.get("indices"),
+                    primitive.get("targets"),
+                    skin,
+                    free_border,
+                ],
                 sort_keys=True,
             )
             try:
                 if key not in cache:
                     cache[key] = _simplify_stored(
-                        asset, primitive, ratio, max_error_rel, matrices.get(skin)
+                        asset,
+                        primitive,
+                        ratio,
+                        max_error_rel,
+                        matrices.get(skin),
+                        free_border,
                     )
             except AssetError as exc:
                 report.note = f"cannot be read ({exc.problem})"
