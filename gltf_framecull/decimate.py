@@ -63,6 +63,8 @@ from .probes import skin_data
 from .skeleton import skin_joints, world_matrices
 
 if TYPE_CHECKING:
+    from collections.abc import Iterator
+
     import trimesh
 
 # fast-simplification, trimesh and scipy are imported where they are used: runs without
@@ -574,16 +576,19 @@ def surface_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     return _exact(mesh, points, _upper_bounds(mesh, points))
 
 
-def largest_distance(mesh: trimesh.Trimesh, points: np.ndarray, chunk: int = 512) -> float:
+def largest_distance(
+    mesh: trimesh.Trimesh, points: np.ndarray, chunk: int = 512, stop_above: float = np.inf
+) -> float:
     """The largest exact distance from the points [P, 3] to a triangle mesh. Points are
     measured exactly in order of their upper bound, until no bound exceeds the largest
-    exact distance found."""
+    exact distance found, or that exceeds `stop_above` (then a distance above it, not
+    necessarily the largest)."""
     bounds = _upper_bounds(mesh, points)
     order = np.argsort(-bounds)
     found = 0.0
     for start in range(0, order.size, chunk):
         part = order[start : start + chunk]
-        if bounds[part[0]] <= found:
+        if bounds[part[0]] <= found or found > stop_above:
             break
         found = max(found, float(_exact(mesh, points[part], bounds[part]).max()))
     return found
@@ -610,13 +615,17 @@ class Deviation:
         random, _ = trimesh.sample.sample_surface(mesh, self.samples, seed=SEED)
         return np.concatenate([random, mesh.vertices[np.unique(mesh.faces)]])
 
-    def to(self, positions: np.ndarray, triangles: np.ndarray) -> float:
-        """The largest two-sided distance to the surface (positions [V, 3], triangles)."""
+    def to(self, positions: np.ndarray, triangles: np.ndarray, stop_above: float = np.inf) -> float:
+        """The largest two-sided distance to the surface (positions [V, 3], triangles); once
+        it is above `stop_above`, a distance above it (see `largest_distance`)."""
         import trimesh
 
         other = trimesh.Trimesh(positions, triangles, process=False)
-        there = largest_distance(other, self.points)
-        return max(there, largest_distance(self.original, self._points(other)))
+        there = largest_distance(other, self.points, stop_above=stop_above)
+        if there > stop_above:
+            return there
+        back = largest_distance(self.original, self._points(other), stop_above=stop_above)
+        return max(there, back)
 
 
 def sample_count(triangles: int) -> int:
@@ -722,31 +731,46 @@ def simplify_primitive(
         size = float(np.linalg.norm(np.ptp(moved[np.unique(welded.triangles)], axis=0)))
         posed.append((Deviation(moved, welded.triangles, samples), max(size, 1e-30)))
 
-    def measured(done: Collapsed) -> tuple[Collapsed, float, float | None]:
-        """A collapse, its deviation (scene units) and the largest posed one (relative)."""
+    def measured(done: Collapsed, bound: float = np.inf) -> tuple[Collapsed, float, float | None]:
+        """A collapse, its deviation (scene units) and the largest posed one (relative).
+        Once one of them is above `bound` (relative), the rest are not measured and that one
+        is only known to be above it: a collapse within the bound is measured exactly."""
         if not done.triangles.size:  # collapsed to nothing
             return done, np.inf, np.inf
-        rest = max(
-            d.to(done.positions + s, done.triangles)
-            for d, s in zip(deviations, shapes, strict=True)
-        )
-        moved = [
-            d.to(_skinned(blend, done.positions), done.triangles) / size
-            for blend, (d, size) in zip(blends, posed, strict=True)
-        ]
+        rest = 0.0
+        for d, s in zip(deviations, shapes, strict=True):
+            rest = max(rest, d.to(done.positions + s, done.triangles, bound * diagonal))
+            if rest > bound * diagonal:
+                return done, rest, None
+        moved = []
+        for blend, (d, size) in zip(blends, posed, strict=True):
+            moved.append(d.to(_skinned(blend, done.positions), done.triangles, bound * size) / size)
+            if moved[-1] > bound:
+                break
         return done, rest, max(moved) if moved else None
 
     def worst(found: tuple[Collapsed, float, float | None]) -> float:
         return max(found[1] / diagonal, found[2] or 0.0)
 
-    def attempt(target: int) -> tuple[Collapsed, float, float | None]:
-        """The collapse to `target` triangles chosen at rest and, when skinned, at the most
-        bent pose (`posed_collapses`): of those that reach the target, the one whose worst
-        deviation, at rest or posed, is the smallest."""
-        found = [measured(collapse(welded, target, free_border))]
+    def candidates(target: int) -> Iterator[Collapsed]:
+        """Collapses to `target` triangles: chosen at rest and, when skinned, at the most
+        bent pose (`posed_collapses`)."""
+        yield collapse(welded, target, free_border)
         if blends:
-            found += [measured(c) for c in posed_collapses(welded, blends[0], target, free_border)]
+            yield from posed_collapses(welded, blends[0], target, free_border)
+
+    def attempt(target: int) -> tuple[Collapsed, float, float | None]:
+        """Of the `candidates` that reach the target, the one whose worst deviation, at rest
+        or posed, is the smallest. With max_error_rel, the first within it (the others are
+        not made), or when none is, one that is not."""
         slack = REACHED_REL * total
+        bound = np.inf if max_error_rel is None else max_error_rel
+        found = []
+        for done in candidates(target):
+            found.append(measured(done, bound))
+            short = done.triangles.shape[0] > target + slack
+            if np.isfinite(bound) and not short and worst(found[-1]) <= bound:
+                break
         return min(found, key=lambda f: (f[0].triangles.shape[0] > target + slack, worst(f)))
 
     def within(found: tuple[Collapsed, float, float | None]) -> bool:
@@ -1037,21 +1061,23 @@ def _new(stored: _Stored, values: np.ndarray, bounds: bool | None = None) -> New
     )
 
 
-def _interpolated(name: str, stored: _Stored, result: Unwelded) -> np.ndarray:
+def _interpolated(
+    name: str, stored: _Stored, result: Unwelded, offsets: bool = False
+) -> np.ndarray:
     """An attribute's values [V', C] for the new vertices, in its own storage type: for
     INTERPOLATED attributes, blended at each vertex's place on its chart (`reproject`;
-    normals and tangent directions renormalized, a tangent's handedness from the source),
-    everything else copied from the source vertex."""
+    normals and tangent directions renormalized unless they are morph-target `offsets`, a
+    tangent's handedness from the source), everything else copied from the source vertex."""
     if result.corners is None or not name.startswith(INTERPOLATED):
         return stored.raw[result.source]
-    moved = np.flatnonzero(result.barycentric[:, 0] < 1.0)
+    moved = np.flatnonzero(np.any(result.corners != result.source[:, None], axis=1))
     values = stored.raw[result.source]
     if not moved.size:
         return values
     blended = np.einsum(
         "vk,vkc->vc", result.barycentric[moved], stored.decoded[result.corners[moved]]
     )
-    if name in ("NORMAL", "TANGENT") and stored.decoded.shape[1] >= 3:
+    if name in ("NORMAL", "TANGENT") and not offsets:
         length = np.linalg.norm(blended[:, :3], axis=1, keepdims=True)
         fallback = stored.decoded[result.source[moved], :3]
         blended[:, :3] = np.where(
@@ -1093,7 +1119,9 @@ def _new_primitive(
         {
             name: _new(
                 stored,
-                stored.raw[anchor] if name == "POSITION" else _interpolated(name, stored, result),
+                stored.raw[anchor]
+                if name == "POSITION"
+                else _interpolated(name, stored, result, offsets=True),
                 name == "POSITION" or None,
             )
             for name, stored in target.items()
