@@ -240,8 +240,8 @@ def _roots(parent: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Attempt:
     """How one simplifier run sees the welded surface. scale [3]: positions are multiplied by
-    it (and the results divided); walls: the open border may slide along itself
-    (`border_walls`) instead of being locked."""
+    it (the collapses found are replayed at the real scale); walls: the open border may slide
+    along itself (`border_walls`) instead of being locked."""
 
     aggressiveness: float
     scale: np.ndarray
@@ -255,8 +255,9 @@ def attempts(positions: np.ndarray, free_border: bool) -> list[Attempt]:
     - in the unit cube of their bounding box (each axis scaled to length 1). fast-simplification
       refuses any collapse that leaves a triangle with an angle under 2.6° (|cos| > 0.999), so
       long thin triangles (a cylinder's sides, a fan of slivers on its caps) block every
-      collapse; scaled to the cube they are not thin. Its quadrics are then anisotropic, which
-      changes the order of collapses, not how they are measured (`surface_deviation`);
+      collapse; scaled to the cube they are not thin. Its quadrics are then anisotropic,
+      which changes which collapses it makes; the survivors' positions are replayed at the
+      real scale, and the result measured there (`surface_deviation`);
     - only for a `free_border` primitive (the only one of its mesh, so its border meets no
       other primitive's): both again with the border sliding along itself.
     """
