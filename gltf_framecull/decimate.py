@@ -543,16 +543,34 @@ def reproject(
     return corners, barycentric
 
 
-def _upper_bounds(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Distance [P] from each point to the triangles of its 4 nearest dense surface samples
-    (scipy's KD-tree): at least the distance to the mesh, and close to it."""
-    import trimesh
-    from scipy.spatial import cKDTree
+@dataclass(frozen=True)
+class _Nearby:
+    """Dense samples of a mesh's surface in a KD-tree (scipy), each with its triangle [S]."""
 
-    dense, face = trimesh.sample.sample_surface(mesh, 4 * points.shape[0], seed=SEED + 1)
-    dense = np.concatenate([dense, mesh.triangles_center])
-    face = np.concatenate([face, np.arange(mesh.faces.shape[0])])
-    nearest = face[cKDTree(dense).query(points, k=4)[1]]  # [P, 4]
+    tree: Any
+    face: np.ndarray
+
+    @classmethod
+    def of(cls, mesh: trimesh.Trimesh, count: int) -> _Nearby:
+        """`count` area-weighted samples (seeded) and every triangle's centre."""
+        import trimesh
+        from scipy.spatial import cKDTree
+
+        dense, face = trimesh.sample.sample_surface(mesh, count, seed=SEED + 1)
+        dense = np.concatenate([dense, mesh.triangles_center])
+        return cls(cKDTree(dense), np.concatenate([face, np.arange(mesh.faces.shape[0])]))
+
+
+def _upper_bounds(
+    mesh: trimesh.Trimesh, points: np.ndarray, nearby: _Nearby | None = None
+) -> np.ndarray:
+    """Distance [P] from each point to the triangles of its 4 nearest dense surface samples
+    (`nearby`, made with 4 per point when not given): at least the distance to the mesh, and
+    close to it."""
+    import trimesh
+
+    nearby = nearby or _Nearby.of(mesh, 4 * points.shape[0])
+    nearest = nearby.face[nearby.tree.query(points, k=4)[1]]  # [P, 4]
     repeated = np.repeat(points, nearest.shape[1], axis=0)
     closest = trimesh.triangles.closest_point(mesh.triangles[nearest.ravel()], repeated)
     return np.linalg.norm(closest - repeated, axis=1).reshape(points.shape[0], -1).min(axis=1)
@@ -578,13 +596,17 @@ def surface_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
 
 
 def largest_distance(
-    mesh: trimesh.Trimesh, points: np.ndarray, chunk: int = 512, stop_above: float = np.inf
+    mesh: trimesh.Trimesh,
+    points: np.ndarray,
+    chunk: int = 512,
+    stop_above: float = np.inf,
+    nearby: _Nearby | None = None,
 ) -> float:
     """The largest exact distance from the points [P, 3] to a triangle mesh. Points are
     measured exactly in order of their upper bound, until no bound exceeds the largest
     exact distance found, or that exceeds `stop_above` (then a distance above it, not
-    necessarily the largest)."""
-    bounds = _upper_bounds(mesh, points)
+    necessarily the largest). nearby: the mesh's dense samples, when kept for many calls."""
+    bounds = _upper_bounds(mesh, points, nearby)
     order = np.argsort(-bounds)
     found = 0.0
     for start in range(0, order.size, chunk):
@@ -609,6 +631,7 @@ class Deviation:
         self.samples = samples
         self.original = trimesh.Trimesh(positions, triangles, process=False)
         self.points = self._points(self.original)
+        self.nearby = _Nearby.of(self.original, 4 * self.points.shape[0])
 
     def _points(self, mesh: trimesh.Trimesh) -> np.ndarray:
         import trimesh
@@ -625,7 +648,9 @@ class Deviation:
         there = largest_distance(other, self.points, stop_above=stop_above)
         if there > stop_above:
             return there
-        back = largest_distance(self.original, self._points(other), stop_above=stop_above)
+        back = largest_distance(
+            self.original, self._points(other), stop_above=stop_above, nearby=self.nearby
+        )
         return max(there, back)
 
 
