@@ -1361,8 +1361,10 @@ def decimate_asset(
                 done.warnings.append(f"{name} primitive {index}: {exc}; left unchanged")
                 continue
             if cache[key] is None:
-                report.note = "no collapse keeps the surface from folding" + (
-                    "" if max_error_rel is None else " within the error bound"
+                report.note = (
+                    "no collapse keeps the surface from folding"
+                    if max_error_rel is None
+                    else "no collapse stays within the error bound"
                 )
                 continue
             new, simplified = cache[key]
