@@ -58,7 +58,11 @@ KEEP = 0.5  # the animation mode of these runs
 TEXTURED = pytest.param("textured.glb", id="textured.glb")
 SOURCES = [*REAL_ASSETS, TEXTURED]
 FOLLOW_FACTOR, FOLLOW_REL = 2.0, 0.04  # the skinned surface at an animated frame (see test)
-THREE_FILES = ["textured.glb", "CesiumMan.glb", "Fox.glb"]
+# three.js on the decimated files: the textured vase, two characters, and RiggedSimple (halved
+# through the unit cube). Not SimpleSkin: its rotation keys are stored to 3 decimals, so not
+# unit (0.707, 0.707); three.js uses them as they are, the reference normalizes them, and its
+# skinned vertices differ by 4e-4 of the model's size with or without decimation.
+THREE_FILES = ["textured.glb", "CesiumMan.glb", "Fox.glb", "RiggedSimple.glb"]
 THREE_TOLERANCE_REL = 1e-5  # three.js's skinning against ours, of the primitive's diagonal
 
 
