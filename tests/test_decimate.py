@@ -61,7 +61,7 @@ FOLLOW_FACTOR, FOLLOW_REL = 2.0, 0.04  # the skinned surface at an animated fram
 # three.js on the decimated files: the textured vase, two characters, and RiggedSimple (halved
 # through the unit cube). Not SimpleSkin: its rotation keys are stored to 3 decimals, so not
 # unit (0.707, 0.707); three.js uses them as they are, the reference normalizes them, and its
-# skinned vertices differ by 4e-4 of the model's size with or without decimation.
+# skinned vertices differ by up to 4.5e-4 units (it is 2 tall), with or without decimation.
 THREE_FILES = ["textured.glb", "CesiumMan.glb", "Fox.glb", "RiggedSimple.glb"]
 THREE_TOLERANCE_REL = 1e-5  # three.js's skinning against ours, of the primitive's diagonal
 
