@@ -271,9 +271,10 @@ def attempts(positions: np.ndarray, free_border: bool) -> list[Attempt]:
 def border_walls(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Walls standing on the open border of triangles [T, 3] over positions [W, 3].
 
-    Each border edge (an edge of one triangle) gets a quad of two triangles, perpendicular to
-    its triangle and as tall as the edge is long, over new top vertices [B, 3] (one per border
-    vertex, numbered W, W + 1, ...). Given to fast-simplification with the surface, the walls'
+    Each border edge (an edge of one triangle) gets a quad of two triangles standing up from
+    the surface, over new top vertices [B, 3]: one per border vertex (numbered W, W + 1, ...),
+    raised along the mean normal of its border triangles by the mean length of its border
+    edges. Given to fast-simplification with the surface, the walls'
     planes join the border vertices' quadrics (Garland and Heckbert's border planes), so a
     border vertex may slide along its border but not off it, and a corner stays put. The tops
     are the new open border, which `preserve_border` locks. Returns (tops, wall triangles
