@@ -131,7 +131,8 @@ class Welded:
     vertex [V]: welded vertex of each original vertex; wedge [V]: its wedge (distinct
     attributes at one welded vertex); positions [W, 3]: welded positions; corners [T, 3]:
     original vertices of the non-degenerate original triangles; triangles [T, 3]: the same
-    as welded vertices; chart [T]: the chart of each triangle.
+    as welded vertices; chart [T]: the chart of each triangle; adjacency [A, 2]: the pairs
+    of triangles that share an edge with the same wedges at both ends (the charts' edges).
     """
 
     vertex: np.ndarray
@@ -140,6 +141,7 @@ class Welded:
     corners: np.ndarray
     triangles: np.ndarray
     chart: np.ndarray
+    adjacency: np.ndarray
 
     @property
     def first(self) -> np.ndarray:
@@ -179,6 +181,7 @@ def weld(
         corners,
         vertex[corners],
         np.asarray(chart),
+        np.asarray(adjacency, dtype=np.int64).reshape(-1, 2),
     )
 
 
@@ -388,18 +391,20 @@ def _collapse(
         if not attempt.walls or missed <= 0 or len(collapses) == 0:
             break
         goal -= missed
+    on_surface = alive < size  # the walls' tops come after
     placed = seen.copy()
-    placed[alive[alive < size]] = result[alive < size] / attempt.scale
+    placed[alive[on_surface]] = result[on_surface] / attempt.scale
     positions = welded.positions.copy()
     if as_is:
         positions = placed
     elif len(collapses):
         rest, rest_faces = _with_walls(welded.positions, welded.triangles, attempt.walls)
-        replayed, _, mapping = fast_simplification.replay_simplification(
+        replayed, replayed_faces, mapping = fast_simplification.replay_simplification(
             rest, rest_faces, collapses
         )
-        survivors = np.unique(survivor[:size][mapped[:surface][kept[:surface]]])
-        positions[survivors] = replayed[mapping[survivors]]
+        if replayed_faces.shape != kept_faces.shape:
+            raise RuntimeError("fast-simplification's replay does not match its collapses")
+        positions[alive[on_surface]] = replayed[mapping[alive[on_surface]]]
     survivor, mapped, kept = survivor[:size], mapped[:surface], kept[:surface]
     # collapses can fold two triangles onto the same three vertices: keep the first
     turned = np.argmin(mapped, axis=1)[:, None]
@@ -516,7 +521,7 @@ def reproject(
         return corners, barycentric
     wedges = welded.wedge[welded.corners]  # [T, 3]
     count = welded.corners.shape[0]
-    pairs = trimesh.graph.face_adjacency(wedges)  # triangles sharing an edge of equal wedges
+    pairs = welded.adjacency
     step = scipy.sparse.coo_matrix(
         (np.ones(2 * len(pairs)), (pairs.ravel(), pairs[:, ::-1].ravel())), (count, count)
     ).tocsr()
@@ -790,15 +795,18 @@ def simplify_primitive(
         """Of the `candidates` that reach the target, the one whose worst deviation, at rest
         or posed, is the smallest. With max_error_rel, the first within it (the others are
         not made), or when none is, one that is not."""
-        slack = REACHED_REL * total
         bound = np.inf if max_error_rel is None else max_error_rel
+
+        def rank(found: tuple[Collapsed, float, float | None]) -> tuple[bool, float]:
+            """Those that reach the target first, then the smallest worst deviation."""
+            return found[0].triangles.shape[0] > target + REACHED_REL * total, worst(found)
+
         found = []
         for done in candidates(target):
             found.append(measured(done, bound))
-            short = done.triangles.shape[0] > target + slack
-            if np.isfinite(bound) and not short and worst(found[-1]) <= bound:
+            if np.isfinite(bound) and rank(found[-1]) <= (False, bound):  # reached, within
                 break
-        return min(found, key=lambda f: (f[0].triangles.shape[0] > target + slack, worst(f)))
+        return min(found, key=rank)
 
     def within(found: tuple[Collapsed, float, float | None]) -> bool:
         return worst(found) <= max_error_rel
@@ -1113,7 +1121,6 @@ def _interpolated(
     if name == "TANGENT" and stored.decoded.shape[1] == 4:
         blended[:, 3] = stored.decoded[result.source[moved], 3]
     accessor = stored.accessor
-    values = values.copy()
     values[moved] = _encode(blended, accessor["componentType"], bool(accessor.get("normalized")))
     return values
 
