@@ -29,8 +29,8 @@ sys.path.insert(0, str(HERE))
 import run as peers  # noqa: E402  (bench/run.py: process timing, node matching, versions)
 
 from gltf_framecull import read_asset  # noqa: E402
-from gltf_framecull.accessors import read_accessor  # noqa: E402
-from gltf_framecull.animation import (  # noqa: E402
+from gltf_framecull.anim.pose import node_parents, world_matrices  # noqa: E402
+from gltf_framecull.anim.sample import (  # noqa: E402
     LocalTransforms,
     channels,
     frame_grid,
@@ -38,15 +38,15 @@ from gltf_framecull.animation import (  # noqa: E402
     read_samplers,
     rest_transforms,
 )
-from gltf_framecull.api import unprocessable  # noqa: E402
-from gltf_framecull.decimate import (  # noqa: E402
+from gltf_framecull.gltf.accessors import read_accessor  # noqa: E402
+from gltf_framecull.gltf.document import Asset  # noqa: E402
+from gltf_framecull.mesh.decimate import (  # noqa: E402
     animated_poses,
     decimate_asset,
     primitive_triangles,
     surface_deviation,
 )
-from gltf_framecull.io import Asset  # noqa: E402
-from gltf_framecull.skeleton import node_parents, world_matrices  # noqa: E402
+from gltf_framecull.pipeline import unprocessable  # noqa: E402
 
 RATIO = 0.5
 
@@ -199,7 +199,7 @@ def posed_locals(original: Asset, output: Asset, pose: tuple[int, float]) -> Loc
 
 
 def deviation(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> float:
-    """Two-sided sampled surface distance (gltf_framecull.decimate.surface_deviation, the
+    """Two-sided sampled surface distance (gltf_framecull.mesh.decimate.surface_deviation, the
     measure the tool reports) over the diagonal of `a`'s bounding box."""
     if not b[1].size:
         return float("inf")

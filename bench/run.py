@@ -3,7 +3,7 @@
 `make bench` installs the peers (bench/package.json) and runs this script with the venv's
 Python. Every tool runs as its own process, one at a time; each output is then measured here:
 keys kept, animation bytes, file bytes, wall time, peak memory, and the largest probe error
-of the project's metric (gltf_framecull.metrics) against the original. Also: the exact
+of the project's metric (gltf_framecull.measure.metrics) against the original. Also: the exact
 minimum of shared kept frames (dynamic programming) on clips of up to --dp-max-frames frames,
 against gltf-framecull's shared-frame selection. Writes bench/results.md and prints it.
 
@@ -36,8 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from gltf_framecull import api, read_asset
-from gltf_framecull.animation import (
+from gltf_framecull import pipeline, read_asset
+from gltf_framecull.anim.pose import node_parents, world_matrices
+from gltf_framecull.anim.sample import (
     LocalTransforms,
     channels,
     frame_grid,
@@ -46,16 +47,15 @@ from gltf_framecull.animation import (
     sample,
     transforms_from_values,
 )
-from gltf_framecull.io import Asset
-from gltf_framecull.metrics import (
+from gltf_framecull.gltf.document import Asset
+from gltf_framecull.gltf.prune import animation_bytes
+from gltf_framecull.measure.metrics import (
     ROWS_TIMES_PROBES,
     AnimationEvaluator,
     evaluation_times,
     vertex_error,
 )
-from gltf_framecull.probes import Probes, build_probes, model_size, probe_positions
-from gltf_framecull.repack import animation_bytes
-from gltf_framecull.skeleton import node_parents, world_matrices
+from gltf_framecull.measure.probes import Probes, build_probes, model_size, probe_positions
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -406,7 +406,7 @@ def file_bytes(asset: Asset) -> int:
 def measurable(asset: Asset, index: int) -> str:
     """'' when the animation's error can be measured, otherwise why not."""
     animation = asset.gltf["animations"][index]
-    reason = api.unprocessable(asset, animation)
+    reason = pipeline.unprocessable(asset, animation)
     if not reason:
         try:
             read_samplers(asset, animation)
@@ -694,12 +694,12 @@ class Optimality:
 
 def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator, float]:
     """gltf-framecull's shared-frame selection for one animation in the default bound, as
-    `api._plan_animation` makes it (before the written file is re-measured and frames
+    `pipeline._plan_animation` makes it (before the written file is re-measured and frames
     restored): (kept frames, the evaluator it used, the bound it selected against)."""
-    mode = api.Mode.resolve(keys="shared", max_error_rel=api.DEFAULT_MAX_ERROR_REL)
+    mode = pipeline.Mode.resolve(keys="shared", max_error_rel=pipeline.DEFAULT_MAX_ERROR_REL)
     bound = mode.bound(original.size)
-    geometry = api.Geometry(original.parents, original.rest, original.probes, None)
-    plan = api._plan_animation(original.asset, index, mode, geometry, bound)
+    geometry = pipeline.Geometry(original.parents, original.rest, original.probes, None)
+    plan = pipeline._plan_animation(original.asset, index, mode, geometry, bound)
     evaluator = AnimationEvaluator(
         original.asset,
         index,
@@ -709,7 +709,7 @@ def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator
         plan.frames,
         plan.dense,
     )
-    return int(plan.kept.sum()), evaluator, bound * api.SELECTION_MARGIN
+    return int(plan.kept.sum()), evaluator, bound * pipeline.SELECTION_MARGIN
 
 
 def _evaluator_positions(
@@ -1149,7 +1149,7 @@ plus any external buffer file; **wall s** = wall time of the whole process, from
 exit; **peak MiB** = its peak resident set size (`wait4` rusage), both taken by a bare Python
 launcher, so that the benchmark's own memory is not counted in the child's; **max error** =
 the largest distance of a probe point (skinned vertices, rigid vertices under animated
-nodes, virtual points around bare animated nodes; `gltf_framecull.probes`) between the
+nodes, virtual points around bare animated nodes; `gltf_framecull.measure.probes`) between the
 original and the output, at every frame time of the original and every midpoint between
 frames, over all animations, in scene units and as % of the model size (the rest
 bounding-box diagonal).
@@ -1175,8 +1175,8 @@ bounding-box diagonal).
   30 Hz times k/30 as float32) shows the previous step there, and that counts as a full-step
   error, although in playback it lasts only that rounding. This is what gltfpack's error on
   gltf_simple_skin_step.gltf is.
-- Target (b) needs the library's internals (`api._plan_animation`, `api.Geometry`); if they
-  change, the DP section reports the exception instead of numbers.
+- Target (b) needs the library's internals (`pipeline._plan_animation`,
+  `pipeline.Geometry`); if they change, the DP section reports the exception instead of numbers.
 """
 
 
@@ -1184,9 +1184,9 @@ def optimality_lines(found: list[Optimality], max_frames: int) -> list[str]:
     """The DP section: per file, then every animation."""
     lines = [
         f"Every measured animation of 3 to {max_frames} frames. The selection is gltf-framecull's"
-        " shared-frame selection in the default bound (`api._plan_animation` with keys="
+        " shared-frame selection in the default bound (`pipeline._plan_animation` with keys="
         '"shared": `select_within_bound` against bound × SELECTION_MARGIN = 0.001 × size × '
-        f"{api.SELECTION_MARGIN}), counted as the frames it keeps, before the written file is "
+        f"{pipeline.SELECTION_MARGIN}), counted as the frames it keeps, before the written file is "
         "re-measured (the re-measurement may restore frames that float32 storage pushes over "
         "the bound) and not `frames_after`, which counts every distinct written key time, "
         "including the own keys of samplers written losslessly. The optimum is the shortest "

@@ -6,9 +6,10 @@ their deviation (eq. 2) → frame removal → LINEAR samplers that any runtime i
 (eq. 3).
 """
 
-from .api import AnimationReport, Report, Result, cull, transform
-from .batch import FileResult, check_many, cull_many
-from .io import Asset, AssetError, read_asset, write_asset
+from .gltf.document import Asset, AssetError, read_asset, write_asset
+from .pipeline import AnimationReport, Report, Result, cull, transform
+from .shell.batch import FileResult, check_many, cull_many
+from .version import __version__
 
 __all__ = [
     "AnimationReport",
@@ -17,6 +18,7 @@ __all__ = [
     "FileResult",
     "Report",
     "Result",
+    "__version__",
     "check_many",
     "cull",
     "cull_many",
@@ -24,4 +26,3 @@ __all__ = [
     "transform",
     "write_asset",
 ]
-__version__ = "0.1.0"

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pygltflib import GLTF2
 
-from gltf_framecull.accessors import read_accessor
-from gltf_framecull.io import Asset, AssetError, read_asset
+from gltf_framecull.gltf.accessors import read_accessor
+from gltf_framecull.gltf.document import Asset, AssetError, read_asset
 
 
 def asset_with(accessors: list[dict], views: list[dict], data: bytes) -> Asset:

@@ -10,7 +10,7 @@ from conftest import MOCAP_ASSETS, REAL_ASSETS, assert_valid_output
 from reference import load_document, vertex_error
 
 from gltf_framecull import cull
-from gltf_framecull.select import select_within_bound
+from gltf_framecull.anim.select import select_within_bound
 
 SYNTHETIC = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
 

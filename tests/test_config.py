@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 from gltf_framecull import read_asset
-from gltf_framecull.api import PRESETS
-from gltf_framecull.cli import main
-from gltf_framecull.config import find_config
-from gltf_framecull.settings import output_settings
+from gltf_framecull.gltf.record import output_settings
+from gltf_framecull.pipeline import PRESETS
+from gltf_framecull.shell.cli import main
+from gltf_framecull.shell.config import find_config
 
 
 @pytest.fixture

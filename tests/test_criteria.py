@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gltf_framecull.criteria import (
+from gltf_framecull.anim.criteria import (
     acceleration_deviations,
     acceleration_sums,
     joint_accelerations,
 )
-from gltf_framecull.select import kept_count, select_by_thresholds, select_fraction
+from gltf_framecull.anim.select import kept_count, select_by_thresholds, select_fraction
 
 
 def test_eq1_on_uniform_frames_by_hand() -> None:

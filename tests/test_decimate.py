@@ -26,9 +26,8 @@ from reference import Reference
 from scipy.spatial import cKDTree
 
 from gltf_framecull import Report, cull, read_asset
-from gltf_framecull.accessors import NORMALIZED_DIVISOR
-from gltf_framecull.cli import main
-from gltf_framecull.decimate import (
+from gltf_framecull.gltf.accessors import NORMALIZED_DIVISOR
+from gltf_framecull.mesh.decimate import (
     AGGRESSIVENESS,
     MIN_TRIANGLES,
     REACHED_REL,
@@ -46,6 +45,7 @@ from gltf_framecull.decimate import (
     surface_deviation,
     weld,
 )
+from gltf_framecull.shell.cli import main
 
 _spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "generate.py")
 generate = importlib.util.module_from_spec(_spec)

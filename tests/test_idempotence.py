@@ -13,14 +13,14 @@ from reference import load_document, vertex_error
 
 import gltf_framecull
 from gltf_framecull import cull, read_asset, write_asset
-from gltf_framecull.cli import main
-from gltf_framecull.settings import (
+from gltf_framecull.gltf.record import (
     RECORD_KEY,
     animation_digest,
     output_options,
     output_settings,
     why_process,
 )
+from gltf_framecull.shell.cli import main
 
 DEFAULT_MODE = {
     "keep": None,

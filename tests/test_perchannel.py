@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from gltf_framecull.animation import Sampler
-from gltf_framecull.perchannel import simplify
+from gltf_framecull.anim.sample import Sampler
+from gltf_framecull.plan.perchannel import simplify
 
 
 def polyline(breaks: list[float], values: list[list[float]], keys: int) -> Sampler:

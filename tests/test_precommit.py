@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from gltf_framecull.cli import main
+from gltf_framecull.shell.cli import main
 
 ASSETS = ["chain.glb", "layouts.gltf", "layouts.bin"]
 GIT = shutil.which("git")

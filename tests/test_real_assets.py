@@ -10,7 +10,7 @@ from conftest import MOCAP_ASSETS, REAL_ASSETS, assert_valid_output
 from reference import Reference, joint_error
 
 from gltf_framecull import cull
-from gltf_framecull.select import kept_count
+from gltf_framecull.anim.select import kept_count
 
 
 def tracked(source: Path, animation: int) -> list[int]:

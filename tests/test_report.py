@@ -18,9 +18,9 @@ from conftest import REAL_ASSETS
 from reference import Reference, vertex_positions
 
 from gltf_framecull import cull
-from gltf_framecull.io import read_asset
+from gltf_framecull.gltf.document import read_asset
 
-report = pytest.importorskip("gltf_framecull.report", reason="matplotlib is not installed")
+report = pytest.importorskip("gltf_framecull.shell.report", reason="matplotlib is not installed")
 Image = pytest.importorskip("PIL.Image", reason="Pillow is not installed")
 
 CESIUM = [p for p in REAL_ASSETS if p.id in ("CesiumMan.glb", "missing")]
@@ -277,7 +277,7 @@ def test_painters_order_and_front_projection() -> None:
 
 
 def test_asset_without_meshes_gets_timelines_only(synthetic: Path, tmp_path: Path) -> None:
-    from gltf_framecull.io import write_asset
+    from gltf_framecull.gltf.document import write_asset
 
     asset = read_asset(synthetic / "rigid.gltf")
     for node in asset.gltf["nodes"]:
@@ -328,10 +328,10 @@ def test_cli_report_flag(synthetic: Path, tmp_path: Path) -> None:
 def test_cli_report_without_matplotlib_exits_2(
     synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
 ) -> None:
-    from gltf_framecull import cli as command
+    from gltf_framecull.shell import cli as command
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` fails
-    monkeypatch.delitem(sys.modules, "gltf_framecull.report")
+    monkeypatch.delitem(sys.modules, "gltf_framecull.shell.report")
     out = tmp_path / "o.glb"
     with pytest.raises(SystemExit) as exit_info:
         command.main([str(synthetic / "chain.glb"), str(out), "--report", str(tmp_path / "r.html")])

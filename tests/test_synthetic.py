@@ -13,8 +13,8 @@ from conftest import ROOT, assert_valid_output, validate
 from reference import Reference, joint_error, load_document
 
 from gltf_framecull import cull, read_asset
-from gltf_framecull.accessors import read_accessor
-from gltf_framecull.animation import channels, read_samplers
+from gltf_framecull.anim.sample import channels, read_samplers
+from gltf_framecull.gltf.accessors import read_accessor
 
 _spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "generate.py")
 generate = importlib.util.module_from_spec(_spec)

@@ -26,7 +26,15 @@ import pytest
 from conftest import JS_DIR, MOCAP_ASSETS, REAL_ASSETS
 
 from gltf_framecull import Asset, read_asset
-from gltf_framecull.animation import (
+from gltf_framecull.anim.pose import (
+    depth_levels,
+    node_matrices,
+    node_parents,
+    pose,
+    quaternion_matrices,
+    world_matrices,
+)
+from gltf_framecull.anim.sample import (
     Sampler,
     channels,
     frame_grid,
@@ -36,15 +44,7 @@ from gltf_framecull.animation import (
     rest_transforms,
     sample,
 )
-from gltf_framecull.probes import model_size
-from gltf_framecull.skeleton import (
-    depth_levels,
-    node_matrices,
-    node_parents,
-    pose,
-    quaternion_matrices,
-    world_matrices,
-)
+from gltf_framecull.measure.probes import model_size
 
 TOLERANCE_REL = 1e-5  # of the model size, absolute, per coordinate (the project's spec)
 MAX_ANIMATIONS = 4  # culled animations compared per file, those with the most keys

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from .animation import Channel, Sampler, interpolate, midpoints, sample
-from .probes import Probes, probe_anchors, probe_positions
-from .select import select_within_bound, span_rows
+from ..anim.sample import Channel, Sampler, interpolate, midpoints, sample
+from ..anim.select import select_within_bound, span_rows
+from ..measure.probes import Probes, probe_anchors, probe_positions
 
 SPAN_ROWS = 1 << 18  # evaluation rows rebuilt at once (bounds memory)
 

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from .accessors import read_accessor
-from .io import Asset
+from ..gltf.accessors import read_accessor
+from ..gltf.document import Asset
 
 DEFAULT_BUDGET = 2048
 VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal

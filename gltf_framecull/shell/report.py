@@ -40,15 +40,15 @@ try:
 except ImportError as exc:  # pragma: no cover - only without the `report` extra
     raise ImportError("the HTML report needs matplotlib: install gltf-framecull[report]") from exc
 
-from .accessors import read_accessor
-from .animation import channels, frame_grid, local_transforms, read_samplers, rest_transforms
-from .io import Asset, atomic_write
-from .metrics import PointError
-from .probes import Probes, build_probes, probe_positions
-from .skeleton import node_parents, world_matrices
+from ..anim.pose import node_parents, world_matrices
+from ..anim.sample import channels, frame_grid, local_transforms, read_samplers, rest_transforms
+from ..gltf.accessors import read_accessor
+from ..gltf.document import Asset, atomic_write
+from ..measure.metrics import PointError
+from ..measure.probes import Probes, build_probes, probe_positions
 
 if TYPE_CHECKING:
-    from .api import AnimationPlan, AnimationReport, Report
+    from ..pipeline import AnimationPlan, AnimationReport, Report
 
 DPI = 80
 # 688 + 352 + 96 = 1136 px: the figures are shown 1:1 in a 1280 px wide window

@@ -19,22 +19,9 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from . import criteria, perchannel
-from .accessors import COMPONENT_DTYPES, FLOAT
-from .animation import Sampler, channels, frame_grid, read_samplers, rest_transforms, sample
-from .decimate import (
-    Decimation,
-    PrimitiveReport,
-    animated_poses,
-    check_options,
-    decimate_asset,
-    triangle_count,
-)
-from .io import Asset, AssetError, atomic_write, file_bytes, read_asset, round_trip, write_asset
-from .metrics import AnimationEvaluator, PointError, joint_error, vertex_error
-from .probes import Probes, build_probes, model_size
-from .repack import animation_bytes, repack
-from .rewrite import (
+from .anim import criteria
+from .anim.pose import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+from .anim.rewrite import (
     AccessorWriter,
     NewSampler,
     drop_rest_channels,
@@ -44,15 +31,37 @@ from .rewrite import (
     sign_continuous,
     write_samplers,
 )
-from .select import (
+from .anim.sample import Sampler, channels, frame_grid, read_samplers, rest_transforms, sample
+from .anim.select import (
     Selection,
     removal_rank,
     select_by_thresholds,
     select_fraction,
     select_within_bound,
 )
-from .settings import NO_RECORD, output_settings, stamp, why_process
-from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+from .gltf.accessors import COMPONENT_DTYPES, FLOAT
+from .gltf.document import (
+    Asset,
+    AssetError,
+    atomic_write,
+    file_bytes,
+    read_asset,
+    round_trip,
+    write_asset,
+)
+from .gltf.prune import animation_bytes, repack
+from .gltf.record import NO_RECORD, output_settings, stamp, why_process
+from .measure.metrics import AnimationEvaluator, PointError, joint_error, vertex_error
+from .measure.probes import Probes, build_probes, model_size
+from .mesh.decimate import (
+    Decimation,
+    PrimitiveReport,
+    animated_poses,
+    check_options,
+    decimate_asset,
+    triangle_count,
+)
+from .plan import perchannel
 
 DEFAULT_MAX_ERROR_REL = 0.001
 # Named sets of `cull` options (the CLI's --preset; explicit options override them).
@@ -725,7 +734,7 @@ def cull(
     """
     report_path = None if report is None else Path(report)
     if report_path is not None:
-        from .report import write_report  # needs matplotlib: fails before anything is written
+        from .shell.report import write_report  # needs matplotlib: fails before anything is written
     started = time.perf_counter()
     original = read_asset(src)
     dst = Path(src if dst is None else dst)

@@ -16,7 +16,7 @@ from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
-from . import batch
+from ..shell import batch
 from .batch import ALREADY, FAILED, PROCESSED, WOULD_CHANGE, FileResult
 
 EXIT_OK, EXIT_WOULD_CHANGE, EXIT_BAD_INPUT = 0, 1, 2

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .io import Asset, AssetError
+from .document import Asset, AssetError
 
 COMPONENT_DTYPES: dict[int, np.dtype[Any]] = {
     5120: np.dtype("<i1"),

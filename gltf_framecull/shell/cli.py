@@ -17,10 +17,10 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, NoReturn
 
-from . import config
-from .api import PRESETS, Report, cull
-from .io import AssetError
-from .settings import RUN_OPTIONS, cull_options, output_options, output_settings
+from ..gltf.document import AssetError
+from ..gltf.record import RUN_OPTIONS, cull_options, output_options, output_settings
+from ..pipeline import PRESETS, Report, cull
+from ..shell import config
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
@@ -277,7 +277,7 @@ def _parse(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.
 
 def _many(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """--in-place, --check and --out-dir (console.py)."""
-    from . import console
+    from ..shell import console
 
     for name in RUN_OPTIONS - {"force"}:
         if getattr(args, name, None) not in (None, False):

@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from .accessors import FLOAT, encode_components
-from .animation import Sampler, sample
+from ..gltf.accessors import FLOAT, encode_components
+from .sample import Sampler, sample
 
 ACCESSOR_TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4"}
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .settings import BOUNDED_OPTIONS, MODE_OPTIONS
+from ..gltf.record import BOUNDED_OPTIONS, MODE_OPTIONS
 
 FILE_NAME = ".gltf-framecull.toml"
 PYPROJECT = "pyproject.toml"

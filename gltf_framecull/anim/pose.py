@@ -10,8 +10,15 @@ from typing import Any
 
 import numpy as np
 
-from .animation import Channel, LocalTransforms, Sampler, channels, local_transforms, read_samplers
-from .io import Asset, AssetError
+from ..gltf.document import Asset, AssetError
+from .sample import (
+    Channel,
+    LocalTransforms,
+    Sampler,
+    channels,
+    local_transforms,
+    read_samplers,
+)
 
 
 def node_parents(asset: Asset) -> np.ndarray:

@@ -24,8 +24,9 @@ import inspect
 import json
 from typing import Any
 
+from ..version import __version__
 from .accessors import read_accessor
-from .io import Asset, AssetError
+from .document import Asset, AssetError
 
 RECORD_KEY = "gltf-framecull"
 RUN_OPTIONS = frozenset({"force", "report"})  # keyword options of `cull` not shaping the output
@@ -38,7 +39,7 @@ def cull_options() -> dict[str, Any]:
     """`cull`'s keyword options and their defaults: the CLI flags, config keys and batch
     options (option `max_error_rel` is flag `--max-error-rel` and config key
     `max-error-rel`)."""
-    from .api import cull
+    from ..pipeline import cull
 
     return {
         p.name: p.default
@@ -56,7 +57,7 @@ def output_settings(options: dict[str, Any]) -> dict[str, Any]:
     """The settings record of `cull` called with `options` (missing ones take their
     defaults; names that are not output options are ignored). JSON-normalized, so it
     compares equal to a record read back from a file. Raises ValueError for bad options."""
-    from .api import Mode
+    from ..pipeline import Mode
 
     settings = {name: options.get(name, default) for name, default in output_options().items()}
     mode = Mode.resolve(keys=settings["keys"], **{n: settings[n] for n in MODE_OPTIONS})
@@ -101,8 +102,6 @@ def read_record(asset: Asset) -> dict[str, Any] | None:
 def stamp(asset: Asset, settings: dict[str, Any]) -> str:
     """Write the record into `asset.gltf` (call it on the final document: the digest is
     of its animations). Returns a warning, or '' when the record was written."""
-    from . import __version__
-
     extras = asset.gltf.setdefault("asset", {}).setdefault("extras", {})
     if not isinstance(extras, dict):
         return "asset.extras is not an object: no record written, the file will be processed again"

@@ -26,8 +26,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from .io import AssetError, read_asset
-from .settings import output_settings, why_process
+from ..gltf.document import AssetError, read_asset
+from ..gltf.record import output_settings, why_process
 
 SUFFIXES = (".glb", ".gltf")
 PROCESSED, ALREADY, FAILED = "processed", "already processed", "failed"
@@ -107,7 +107,7 @@ def _failure(source: Path, target: Path, problem: str, started: float) -> FileRe
 
 def run_one(source: Path, target: Path, options: dict[str, Any]) -> FileResult:
     """`cull(source, target, **options)` as a FileResult; never raises for a bad file."""
-    from .api import cull
+    from ..pipeline import cull
 
     started = time.perf_counter()
     if source.suffix.lower() not in SUFFIXES:

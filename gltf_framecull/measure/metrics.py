@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .animation import (
+from ..anim.pose import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+from ..anim.sample import (
     Sampler,
     channels,
     frame_grid,
@@ -25,10 +26,9 @@ from .animation import (
     sample,
     transforms_from_values,
 )
-from .io import Asset
+from ..anim.select import span_rows
+from ..gltf.document import Asset
 from .probes import Probes, probe_positions
-from .select import span_rows
-from .skeleton import joint_positions, node_parents, pose, tracked_nodes, world_matrices
 
 ROWS_TIMES_PROBES = 1 << 19  # times × probe points evaluated at once (bounds memory)
 JOINT_ROWS_TIMES_NODES = 1 << 18  # times × nodes posed at once by joint_error

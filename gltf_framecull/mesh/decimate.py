@@ -49,8 +49,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .accessors import COMPONENT_DTYPES, FLOAT, NORMALIZED_DIVISOR, read_accessor
-from .animation import (
+from ..anim.pose import skin_joints, world_matrices
+from ..anim.sample import (
     LocalTransforms,
     channels,
     frame_grid,
@@ -58,9 +58,9 @@ from .animation import (
     read_samplers,
     rest_transforms,
 )
-from .io import Asset, AssetError
-from .probes import skin_data
-from .skeleton import skin_joints, world_matrices
+from ..gltf.accessors import COMPONENT_DTYPES, FLOAT, NORMALIZED_DIVISOR, read_accessor
+from ..gltf.document import Asset, AssetError
+from ..measure.probes import skin_data
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .accessors import read_accessor
-from .io import Asset, AssetError
+from ..gltf.accessors import read_accessor
+from ..gltf.document import Asset, AssetError
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
 TIME_TOLERANCE = 1e-6  # s: key times closer than this are one frame of the grid
