@@ -24,9 +24,15 @@ $(FIXTURES): fixtures/generate.py $(STAMP)
 
 fixtures: $(FIXTURES)
 
-demo: $(STAMP) $(FIXTURES)
+# A generated dancer (25 joints, 4 s at 120 fps, like motion capture) culled at the default
+# bound, with the HTML report beside it.
+demo: $(STAMP)
 	mkdir -p $(DEMO_OUT)
-	$(BIN)/gltf-framecull fixtures/chain.glb $(DEMO_OUT)/chain.glb
+	$(BIN)/python fixtures/demo.py $(DEMO_OUT)/dancer.glb
+	$(BIN)/gltf-framecull $(DEMO_OUT)/dancer.glb $(DEMO_OUT)/dancer.small.glb \
+		--report $(DEMO_OUT)/dancer.html
+	@echo "Open $(DEMO_OUT)/dancer.html in a browser: the error over time against the bound,"
+	@echo "the frames kept, the paper's scores and the worst frame drawn."
 
 # tests/test_report.py opens the HTML report in headless Chromium (Debian's `chromium`):
 # installed here when missing and running as root; otherwise that test skips and says why.
@@ -37,10 +43,12 @@ chromium:
 
 test: $(STAMP) $(NODE_TOOLS) $(FIXTURES) chromium
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/lint-imports
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) build tests/js/node_modules fixtures/*.glb fixtures/*.gltf fixtures/*.bin

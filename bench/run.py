@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from gltf_framecull import pipeline, read_asset
+from gltf_framecull import Options, read_asset
 from gltf_framecull.anim.pose import node_parents, world_matrices
 from gltf_framecull.anim.sample import (
     LocalTransforms,
@@ -56,6 +56,8 @@ from gltf_framecull.measure.metrics import (
     vertex_error,
 )
 from gltf_framecull.measure.probes import Probes, build_probes, model_size, probe_positions
+from gltf_framecull.plan import state as plan_state
+from gltf_framecull.plan.planner import plan_animation
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -406,7 +408,7 @@ def file_bytes(asset: Asset) -> int:
 def measurable(asset: Asset, index: int) -> str:
     """'' when the animation's error can be measured, otherwise why not."""
     animation = asset.gltf["animations"][index]
-    reason = pipeline.unprocessable(asset, animation)
+    reason = plan_state.unprocessable(asset, animation)
     if not reason:
         try:
             read_samplers(asset, animation)
@@ -694,12 +696,12 @@ class Optimality:
 
 def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator, float]:
     """gltf-framecull's shared-frame selection for one animation in the default bound, as
-    `pipeline._plan_animation` makes it (before the written file is re-measured and frames
+    `plan.planner.plan_animation` makes it (before the written file is re-measured and frames
     restored): (kept frames, the evaluator it used, the bound it selected against)."""
-    mode = pipeline.Mode.resolve(keys="shared", max_error_rel=pipeline.DEFAULT_MAX_ERROR_REL)
+    mode = Options.make(keys="shared")
     bound = mode.bound(original.size)
-    geometry = pipeline.Geometry(original.parents, original.rest, original.probes, None)
-    plan = pipeline._plan_animation(original.asset, index, mode, geometry, bound)
+    geometry = plan_state.Geometry(original.parents, original.rest, original.probes, None)
+    plan = plan_animation(original.asset, index, mode, geometry, bound)
     evaluator = AnimationEvaluator(
         original.asset,
         index,
@@ -709,7 +711,7 @@ def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator
         plan.frames,
         plan.dense,
     )
-    return int(plan.kept.sum()), evaluator, bound * pipeline.SELECTION_MARGIN
+    return int(plan.kept.sum()), evaluator, bound * plan_state.SELECTION_MARGIN
 
 
 def _evaluator_positions(
@@ -1175,8 +1177,8 @@ bounding-box diagonal).
   30 Hz times k/30 as float32) shows the previous step there, and that counts as a full-step
   error, although in playback it lasts only that rounding. This is what gltfpack's error on
   gltf_simple_skin_step.gltf is.
-- Target (b) needs the library's internals (`pipeline._plan_animation`,
-  `pipeline.Geometry`); if they change, the DP section reports the exception instead of numbers.
+- Target (b) needs the library's internals (`plan.planner.plan_animation`,
+  `plan.state.Geometry`); if they change, the DP section reports the exception instead of numbers.
 """
 
 
@@ -1184,9 +1186,10 @@ def optimality_lines(found: list[Optimality], max_frames: int) -> list[str]:
     """The DP section: per file, then every animation."""
     lines = [
         f"Every measured animation of 3 to {max_frames} frames. The selection is gltf-framecull's"
-        " shared-frame selection in the default bound (`pipeline._plan_animation` with keys="
+        " shared-frame selection in the default bound (`plan.planner.plan_animation` with keys="
         '"shared": `select_within_bound` against bound × SELECTION_MARGIN = 0.001 × size × '
-        f"{pipeline.SELECTION_MARGIN}), counted as the frames it keeps, before the written file is "
+        f"{plan_state.SELECTION_MARGIN}), counted as the frames it keeps, before the written "
+        "file is "
         "re-measured (the re-measurement may restore frames that float32 storage pushes over "
         "the bound) and not `frames_after`, which counts every distinct written key time, "
         "including the own keys of samplers written losslessly. The optimum is the shortest "

@@ -6,7 +6,8 @@ import copy
 import shutil
 from pathlib import Path
 
-from gltf_framecull import cull, read_asset, transform, write_asset
+from gltf_framecull import PRESETS, Options, cull, cull_many, read_asset, transform, write_asset
+from gltf_framecull.shell.cli import main
 
 
 def test_transform_in_memory_writes_what_cull_writes(synthetic: Path, tmp_path: Path) -> None:
@@ -44,3 +45,42 @@ def test_cull_without_dst_rewrites_in_place(synthetic: Path, tmp_path: Path) -> 
     processed = path.read_bytes()
     second = cull(path)
     assert second.status == "already processed" and path.read_bytes() == processed
+
+
+def test_transform_reports_the_document_it_returns_not_a_file(
+    synthetic: Path, tmp_path: Path
+) -> None:
+    """A .gltf in memory: nothing is written, so no output path; the byte count is that of
+    the returned document as a GLB (what write_asset gives a .glb), and cull's report counts
+    the .gltf and .bin it wrote."""
+    asset = read_asset(synthetic / "layouts.gltf")
+    done = transform(asset)
+    assert done.report.output is None
+    glb = tmp_path / "memory.glb"
+    assert done.report.file_bytes_after == write_asset(done.asset, glb) == glb.stat().st_size
+    assert not (synthetic / "layouts.glb").exists()
+    by_file = cull(synthetic / "layouts.gltf", tmp_path / "out.gltf")
+    written = (tmp_path / "out.gltf").stat().st_size + (tmp_path / "out.bin").stat().st_size
+    assert by_file.output == str(tmp_path / "out.gltf")
+    assert by_file.file_bytes_after == written
+
+
+def test_a_preset_from_python_is_the_preset_on_the_command_line(
+    synthetic: Path, tmp_path: Path
+) -> None:
+    """`preset="mobile"` reaches cull, transform and cull_many, and writes the same bytes as
+    the command line's --preset mobile; an option given beside it wins."""
+    source = synthetic / "chain.glb"
+    assert main([str(source), str(tmp_path / "cli.glb"), "--preset", "mobile"]) == 0
+    report = cull(source, tmp_path / "api.glb", preset="mobile")
+    assert (tmp_path / "api.glb").read_bytes() == (tmp_path / "cli.glb").read_bytes()
+    assert report.settings["decimate"] == PRESETS["mobile"]["decimate"]
+    assert report.error_bound == PRESETS["mobile"]["max_error_rel"] * report.model_size
+    [batch] = cull_many([source], tmp_path / "many", preset="mobile")
+    assert (tmp_path / "many" / "chain.glb").read_bytes() == (tmp_path / "cli.glb").read_bytes()
+    assert batch.report["settings"] == report.settings
+    tighter = transform(read_asset(source), preset="mobile", max_error_rel=0.0005)
+    assert tighter.report.settings["max_error_rel"] == 0.0005
+    assert tighter.report.settings["decimate"] == PRESETS["mobile"]["decimate"]
+    paper = transform(read_asset(source), Options.make(preset="mobile", keep=0.5))
+    assert paper.report.error_bound is None and paper.report.settings["decimate"] == 0.5

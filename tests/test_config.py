@@ -13,7 +13,7 @@ import pytest
 
 from gltf_framecull import read_asset
 from gltf_framecull.gltf.record import output_settings
-from gltf_framecull.pipeline import PRESETS
+from gltf_framecull.options import PRESETS
 from gltf_framecull.shell.cli import main
 from gltf_framecull.shell.config import find_config
 

@@ -16,7 +16,6 @@ from gltf_framecull import cull, read_asset, write_asset
 from gltf_framecull.gltf.record import (
     RECORD_KEY,
     animation_digest,
-    output_options,
     output_settings,
     why_process,
 )
@@ -34,7 +33,9 @@ DEFAULT_SETTINGS = output_settings({})  # DEFAULT_MODE and every other option's 
 
 
 def test_the_settings_are_every_option_that_shapes_the_output() -> None:
-    assert DEFAULT_SETTINGS.keys() == output_options().keys()
+    assert tuple(DEFAULT_SETTINGS) == (
+        "keep", "ta", "td", "max_error", "max_error_rel", "keys", "decimate", "decimate_error"
+    )
     assert {k: DEFAULT_SETTINGS[k] for k in DEFAULT_MODE} == DEFAULT_MODE
     assert "force" not in DEFAULT_SETTINGS and "report" not in DEFAULT_SETTINGS
     assert output_settings({"max_error_rel": 0.001, "keys": "auto"}) == DEFAULT_SETTINGS

@@ -216,7 +216,11 @@ atomic_write = _atomic_write
 
 
 def write_asset(
-    asset: Asset, path: str | os.PathLike[str], *, buffer_uri: str | None = None
+    asset: Asset,
+    path: str | os.PathLike[str],
+    *,
+    buffer_uri: str | None = None,
+    files: dict[Path, bytes] | None = None,
 ) -> int:
     """Write `asset` to `path`: GLB for `.glb`, JSON + buffers for `.gltf`. Returns the
     bytes written (the file and its buffer file; copied images not counted).
@@ -225,28 +229,22 @@ def write_asset(
     the buffer is embedded as a data URI when the input's buffers were embedded, otherwise
     written next to the file as `<stem>.bin`, or at the relative `buffer_uri` when given.
     External images are copied next to the output when it goes to another folder. Nothing
-    is written unless everything can be.
+    is written unless everything can be. `files`: `serialize(asset, path)` when the caller
+    already has it (a document is serialized once).
     """
     path = Path(path)
-    files = file_bytes(asset, path, buffer_uri=buffer_uri)
+    if files is None:
+        files = serialize(asset, path, buffer_uri=buffer_uri)
     _copy_images(asset, path.parent)
     _atomic_write(files)
     return sum(len(content) for content in files.values())
 
 
-def round_trip(asset: Asset) -> Asset:
-    """`asset` as a reader sees it once written: serialized to GLB bytes and parsed back,
-    in memory (the buffer bytes and JSON numbers are exactly those `write_asset` writes)."""
-    path = asset.path.with_suffix(".glb")
-    result = parse_asset(path, file_bytes(asset, path)[path])
-    result.source_dir = asset.source_dir
-    return result
-
-
-def file_bytes(
+def serialize(
     asset: Asset, path: str | os.PathLike[str], *, buffer_uri: str | None = None
 ) -> dict[Path, bytes]:
-    """The files `write_asset(asset, path)` writes and their bytes (see there)."""
+    """The files `write_asset(asset, path)` writes and their bytes (see there): the one
+    encoder of a document."""
     path = Path(path)
     doc = json.loads(json.dumps(asset.gltf))
     binary = asset.buffers[0] if asset.buffers else None

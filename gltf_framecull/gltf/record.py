@@ -1,11 +1,11 @@
 """What was done to a file, recorded in the file itself, so that the tool is idempotent.
 
 Every output carries `asset.extras["gltf-framecull"] = {"version", "settings", "animations"}`:
-- `settings`: every keyword option of `cull` that shapes the output and is not None, with
-  the mode filled in with its default (`cull()` and `cull(max_error_rel=0.001)` both record
-  `{"max_error_rel": 0.001, "keys": "auto"}`). Options added to `cull` are recorded by that
-  alone; `RUN_OPTIONS` lists the ones that do not shape the output. An option missing from
-  a record had its default there;
+- `settings`: every option of `Options` that shapes the output (role OUTPUT) and is not
+  None, with the mode filled in with its default and a preset expanded (`cull()` and
+  `cull(max_error_rel=0.001)` both record `{"max_error_rel": 0.001, "keys": "auto"}`; the
+  preset's name is not recorded, its values are). An option missing from a record had its
+  default there;
 - `animations`: a SHA-256 of the animation data as written (channels, interpolations and the
   stored key times and values), so an animation edited afterwards, by a tool that keeps
   `asset.extras`, is processed again;
@@ -20,49 +20,23 @@ is: its error is measured against that input, not against the file before the fi
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 from typing import Any
 
+from ..options import DEFAULTS, OUTPUT_OPTIONS, Options
 from ..version import __version__
 from .accessors import read_accessor
 from .document import Asset, AssetError
 
 RECORD_KEY = "gltf-framecull"
-RUN_OPTIONS = frozenset({"force", "report"})  # keyword options of `cull` not shaping the output
-MODE_OPTIONS = ("keep", "ta", "td", "max_error", "max_error_rel")  # give one (api.Mode)
-BOUNDED_OPTIONS = ("max_error", "max_error_rel")
 NO_RECORD = "not processed by gltf-framecull yet"
 
 
-def cull_options() -> dict[str, Any]:
-    """`cull`'s keyword options and their defaults: the CLI flags, config keys and batch
-    options (option `max_error_rel` is flag `--max-error-rel` and config key
-    `max-error-rel`)."""
-    from ..pipeline import cull
-
-    return {
-        p.name: p.default
-        for p in inspect.signature(cull).parameters.values()
-        if p.kind is p.KEYWORD_ONLY
-    }
-
-
-def output_options() -> dict[str, Any]:
-    """The options of `cull_options()` that shape the output, with their defaults."""
-    return {k: v for k, v in cull_options().items() if k not in RUN_OPTIONS}
-
-
 def output_settings(options: dict[str, Any]) -> dict[str, Any]:
-    """The settings record of `cull` called with `options` (missing ones take their
-    defaults; names that are not output options are ignored). JSON-normalized, so it
-    compares equal to a record read back from a file. Raises ValueError for bad options."""
-    from ..pipeline import Mode
-
-    settings = {name: options.get(name, default) for name, default in output_options().items()}
-    mode = Mode.resolve(keys=settings["keys"], **{n: settings[n] for n in MODE_OPTIONS})
-    settings.update({n: getattr(mode, n) for n in (*MODE_OPTIONS, "keys")})
-    return json.loads(json.dumps(settings))
+    """The settings record of a run with `options` (by name; missing ones take their
+    defaults, a preset is applied): `Options.make(**options).record()`. Raises
+    OptionsError (a ValueError) for bad options."""
+    return Options.make(**options).record()
 
 
 def _accessor_digest(digest: Any, asset: Asset, index: Any) -> None:
@@ -121,7 +95,7 @@ def why_process(asset: Asset, settings: dict[str, Any]) -> str:
         return NO_RECORD
     recorded = record.get("settings")
     recorded = recorded if isinstance(recorded, dict) else {}
-    defaults = json.loads(json.dumps(output_options()))
+    defaults = json.loads(json.dumps({name: DEFAULTS[name] for name in OUTPUT_OPTIONS}))
     recorded = {name: recorded.get(name, defaults.get(name)) for name in settings}
     differ = [
         f"{name} {recorded[name]!r} -> {value!r}"

@@ -9,7 +9,7 @@ processes (default: the CPU cores), or on the `executor` given, e.g. a Dask clus
 cluster). A file that fails is reported in its `FileResult`; the others go on.
 
 `check_many(paths, **options)` writes nothing: a file would change unless it already carries
-the record of these settings (settings.py), which is exactly when `cull` in place would
+the record of these settings (gltf/record.py), which is exactly when `cull` in place would
 leave it as it is. No file is processed to find out.
 """
 
@@ -22,41 +22,19 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from ..gltf.document import AssetError, read_asset
-from ..gltf.record import output_settings, why_process
+from ..gltf.document import read_asset
+from ..gltf.record import why_process
+from ..options import Options
+from ..pipeline import cull
+from ..results import FileResult, FileStatus
+from .errors import bad_input
 
 SUFFIXES = (".glb", ".gltf")
-PROCESSED, ALREADY, FAILED = "processed", "already processed", "failed"
-UP_TO_DATE, WOULD_CHANGE = "up to date", "would change"
-
-
-@dataclass
-class FileResult:
-    """The outcome for one file. status: "processed", "already processed" or "failed"
-    (cull_many); "up to date", "would change" or "failed" (check_many). `report` is
-    `Report.to_dict()` when the file was processed or passed through."""
-
-    input: str
-    output: str
-    status: str
-    error: str = ""  # failed: one line naming the file and the problem
-    reason: str = ""  # check_many: why the file would change
-    report: dict[str, Any] | None = None
-    seconds: float = 0.0
-
-    @property
-    def ok(self) -> bool:
-        return self.status != FAILED
-
-    def to_dict(self) -> dict[str, Any]:
-        """The per-file object of the CLI's `--json`: the report's keys, or the error."""
-        if self.report is not None:
-            return {**self.report, "status": self.status}
-        return {k: v for k, v in asdict(self).items() if k != "report"}
+PROCESSED, ALREADY, FAILED = FileStatus.PROCESSED, FileStatus.ALREADY, FileStatus.FAILED
+UP_TO_DATE, WOULD_CHANGE = FileStatus.UP_TO_DATE, FileStatus.WOULD_CHANGE
 
 
 def default_jobs() -> int:
@@ -105,25 +83,17 @@ def _failure(source: Path, target: Path, problem: str, started: float) -> FileRe
     )
 
 
-def run_one(source: Path, target: Path, options: dict[str, Any]) -> FileResult:
-    """`cull(source, target, **options)` as a FileResult; never raises for a bad file."""
-    from ..pipeline import cull
-
+def run_one(source: Path, target: Path, options: Options) -> FileResult:
+    """`cull(source, target, options)` as a FileResult; never raises for a bad file."""
     started = time.perf_counter()
     if source.suffix.lower() not in SUFFIXES:
         return _failure(source, target, f"{source}: not a .glb or .gltf file", started)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        report = cull(source, target, **options)
-    except AssetError as exc:
-        return _failure(source, target, str(exc), started)
-    except (KeyError, TypeError, IndexError, ValueError) as exc:
-        problem = f"{source}: malformed glTF ({type(exc).__name__}: {exc})"
-        return _failure(source, target, problem, started)
-    except OSError as exc:
-        return _failure(source, target, f"{target}: cannot write ({exc.strerror or exc})", started)
+        report = cull(source, target, options)
     except Exception as exc:  # one file's failure must not stop a batch
-        return _failure(source, target, f"{source}: {type(exc).__name__}: {exc}", started)
+        problem = bad_input(exc, source, target) or f"{source}: {type(exc).__name__}: {exc}"
+        return _failure(source, target, problem, started)
     status = ALREADY if report.status == ALREADY else PROCESSED
     return FileResult(
         str(source), str(target), status, report=report.to_dict(), seconds=report.seconds
@@ -137,8 +107,11 @@ def check_one(source: Path, settings: dict[str, Any]) -> FileResult:
         return _failure(source, source, f"{source}: not a .glb or .gltf file", started)
     try:
         reason = why_process(read_asset(source), settings)
-    except AssetError as exc:
-        return _failure(source, source, str(exc), started)
+    except Exception as exc:
+        problem = bad_input(exc, source)
+        if problem is None:
+            raise
+        return _failure(source, source, problem, started)
     status = WOULD_CHANGE if reason else UP_TO_DATE
     seconds = time.perf_counter() - started
     return FileResult(str(source), str(source), status, reason=reason, seconds=seconds)
@@ -147,7 +120,7 @@ def check_one(source: Path, settings: dict[str, Any]) -> FileResult:
 def _run(
     executor: Executor,
     pairs: list[tuple[Path, Path]],
-    options: dict[str, Any],
+    options: Options,
     on_result: Callable[[FileResult], None] | None,
 ) -> list[FileResult]:
     futures: dict[Future[FileResult], int] = {
@@ -183,16 +156,20 @@ def cull_many(
     executor: Executor | None = None,
     jobs: int | None = None,
     on_result: Callable[[FileResult], None] | None = None,
-    **options: Any,
+    options: Options | None = None,
+    **given: Any,
 ) -> list[FileResult]:
     """`cull` every .glb / .gltf of `paths` into `out_dir` (or in place): one FileResult per
-    file, in input order. `options` are `cull`'s keyword options (checked before any file
-    runs: ValueError). `on_result(result)` is called in this process as each file ends.
-    `executor`: any concurrent.futures.Executor (left open); by default a process pool of
-    `jobs` processes, or this process alone for one job or one file."""
+    file, in input order. Options: an `Options` and/or its fields as keyword arguments
+    (`preset="mobile"`), checked before any file runs (OptionsError, a ValueError).
+    `on_result(result)` is called in this process as each file ends. `executor`: any
+    concurrent.futures.Executor (left open); by default a process pool of `jobs`
+    processes, or this process alone for one job or one file."""
     if (out_dir is None) == (not in_place):
         raise ValueError("give either out_dir or in_place=True")
-    output_settings(options)
+    options = Options.make(**given) if options is None else options.replace(**given)
+    if options.report is not None:
+        raise ValueError("report applies to one file (cull)")
     pairs = collect(paths, None if in_place else out_dir)
     if executor is not None:
         return _run(executor, pairs, options, on_result)
@@ -212,12 +189,13 @@ def check_many(
     paths: Iterable[str | os.PathLike[str]],
     *,
     on_result: Callable[[FileResult], None] | None = None,
-    **options: Any,
+    options: Options | None = None,
+    **given: Any,
 ) -> list[FileResult]:
-    """Which files of `paths` `cull_many(paths, in_place=True, **options)` would change
-    ("would change", with the reason) and which it would leave as they are ("up to date").
-    Writes nothing."""
-    settings = output_settings(options)
+    """Which files of `paths` `cull_many(paths, in_place=True, ...)` with these options
+    would change ("would change", with the reason) and which it would leave as they are
+    ("up to date"). Writes nothing."""
+    settings = (Options.make(**given) if options is None else options.replace(**given)).record()
     results = []
     for source, _ in collect(paths):
         results.append(check_one(source, settings))

@@ -3,8 +3,8 @@
 `--out-dir DIR PATH...` (console.py prints those). Options also come from a config file
 (config.py); flags override it.
 
-A thin layer over `api.cull`: parse flags, print the summary (or JSON), map bad input to
-exit code 2 with one line on stderr.
+A thin layer over `pipeline.cull`: flags made from `Options` (options.py), the summary (or
+JSON) printed, bad input mapped to exit code 2 with one line on stderr (errors.py).
 """
 
 from __future__ import annotations
@@ -13,16 +13,14 @@ import argparse
 import importlib
 import json
 import sys
-from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ..gltf.document import AssetError
-from ..gltf.record import RUN_OPTIONS, cull_options, output_options, output_settings
-from ..pipeline import PRESETS, Report, cull
-from ..shell import config
-
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
+from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_text
+from ..pipeline import cull
+from ..results import Report, RunStatus
+from . import config
+from .errors import EXIT_BAD_INPUT, EXIT_OK, bad_input
 
 
 class _Parser(argparse.ArgumentParser):
@@ -30,18 +28,23 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def _fraction(text: str) -> float:
-    value = float(text)
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text} is not in (0, 1]")
-    return value
+def flag(name: str) -> str:
+    """The command-line flag of option `name`: max_error_rel → --max-error-rel."""
+    return "--" + name.replace("_", "-")
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not value >= 0.0:
-        raise argparse.ArgumentTypeError(f"{text} is not a non-negative number")
-    return value
+def _flag_type(name: str) -> Any:
+    """argparse's type for option `name`: its text parsed and checked (options.check)."""
+
+    def convert(text: str) -> Any:
+        try:
+            return check(name, parse_text(name, text), spell=flag)
+        except OptionsError as exc:
+            raise argparse.ArgumentTypeError(f"{text} {exc.problem}") from exc
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text} is not a number") from exc
+
+    return convert
 
 
 def _jobs(text: str) -> int:
@@ -56,6 +59,18 @@ USAGE = """
   gltf-framecull --in-place FILE... [options]
   gltf-framecull --check FILE... [options]
   gltf-framecull --out-dir DIR PATH... [--jobs N | --dask ADDRESS] [options]"""
+
+
+def _add_option_flags(parser: argparse.ArgumentParser) -> None:
+    """One flag per field of `Options`, from its spec (every default None: not given)."""
+    for name, spec in SPECS.items():
+        if spec.kind == "switch":
+            parser.add_argument(flag(name), action="store_true", default=None, help=spec.help)
+        elif spec.kind == "choice":
+            parser.add_argument(flag(name), choices=spec.choices, help=spec.help)
+        else:
+            kind = Path if spec.kind == "path" else _flag_type(name)
+            parser.add_argument(flag(name), type=kind, metavar=spec.metavar, help=spec.help)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -105,80 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --out-dir / --in-place: run on the Dask scheduler at ADDRESS "
         "(tcp://host:8786; needs the dask extra; the workers must see the same paths)",
     )
-    parser.add_argument(
-        "--force",
-        action="store_true",
-        help="process files again from scratch even when they were already processed with "
-        "the same settings (the error is then measured against the file as it is)",
-    )
-    parser.add_argument(
-        "--max-error",
-        type=_non_negative,
-        metavar="E",
-        help="keep the fewest frames with which no vertex moves more than E (scene units)",
-    )
-    parser.add_argument(
-        "--max-error-rel",
-        type=_non_negative,
-        metavar="R",
-        help="the same bound as a fraction of the model's rest bounding-box diagonal "
-        "(the default mode, R = 0.001)",
-    )
-    parser.add_argument(
-        "--keep",
-        type=_fraction,
-        metavar="F",
-        help="the paper's criteria: keep this fraction of each animation's frames",
-    )
-    parser.add_argument(
-        "--ta",
-        type=_non_negative,
-        metavar="T_A",
-        help="remove frames whose sum of joint accelerations is below T_A (scene units)",
-    )
-    parser.add_argument(
-        "--td",
-        type=_non_negative,
-        metavar="T_D",
-        help="then remove frames whose deviation of joint accelerations is below T_D",
-    )
-    parser.add_argument(
-        "--keys",
-        choices=("auto", "shared", "per-channel"),
-        default="auto",
-        help="error-bounded mode: one set of frames for all samplers of an animation "
-        "(shared, the paper), each sampler its own keys (per-channel), or whichever writes "
-        "fewer bytes (auto, the default)",
-    )
-    parser.add_argument(
-        "--decimate",
-        type=_fraction,
-        metavar="RATIO",
-        help="also simplify every triangle primitive to this fraction of its triangles "
-        "(skin, texture seams and every vertex attribute kept; any animation mode)",
-    )
-    parser.add_argument(
-        "--decimate-error",
-        type=_non_negative,
-        metavar="E",
-        help="decimate a primitive less where its surface would move more than E times its "
-        "bounding-box diagonal, at rest or (skinned) in the most bent animation frames "
-        "(alone: decimate as far as that allows)",
-    )
-    parser.add_argument(
-        "--preset",
-        choices=sorted(PRESETS),
-        help="a set of options: mobile = --max-error-rel 0.002 --decimate 0.5 "
-        "--decimate-error 0.02 (options given as flags or in a config file win)",
-    )
-    parser.add_argument(
-        "--report",
-        type=Path,
-        metavar="FILE.html",
-        help="also write a self-contained HTML report: per animation the error over time, "
-        "the kept frames, the paper's scores and the worst frame drawn (needs matplotlib: "
-        "the report extra)",
-    )
+    _add_option_flags(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     return parser
 
@@ -207,7 +149,7 @@ def _deviation(report: Report) -> str:
 
 def format_summary(report: Report) -> str:
     """The human-readable summary printed after a run."""
-    if report.status == "already processed":
+    if report.status == RunStatus.ALREADY:
         copied = "" if report.input == report.output else f" -> {report.output}"
         return (
             f"{report.input}{copied}: already processed with these settings, left as it is "
@@ -248,45 +190,30 @@ def format_summary(report: Report) -> str:
     return "\n".join(lines)
 
 
-def _cull_kwargs(args: argparse.Namespace, names: Iterable[str]) -> dict[str, Any]:
-    """The values of `cull`'s keyword options among the parsed flags: a flag whose dest is
-    the name of a keyword option of `cull` reaches it (and the config and the record)."""
-    return {name: getattr(args, name) for name in names if hasattr(args, name)}
-
-
-# Flags that choose what to run on or how, not what the output is: not config keys.
-NOT_CONFIG = RUN_OPTIONS | {"help", "in_place", "check", "out_dir", "jobs", "dask", "json"}
-
-
-def _parse(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
-    """The flags over the config file's options (config.py): every flag but NOT_CONFIG, e.g.
-    max-error-rel, keys, preset. A bad config file exits 2."""
-    args = parser.parse_intermixed_args(argv)
+def _options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Options:
+    """The options of this run: the config file's (config.py) under the flags', checked
+    (options.layered, Options.make); a bad config file or combination exits 2."""
     single = not (args.in_place or args.check or args.out_dir is not None)
     try:
         found = config.config_for(args.paths[:1] if single else args.paths)
-        if found.table:
-            names = {a.dest for a in parser._actions if a.option_strings} - NOT_CONFIG
-            values = config.option_values(found, parser, names)
-            args = config.with_config(values, parser, argv)
+        from_file = config.option_values(found)
     except config.ConfigError as exc:
         parser.exit(EXIT_BAD_INPUT, f"gltf-framecull: error: {exc}\n")
     args.config = None if found.path is None else str(found.path)
-    return args
-
-
-def _many(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    """--in-place, --check and --out-dir (console.py)."""
-    from ..shell import console
-
-    for name in RUN_OPTIONS - {"force"}:
-        if getattr(args, name, None) not in (None, False):
-            parser.error(f"--{name.replace('_', '-')} applies to one file (IN OUT)")
-    options = _cull_kwargs(args, output_options())
+    from_flags = {name: getattr(args, name) for name in SPECS}
     try:
-        output_settings(options)
-    except ValueError as exc:
+        return Options.make(flag, **layered(from_file, from_flags))
+    except OptionsError as exc:
         parser.error(str(exc))
+
+
+def _many(parser: argparse.ArgumentParser, args: argparse.Namespace, options: Options) -> int:
+    """--in-place, --check and --out-dir (console.py)."""
+    from . import console
+
+    for name, spec in SPECS.items():
+        if spec.role is Role.RUN and name != "force" and getattr(args, name) is not None:
+            parser.error(f"{flag(name)} applies to one file (IN OUT)")
     extra = {"config": args.config}
     if args.check:
         return console.run_check(args.paths, options, as_json=args.json, extra=extra)
@@ -295,7 +222,7 @@ def _many(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return console.run_batch(
         args.paths,
         args.out_dir,
-        {**options, "force": args.force},
+        options,
         jobs=args.jobs,
         dask=args.dask,
         as_json=args.json,
@@ -303,29 +230,8 @@ def _many(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     )
 
 
-def _apply_preset(args: argparse.Namespace) -> None:
-    """Fill the options --preset names that neither a flag nor the config file gave; its
-    animation mode only when no mode is given."""
-    modes = ("max_error", "max_error_rel", "keep", "ta", "td")
-    for name, value in PRESETS.get(args.preset or "", {}).items():
-        if name in modes and any(getattr(args, m) is not None for m in modes):
-            continue
-        if getattr(args, name) is None:
-            setattr(args, name, value)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
-    parser = build_parser()
-    args = _parse(parser, argv)
-    _apply_preset(args)
-    modes = [args.max_error, args.max_error_rel, args.keep, args.ta if args.td is None else args.td]
-    if sum(m is not None for m in modes) > 1:
-        parser.error("give one mode: --max-error, --max-error-rel, --keep or --ta/--td")
-    if args.keys != "auto" and any(m is not None for m in modes[2:]):
-        parser.error("--keys applies to the error-bounded mode, not to --keep or --ta/--td")
-    if args.in_place or args.check or args.out_dir is not None:
-        return _many(parser, args)
+def _check_single(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """IN OUT: two paths, an output that can be written, the report's folder and matplotlib."""
     if args.jobs is not None or args.dask is not None:
         parser.error("--jobs and --dask apply to --out-dir and --in-place")
     if len(args.paths) != 2:
@@ -342,16 +248,23 @@ def main(argv: list[str] | None = None) -> int:
             importlib.import_module(f"{__package__}.report")  # matplotlib, before any work
         except ImportError as exc:
             parser.error(f"--report: {exc}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_intermixed_args(argv)
+    options = _options(parser, args)
+    if args.in_place or args.check or args.out_dir is not None:
+        return _many(parser, args, options)
+    _check_single(parser, args)
     try:
-        report = cull(args.input, args.output, **_cull_kwargs(args, cull_options()))
-    except AssetError as exc:
-        print(f"gltf-framecull: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except (KeyError, TypeError, IndexError, ValueError) as exc:
-        print(
-            f"gltf-framecull: error: {args.input}: malformed glTF ({type(exc).__name__}: {exc})",
-            file=sys.stderr,
-        )
+        report = cull(args.input, args.output, options)
+    except Exception as exc:
+        problem = bad_input(exc, args.input, args.output)
+        if problem is None:
+            raise
+        print(f"gltf-framecull: error: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))

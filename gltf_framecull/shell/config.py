@@ -7,24 +7,25 @@ paths (the current folder when there are none) and then in each folder above it,
 root of the git repository (the folder holding `.git`) or of the file system. In each
 folder `.gltf-framecull.toml` comes before `pyproject.toml`; a `pyproject.toml` without the
 table is passed over. Flags on the command line override the file; a mode given there
-(`--keep`, `--ta`/`--td`, `--max-error`, `--max-error-rel`) replaces the file's mode.
+(`--keep`, `--ta`/`--td`, `--max-error`, `--max-error-rel`) replaces the file's mode
+(options.layered).
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import tomllib
-from collections.abc import Collection, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..gltf.record import BOUNDED_OPTIONS, MODE_OPTIONS
+from ..options import SPECS, OptionsError, Role, check, parse_text
 
 FILE_NAME = ".gltf-framecull.toml"
 PYPROJECT = "pyproject.toml"
 TABLE = "gltf-framecull"
+CONFIG_OPTIONS = tuple(name for name, spec in SPECS.items() if spec.role is not Role.RUN)
 
 
 class ConfigError(Exception):
@@ -84,55 +85,28 @@ def config_for(paths: Sequence[Path]) -> Config:
     return find_config(Path(os.path.commonpath(folders)))
 
 
-def _value(action: argparse.Action, key: str, value: Any, path: Path) -> Any:
-    """The config value of one flag, converted and checked as the flag's own text would be."""
-    if action.nargs == 0:  # a switch such as --force
-        if not isinstance(value, bool):
-            raise ConfigError(f"{path}: {key} must be true or false")
-        return value if action.const is True else not value
+def _value(name: str, key: str, value: Any, path: Path | None) -> Any:
+    """The config value of one option, converted and checked as the flag's text would be."""
     if isinstance(value, dict | list):
         raise ConfigError(f"{path}: {key} must be a single value")
     text = str(value).lower() if isinstance(value, bool) else str(value)
     try:
-        converted = action.type(text) if callable(action.type) else text
-    except (argparse.ArgumentTypeError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{path}: {key} = {value!r}: {exc or 'bad value'}") from exc
-    if action.choices is not None and converted not in action.choices:
-        choices = ", ".join(map(str, action.choices))
-        raise ConfigError(f"{path}: {key} = {value!r}: give one of {choices}")
-    return converted
+        return check(name, parse_text(name, text), spell=lambda _: key)
+    except OptionsError as exc:
+        raise ConfigError(f"{path}: {key} = {value!r}: {exc.problem}") from exc
+    except ValueError as exc:
+        raise ConfigError(f"{path}: {key} = {value!r}: not a number") from exc
 
 
-def option_values(
-    config: Config, parser: argparse.ArgumentParser, names: Collection[str]
-) -> dict[str, Any]:
-    """The config's values by option name (`max_error_rel`), checked against the parser's
-    flags for the options `names`. Raises ConfigError for an unknown key or a bad value."""
-    actions = {
-        a.dest: a
-        for a in parser._actions
-        if a.dest in names and f"--{a.dest.replace('_', '-')}" in a.option_strings
-    }
+def option_values(config: Config) -> dict[str, Any]:
+    """The config's values by option name (`max_error_rel`). Every option that shapes the
+    output, and `preset`, is a key; run options (force, report) are not. Raises ConfigError
+    for an unknown key or a bad value."""
     values = {}
     for key, value in config.table.items():
         name = key.replace("-", "_")
-        if name not in actions or "_" in key:
-            known = ", ".join(sorted(n.replace("_", "-") for n in actions))
+        if name not in CONFIG_OPTIONS or "_" in key:
+            known = ", ".join(sorted(n.replace("_", "-") for n in CONFIG_OPTIONS))
             raise ConfigError(f"{config.path}: unknown key {key!r} (known: {known})")
-        values[name] = _value(actions[name], key, value, config.path)
+        values[name] = _value(name, key, value, config.path)
     return values
-
-
-def with_config(
-    values: dict[str, Any], parser: argparse.ArgumentParser, argv: Sequence[str] | None
-) -> argparse.Namespace:
-    """Parse `argv` again with the config's `values` as defaults: flags override them, and
-    a mode on the command line replaces the config's mode (and its `keys`, when the mode
-    given has no bound)."""
-    given = parser.parse_intermixed_args(argv)
-    cli_modes = [n for n in MODE_OPTIONS if getattr(given, n, None) is not None]
-    if cli_modes:
-        values = {n: v for n, v in values.items() if n not in MODE_OPTIONS}
-        if not set(cli_modes) & set(BOUNDED_OPTIONS):
-            values.pop("keys", None)
-    return parser.parse_intermixed_args(argv, namespace=argparse.Namespace(**values))

@@ -16,10 +16,11 @@ from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
-from ..shell import batch
-from .batch import ALREADY, FAILED, PROCESSED, WOULD_CHANGE, FileResult
-
-EXIT_OK, EXIT_WOULD_CHANGE, EXIT_BAD_INPUT = 0, 1, 2
+from ..options import Options
+from ..results import FileResult
+from . import batch
+from .batch import ALREADY, FAILED, PROCESSED, WOULD_CHANGE
+from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_WOULD_CHANGE
 
 
 def _percent(after: int, before: int) -> str:
@@ -214,7 +215,7 @@ def _finish(results: list[FileResult], seconds: float, as_json: bool, extra: dic
 def run_batch(
     paths: list[Path],
     out_dir: Path | None,
-    options: dict[str, Any],
+    options: Options,
     *,
     jobs: int | None = None,
     dask: str | None = None,
@@ -245,18 +246,18 @@ def run_batch(
             executor=executor,
             jobs=jobs,
             on_result=on_result,
-            **options,
+            options=options,
         )
     return _finish(results, time.perf_counter() - started, as_json, extra)
 
 
 def run_check(
-    paths: list[Path], options: dict[str, Any], *, as_json: bool = False, extra: dict | None = None
+    paths: list[Path], options: Options, *, as_json: bool = False, extra: dict | None = None
 ) -> int:
     """`--check FILE...`: lists the files that would change; writes nothing. Exit 1 when
     some would change, 2 when some cannot be read, else 0."""
     started = time.perf_counter()
-    results = batch.check_many(paths, **options)
+    results = batch.check_many(paths, options=options)
     changing = [r for r in results if r.status == WOULD_CHANGE]
     failed = [r for r in results if r.status == FAILED]
     if as_json:

@@ -1,0 +1,79 @@
+"""Build the output document: the plans' new samplers written (eq. 3), the decimated
+primitives written, then everything no longer referenced pruned into one buffer."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+from ..anim.rewrite import (
+    AccessorWriter,
+    NewSampler,
+    drop_rest_channels,
+    keep_clip_span,
+    write_samplers,
+)
+from ..gltf.document import Asset
+from ..gltf.prune import repack
+from ..mesh.decimate import Decimation
+from ..plan.state import AnimationPlan, new_samplers
+
+
+@dataclass
+class Built:
+    """The rewritten document (one merged buffer), the samplers written per animation
+    index, and the pruning's warnings."""
+
+    asset: Asset
+    written: dict[int, dict[int, NewSampler]]
+    warnings: list[str]
+
+
+def driven_elsewhere(doc: dict[str, Any], animation_index: int) -> set[tuple[int, str]]:
+    """(node, path) pairs that animations other than `animation_index` drive."""
+    return {
+        (c["target"]["node"], c["target"].get("path"))
+        for i, a in enumerate(doc.get("animations", []))
+        if i != animation_index
+        for c in a.get("channels", [])
+        if "node" in c.get("target", {})
+    }
+
+
+def build(
+    original: Asset,
+    plans: list[AnimationPlan],
+    bounded: bool,
+    decimation: Decimation | None = None,
+) -> Built:
+    """The rewritten document and its merged buffer. `decimation`: simplified mesh
+    primitives to write too (the old geometry is pruned)."""
+    doc = copy.deepcopy(original.gltf)
+    writer = AccessorWriter(doc, buffer_index=len(original.buffers))
+    written = {}
+    for plan in plans:
+        new = plan.per_channel.copy() if plan.per_channel else new_samplers(original, plan, bounded)
+        new = drop_rest_channels(doc, plan.index, new, driven_elsewhere(doc, plan.index))
+        keep_clip_span(new, float(plan.frames[0]), float(plan.frames[-1]))
+        write_samplers(doc, plan.index, new, writer)
+        written[plan.index] = new
+    new_data = writer.finish()
+    buffers = list(original.buffers)
+    if new_data:
+        doc.setdefault("buffers", []).append({"byteLength": len(new_data)})
+        buffers.append(new_data)
+    mesh_data = decimation.apply(doc, buffer_index=len(buffers)) if decimation else b""
+    if mesh_data:
+        doc.setdefault("buffers", []).append({"byteLength": len(mesh_data)})
+        buffers.append(mesh_data)
+    merged, warnings = repack(doc, buffers)
+    result = Asset(
+        original.path,
+        doc,
+        [merged] if merged else [],
+        original.source_dir,
+        pretty_json=original.pretty_json,
+        embedded_buffers=original.embedded_buffers,
+    )
+    return Built(result, written, warnings)

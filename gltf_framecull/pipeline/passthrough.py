@@ -1,0 +1,84 @@
+"""An input already processed with the same settings: passed through, with its report."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from ..anim.sample import frame_grid, read_samplers
+from ..gltf.document import Asset, AssetError, atomic_write, write_asset
+from ..gltf.prune import animation_bytes
+from ..mesh.decimate import triangle_count
+from ..results import AnimationReport, AnimationStatus, Report, RunStatus
+
+ALREADY_NOTE = "already processed with these settings"
+
+
+def input_bytes(asset: Asset) -> int:
+    """Bytes of the file plus the external buffers it references."""
+    external = [
+        len(data)
+        for buffer, data in zip(asset.gltf.get("buffers", []), asset.buffers, strict=True)
+        if not buffer.get("uri", "data:").startswith("data:")
+    ]
+    return asset.path.stat().st_size + sum(external)
+
+
+def same_file(a: Path, b: Path) -> bool:
+    return a.exists() and b.exists() and os.path.samefile(a, b)
+
+
+def in_place_buffer_uri(original: Asset, dst: Path) -> str | None:
+    """A .gltf written over itself keeps its external buffer's name (None: `dst`-stem.bin)."""
+    if dst.suffix.lower() != ".gltf" or not same_file(original.path, dst):
+        return None
+    uris = [b.get("uri", "") for b in original.gltf.get("buffers", [])]
+    return next((u for u in uris if u and not u.startswith("data:")), None)
+
+
+def pass_through(original: Asset, dst: Path) -> None:
+    """Give `dst` the already processed input unchanged: a .glb byte for byte, a .gltf
+    re-serialized with its buffer as `dst`-stem.bin; nothing is written when `dst` is it."""
+    if same_file(original.path, dst):
+        return
+    if original.path.suffix.lower() == dst.suffix.lower() == ".glb":
+        atomic_write({dst: original.path.read_bytes()})
+    else:
+        write_asset(original, dst)
+
+
+def passed_report(original: Asset, settings: dict[str, Any], started: float) -> Report:
+    """The report of an input already processed with these settings."""
+    size = input_bytes(original) if original.path.exists() else 0
+    reports = []
+    for index, animation in enumerate(original.gltf.get("animations", [])):
+        try:
+            samplers = read_samplers(original, animation).values()
+        except (AssetError, KeyError, TypeError, IndexError):
+            samplers = []
+        frames = int(frame_grid([s.times for s in samplers]).size) if samplers else 0
+        keys = sum(s.times.size for s in samplers)
+        name = animation.get("name") or f"animation {index}"
+        reports.append(
+            AnimationReport(
+                index, name, AnimationStatus.UNCHANGED, frames, frames, keys, keys,
+                note=ALREADY_NOTE,
+            )
+        )
+    return Report(
+        input=str(original.path),
+        output=None,
+        file_bytes_before=size,
+        file_bytes_after=size,
+        animation_bytes_before=animation_bytes(original.gltf),
+        animation_bytes_after=animation_bytes(original.gltf),
+        max_joint_error=0.0,
+        animations=reports,
+        seconds=time.perf_counter() - started,
+        status=RunStatus.ALREADY,
+        settings=settings,
+        triangles_before=triangle_count(original.gltf),
+        triangles_after=triangle_count(original.gltf),
+    )

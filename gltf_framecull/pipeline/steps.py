@@ -1,0 +1,204 @@
+"""The steps of `transform`, in order: prepare → plan → decimate → measure_and_repair
+(build, write in memory, measure, restore frames) → summarize.
+
+Each step reads and fills one `Run`; each is short enough to read beside the pipeline.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from ..anim.pose import node_parents, world_matrices
+from ..anim.sample import frame_grid, rest_transforms
+from ..gltf.document import Asset, AssetError, parse_asset, serialize
+from ..gltf.prune import animation_bytes
+from ..gltf.record import NO_RECORD, stamp
+from ..measure.metrics import PointError, joint_error, vertex_error
+from ..measure.probes import build_probes, model_size
+from ..mesh.decimate import Decimation, animated_poses, decimate_asset, triangle_count
+from ..options import Options
+from ..plan import perchannel
+from ..plan.planner import plan_animation
+from ..plan.state import AnimationPlan, Geometry, frames_to_restore, unprocessable
+from ..results import AnimationReport, AnimationStatus, Report
+from .build import Built, build
+from .passthrough import input_bytes
+
+MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
+UNSUPPORTED_EXTENSIONS = {
+    "EXT_meshopt_compression": "its compressed bufferViews cannot be read",
+    "KHR_meshopt_compression": "its compressed bufferViews cannot be read",
+}
+
+
+@dataclass
+class Run:
+    """One run of `transform`, filled by its steps in order."""
+
+    original: Asset
+    options: Options
+    settings: dict
+    why: str  # why the input is processed (gltf/record.py)
+    started: float
+    geometry: Geometry | None = None
+    size: float = 0.0  # the model's rest bounding-box diagonal (scene units)
+    bound: float | None = None  # scene units; None: no bound (the paper's modes)
+    plans: list[AnimationPlan] = field(default_factory=list)
+    reports: list[AnimationReport] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    decimation: Decimation | None = None
+    built: Built | None = None
+    stamp_warning: str = ""
+    readback: Asset | None = None  # the output as parsed back from its GLB bytes
+    glb: bytes = b""  # those bytes
+    errors: dict[int, PointError] = field(default_factory=dict)
+
+
+def _check_extensions(asset: Asset) -> None:
+    for name in asset.gltf.get("extensionsUsed", []):
+        if name in UNSUPPORTED_EXTENSIONS:
+            raise AssetError(asset.path, f"{name} is not supported: {UNSUPPORTED_EXTENSIONS[name]}")
+
+
+def prepare(run: Run) -> None:
+    """The geometry the bound is measured on: hierarchy, rest pose, model size, probes,
+    lever arms (per-channel keys only), and the bound in scene units."""
+    original = run.original
+    _check_extensions(original)
+    parents = node_parents(original)
+    rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
+    run.size = model_size(original, rest)
+    probes = build_probes(original, rest, run.size)
+    run.bound = run.options.bound(run.size)
+    per_channel = run.bound is not None and run.options.keys != "shared"
+    arms = perchannel.lever_arms(original.gltf, probes, rest) if per_channel else None
+    run.geometry = Geometry(parents, rest, probes, arms)
+
+
+def plan(run: Run) -> None:
+    """A plan per animation that can be processed; a report (and warning) for every one."""
+    original = run.original
+    for index, animation in enumerate(original.gltf.get("animations", [])):
+        name = animation.get("name") or f"animation {index}"
+        reason = unprocessable(original, animation)
+        if not reason:
+            try:
+                run.plans.append(
+                    plan_animation(original, index, run.options, run.geometry, run.bound)
+                )
+            except AssetError as exc:
+                reason = f"cannot be read ({exc.problem})"
+        if reason:
+            run.warnings.append(f"animation {name!r} {reason}; left unchanged")
+        status = AnimationStatus.UNCHANGED if reason else AnimationStatus.CULLED
+        run.reports.append(AnimationReport(index, name, status, 0, 0, 0, 0, note=reason))
+
+
+def decimate(run: Run) -> None:
+    """Simplified primitives, when asked for (mesh/)."""
+    if not run.options.decimating:
+        return
+    poses = animated_poses(run.original, run.geometry.parents, [p.index for p in run.plans])
+    run.decimation = decimate_asset(
+        run.original, run.options.decimate, run.options.decimate_error, poses
+    )
+
+
+def _build_and_measure(run: Run) -> None:
+    """Build the output, stamp its record, serialize it once as GLB and measure what a
+    reader of those bytes sees against the original."""
+    run.built = build(run.original, run.plans, run.options.bounded, run.decimation)
+    run.stamp_warning = stamp(run.built.asset, run.settings)
+    path = run.built.asset.path.with_suffix(".glb")
+    run.glb = serialize(run.built.asset, path)[path]
+    run.readback = parse_asset(path, run.glb)
+    run.readback.source_dir = run.built.asset.source_dir
+    probes = run.geometry.probes
+    run.errors = {
+        p.index: vertex_error(run.original, run.readback, p.index, probes) for p in run.plans
+    }
+
+
+def measure_and_repair(run: Run) -> None:
+    """Build and measure; in the error-bounded mode restore the removed frames next to
+    where the written file exceeds the bound (or give up per-channel keys that exceed
+    it), up to MAX_REPAIRS times."""
+    for attempt in range(MAX_REPAIRS + 1):
+        _build_and_measure(run)
+        if run.bound is None or attempt == MAX_REPAIRS:
+            break
+        errors, bound = run.errors, run.bound
+        restore = {
+            p.index: frames_to_restore(p, errors[p.index].per_time, bound) for p in run.plans
+        }
+        over = [p for p in run.plans if p.per_channel and errors[p.index].maximum > bound]
+        if not any(r.size for r in restore.values()) and not over:
+            break
+        for p in run.plans:
+            if p.per_channel and errors[p.index].maximum > bound:
+                p.per_channel = None  # fall back to the verified shared frames
+            elif not p.per_channel:
+                p.kept[restore[p.index]] = True
+
+
+def _fill_animation_report(report: AnimationReport, plan: AnimationPlan, new: dict) -> None:
+    """Frames, keys and the selection's thresholds of one planned animation."""
+    report.frames_before = int(plan.frames.size)
+    report.frames_after = int(frame_grid([n.times for n in new.values()]).size)
+    report.keys_before = sum(s.times.size for s in plan.samplers.values())
+    report.keys_after = sum(n.times.size for n in new.values())
+    report.keys = "per-channel" if plan.per_channel else "shared"
+    if plan.selection is not None:
+        report.ta, report.td = plan.selection.ta, plan.selection.td
+        report.removed_by_sum = plan.selection.removed_by_sum
+        report.removed_by_deviation = plan.selection.removed_by_deviation
+
+
+def _report_animations(run: Run) -> None:
+    """Each planned animation's report, with a warning where the written file exceeds the
+    bound."""
+    for plan_ in run.plans:
+        report = run.reports[plan_.index]
+        _fill_animation_report(report, plan_, run.built.written[plan_.index])
+        report.max_joint_error = joint_error(run.original, run.readback, plan_.index).maximum
+        report.max_vertex_error = run.errors[plan_.index].maximum
+        report.max_vertex_error_rel = report.max_vertex_error / run.size
+        if run.bound is not None and report.max_vertex_error > run.bound:
+            run.warnings.append(
+                f"animation {report.name!r}: error {report.max_vertex_error:.3g} exceeds the "
+                f"bound {run.bound:.3g} (quantized output)"
+            )
+
+
+def summarize(run: Run) -> Report:
+    """The report of the document `transform` returns (`output` None: nothing written)."""
+    original, readback = run.original, run.readback
+    run.warnings += (run.decimation.warnings if run.decimation else []) + run.built.warnings
+    if run.why != NO_RECORD:
+        run.warnings.append(f"{run.why}; errors are measured against this input")
+    run.warnings += [run.stamp_warning] if run.stamp_warning else []
+    _report_animations(run)
+    culled = [r for r in run.reports if r.status == AnimationStatus.CULLED]
+    return Report(
+        input=str(original.path),
+        output=None,
+        file_bytes_before=input_bytes(original) if original.path.exists() else 0,
+        file_bytes_after=len(run.glb),
+        animation_bytes_before=animation_bytes(original.gltf),
+        animation_bytes_after=animation_bytes(readback.gltf),
+        max_joint_error=max((r.max_joint_error for r in culled), default=0.0),
+        max_vertex_error=max((r.max_vertex_error for r in culled), default=0.0),
+        max_vertex_error_rel=max((r.max_vertex_error_rel for r in culled), default=0.0),
+        model_size=run.size,
+        error_bound=run.bound,
+        probe_points=run.geometry.probes.count,
+        probe_stride=run.geometry.probes.stride,
+        animations=run.reports,
+        warnings=run.warnings,
+        seconds=time.perf_counter() - run.started,
+        settings=run.settings,
+        triangles_before=triangle_count(original.gltf),
+        triangles_after=triangle_count(readback.gltf),
+        primitives=run.decimation.reports if run.decimation else [],
+    )

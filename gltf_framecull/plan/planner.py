@@ -1,0 +1,100 @@
+"""Plan one animation: score its frames by the paper's criteria and choose the ones to keep.
+
+Joint world positions by forward kinematics (anim/pose.py) → joint accelerations (eq. 1) →
+per frame their sum and their deviation (eq. 2) → frames removed by the thresholds or the
+`keep` fraction (the paper), or, in the error-bounded mode, removed in the criteria's order
+for as long as the measured error stays within the bound (anim/select.py), as frames shared
+by every sampler or as each sampler's own keys (plan/share.py), whichever writes fewer bytes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..anim import criteria
+from ..anim.pose import joint_positions, pose, tracked_nodes
+from ..anim.rewrite import is_dense
+from ..anim.sample import Sampler, channels, frame_grid, read_samplers
+from ..anim.select import (
+    removal_rank,
+    select_by_thresholds,
+    select_fraction,
+    select_within_bound,
+)
+from ..gltf.document import Asset
+from ..measure.metrics import AnimationEvaluator
+from ..options import Options
+from .share import per_channel_samplers, sampler_bytes
+from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers
+
+
+def frame_scores(
+    asset: Asset, index: int, samplers: dict[int, Sampler], frames: np.ndarray, parents: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's scores of every frame [F]: the sum of the joint accelerations (eq. 1)
+    and their deviation (eq. 2), in scene units; NaN at the two ends."""
+    animation = asset.gltf["animations"][index]
+    world = pose(asset, animation, frames, parents, samplers)
+    positions = joint_positions(world, tracked_nodes(asset.gltf, channels(animation)))
+    accelerations = criteria.joint_accelerations(positions, frames)  # eq. (1)
+    sums = criteria.acceleration_sums(accelerations)
+    deviations = criteria.acceleration_deviations(accelerations)  # eq. (2)
+    return sums, deviations
+
+
+def plan_animation(
+    asset: Asset, index: int, options: Options, geometry: Geometry, bound: float | None
+) -> AnimationPlan:
+    """Score the frames of one animation (eq. 1, eq. 2) and choose the ones to keep."""
+    animation = asset.gltf["animations"][index]
+    samplers = read_samplers(asset, animation)
+    frames = frame_grid([s.times for s in samplers.values()])
+    sums, deviations = frame_scores(asset, index, samplers, frames, geometry.parents)
+    if bound is None:
+        selection = (
+            select_by_thresholds(sums, deviations, options.ta, options.td)
+            if options.keep is None
+            else select_fraction(sums, deviations, options.keep)
+        )
+        return AnimationPlan(
+            index,
+            samplers,
+            frames,
+            selection.kept,
+            set(samplers),
+            selection,
+            sums=sums,
+            deviations=deviations,
+        )
+    plan = AnimationPlan(
+        index, samplers, frames, np.ones(frames.size, bool), set(), sums=sums, deviations=deviations
+    )
+    _plan_within_bound(asset, plan, options, geometry, bound)
+    return plan
+
+
+def _plan_within_bound(
+    asset: Asset, plan: AnimationPlan, options: Options, geometry: Geometry, bound: float
+) -> None:
+    """Fill `plan` (all frames kept) in the error-bounded mode: its dense samplers, its
+    kept frames and, unless `keys` is "shared", its own keys per sampler when they win."""
+    samplers, frames, index = plan.samplers, plan.frames, plan.index
+    dense = {i for i, s in samplers.items() if is_dense(s, frames.size)}
+    probes, parents = geometry.probes, geometry.parents
+    evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
+    splines = {i for i in dense if samplers[i].interpolation == "CUBICSPLINE"}
+    if splines and evaluator.all_frames_error() > bound * SELECTION_MARGIN:
+        # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE.
+        dense -= splines
+        evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
+    plan.dense = dense
+    rank = removal_rank(plan.sums, plan.deviations)
+    if options.keys != "per-channel":
+        plan.kept = select_within_bound(rank, evaluator.span_error, bound * SELECTION_MARGIN)
+    if options.keys != "shared":
+        beat = None
+        if options.keys != "per-channel":
+            beat = sampler_bytes(new_samplers(asset, plan, True))
+        own = per_channel_samplers(asset, plan, geometry, rank, evaluator, bound, beat)
+        if own is not None and (beat is None or sampler_bytes(own) < beat):
+            plan.per_channel = own

@@ -1,0 +1,152 @@
+"""Per-channel keys within the bound: the search for the share of the bound that the
+per-channel tolerances (plan/perchannel.py) are given.
+
+The per-channel tolerances are only a model of how errors add up along the hierarchy, so
+the share is searched: it starts at SHARE_START × the bound, is multiplied by SHARE_STEP while
+the result stays below 1/SHARE_STEP of the bound, or divided by it until the re-measured
+error meets the bound; one last attempt halfway (geometrically) between the largest passing
+and the smallest failing share.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..anim.rewrite import NewSampler, sign_continuous
+from ..anim.sample import Sampler, channels, sample
+from ..gltf.accessors import COMPONENT_DTYPES
+from ..gltf.document import Asset
+from ..measure.metrics import AnimationEvaluator
+from . import perchannel
+from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers
+
+SHARE_START, SHARE_STEP, SHARE_ATTEMPTS = 4.0, 4.0, 5
+
+
+def sampler_bytes(new: dict[int, NewSampler]) -> int:
+    """Accessor bytes these samplers take (shared input times counted once)."""
+    times = {n.times.astype(np.float32).tobytes() for n in new.values()}
+    outputs = sum(
+        n.output_values.size * COMPONENT_DTYPES[n.component_type].itemsize for n in new.values()
+    )
+    return sum(len(t) for t in times) + outputs
+
+
+def _attempt_samplers(
+    asset: Asset,
+    plan: AnimationPlan,
+    geometry: Geometry,
+    rank: np.ndarray,
+    share: float,
+    lossless: dict[int, NewSampler],
+) -> dict[int, NewSampler]:
+    """Every LINEAR sampler simplified on its own tolerance: `share` of the bound (scene
+    units) split along its chain and divided by how far its values move the probes."""
+    chans = channels(asset.gltf["animations"][plan.index])
+    depths = perchannel.chain_depths(asset.gltf, chans)
+    groups: dict[tuple[str, int], list[tuple[int, np.ndarray, float]]] = {}
+    for channel in chans:
+        sampler = plan.samplers[channel.sampler]
+        if (
+            sampler.interpolation != "LINEAR"
+            or lossless[channel.sampler].constant
+            or sampler.times.size < 3
+        ):
+            continue
+        scale = perchannel.displacement_scale(
+            channel, geometry.probes, geometry.arms, geometry.rest, geometry.parents
+        )
+        tolerance = share / depths[channel.node] / max(scale, 1e-12)
+        key_rank = rank[
+            np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
+        ]
+        width = sampler.values.shape[1]
+        groups.setdefault((sampler.path, width), []).append(
+            (channel.sampler, key_rank, tolerance)
+        )
+    new = dict(lossless)
+    for members in groups.values():
+        indices = [index for index, _, _ in members]
+        kept_keys = perchannel.simplify(
+            [plan.samplers[i] for i in indices],
+            [key_rank for _, key_rank, _ in members],
+            [tolerance for _, _, tolerance in members],
+        )
+        for index, kept in zip(indices, kept_keys, strict=True):
+            sampler = plan.samplers[index]
+            values = sampler.values[kept]
+            if sampler.path == "rotation":
+                values = sign_continuous(values)
+            new[index] = replace(new[index], times=sampler.times[kept], values=values)
+    return new
+
+
+@dataclass
+class ShareSearch:
+    """One animation's share search: its plan, what it is measured with, the bound."""
+
+    asset: Asset
+    plan: AnimationPlan
+    geometry: Geometry
+    rank: np.ndarray
+    evaluator: AnimationEvaluator
+    target: float  # the bound × SELECTION_MARGIN (scene units)
+    beat_bytes: int | None
+    lossless: dict[int, NewSampler]
+
+    def attempt(self, factor: float, bytes_first: bool) -> tuple[dict[int, NewSampler], float]:
+        """The samplers at `factor` × target and their re-measured error (NaN: not
+        measured, since with `bytes_first` they do not beat `beat_bytes`)."""
+        new = _attempt_samplers(
+            self.asset, self.plan, self.geometry, self.rank, self.target * factor, self.lossless
+        )
+        if bytes_first and self.beat_bytes is not None and sampler_bytes(new) >= self.beat_bytes:
+            return new, np.nan
+        rebuilt = {
+            i: sample(Sampler(n.times, n.values, n.interpolation, n.path), self.evaluator.times)
+            for i, n in new.items()
+        }
+        return new, self.evaluator.error_of(rebuilt, stop_above=self.target)
+
+
+def per_channel_samplers(
+    asset: Asset,
+    plan: AnimationPlan,
+    geometry: Geometry,
+    rank: np.ndarray,
+    evaluator: AnimationEvaluator,
+    bound: float,
+    beat_bytes: int | None = None,
+) -> dict[int, NewSampler] | None:
+    """Per-channel keys within the bound, re-measured on the probes (None: none found, or
+    none that writes fewer than `beat_bytes` bytes). See the module docstring; going down,
+    and halfway, an attempt that does not beat `beat_bytes` is not measured: going down it
+    ends the search (smaller shares only keep more keys) but for the attempt halfway up to
+    the failing share."""
+    target = bound * SELECTION_MARGIN
+    lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
+    search = ShareSearch(asset, plan, geometry, rank, evaluator, target, beat_bytes, lossless)
+    factor, best = SHARE_START, None
+    low, high = 0.0, np.inf  # largest share that passed or cannot win; smallest that failed
+    for _ in range(SHARE_ATTEMPTS):
+        new, error = search.attempt(factor, bytes_first=high < np.inf)
+        if np.isnan(error):  # too many bytes here: only a share above this one can win
+            low = factor
+            break
+        if error <= target:
+            best, low = new, factor
+            if high < np.inf or error > target / SHARE_STEP:
+                break
+            factor *= SHARE_STEP
+        else:
+            high = factor
+            if best is not None:
+                break
+            factor /= SHARE_STEP
+    if low > 0 and high < np.inf:
+        new, error = search.attempt(float(np.sqrt(low * high)), bytes_first=True)
+        if error <= target:
+            best = new
+    return best

@@ -1,0 +1,96 @@
+"""One animation on its way through the pipeline (`AnimationPlan`), what its error is
+measured on (`Geometry`), and the samplers a plan writes (eq. 3: LINEAR keys at the kept
+frames, which a runtime interpolates back).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..anim.rewrite import NewSampler, rewrite_sampler
+from ..anim.sample import Sampler
+from ..anim.select import Selection
+from ..gltf.accessors import FLOAT
+from ..gltf.document import Asset
+from ..measure.probes import Probes
+
+SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
+
+
+@dataclass
+class AnimationPlan:
+    """One animation on its way through the pipeline: frames [F] (s), kept [F] bool."""
+
+    index: int
+    samplers: dict[int, Sampler]
+    frames: np.ndarray
+    kept: np.ndarray
+    dense: set[int]
+    selection: Selection | None = None
+    per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
+    sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
+    deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the error bound is measured on: probes, rest pose [N, 4, 4], lever arms [N]."""
+
+    parents: np.ndarray
+    rest: np.ndarray
+    probes: Probes
+    arms: np.ndarray | None
+
+
+def unprocessable(asset: Asset, animation: dict[str, Any]) -> str:
+    """Why an animation must be left as it is ('' when it can be processed)."""
+    targets = [c.get("target", {}) for c in animation.get("channels", [])]
+    if not targets:
+        return "has no channels"
+    if any("node" not in t for t in targets):
+        return "has channels without a node target (e.g. KHR_animation_pointer)"
+    repeated = [k for k, n in Counter((t["node"], t.get("path")) for t in targets).items() if n > 1]
+    if repeated:
+        node, path = repeated[0]
+        return (
+            f"animates the same target more than once ({len(repeated)} targets, e.g. node {node} "
+            f"{path}), which glTF forbids"
+        )
+    nodes = asset.gltf.get("nodes", [])
+    for t in targets:
+        if not 0 <= t["node"] < len(nodes):
+            return f"targets node {t['node']}, which does not exist"
+    return ""
+
+
+def new_samplers(
+    asset: Asset, plan: AnimationPlan, bounded: bool, lossless_all: bool = False
+) -> dict[int, NewSampler]:
+    """The samplers the plan's kept frames give (eq. 3), by sampler index: each sampler
+    resampled at the kept frames, or with its own keys (lossless: only constant values and
+    STEP keys that change nothing dropped) when `lossless_all` or, bounded, when it is not
+    dense (the measure does not cover a sparse sampler's frames)."""
+    animation = asset.gltf["animations"][plan.index]
+    kept_times = plan.frames[plan.kept]
+    new = {}
+    for sampler_index, sampler in plan.samplers.items():
+        output = asset.gltf["accessors"][animation["samplers"][sampler_index]["output"]]
+        new[sampler_index] = rewrite_sampler(
+            sampler,
+            kept_times,
+            output.get("componentType", FLOAT),
+            bool(output.get("normalized", False)),
+            lossless=lossless_all or (bounded and sampler_index not in plan.dense),
+        )
+    return new
+
+
+def frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> np.ndarray:
+    """Removed frames next to the evaluation times [2F − 1] whose error exceeds the bound."""
+    rows = np.flatnonzero(per_time > bound)
+    frames = np.unique(np.concatenate([rows // 2, (rows + 1) // 2]))
+    return frames[~plan.kept[frames]]
