@@ -46,7 +46,7 @@ from gltf_framecull.mesh.decimate import (  # noqa: E402
     primitive_triangles,
     surface_deviation,
 )
-from gltf_framecull.pipeline import unprocessable  # noqa: E402
+from gltf_framecull.plan.state import unprocessable  # noqa: E402
 
 RATIO = 0.5
 

@@ -7,6 +7,8 @@ matrix column padding, sparse accessors and accessors without a bufferView (zero
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,7 @@ TYPE_COMPONENTS: dict[str, int] = {
     "MAT4": 16,
 }
 FLOAT = 5126
+CACHE_KEY = "accessors"  # Asset.decoded[CACHE_KEY]: {(index, raw): array} in decoded_once
 # Divisors of the spec's normalized-integer decoding: f = max(c / divisor, -1).
 NORMALIZED_DIVISOR: dict[int, float] = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
@@ -89,13 +92,40 @@ def _read_elements(
     return np.ascontiguousarray(raw).view(dtype).reshape(count, columns * rows)
 
 
+@contextmanager
+def decoded_once(asset: Asset) -> Iterator[None]:
+    """Within this block every accessor of `asset` is decoded once: `read_accessor` keeps
+    what it decoded and returns it again, read-only. The cache ends with the block, so
+    edits made to the document afterwards are read afresh."""
+    if CACHE_KEY in asset.decoded:  # an enclosing block already caches
+        yield
+        return
+    asset.decoded[CACHE_KEY] = {}
+    try:
+        yield
+    finally:
+        del asset.decoded[CACHE_KEY]
+
+
 def read_accessor(asset: Asset, index: int, *, raw: bool = False) -> np.ndarray:
     """Decode accessor `index` to an array of shape [count, components].
 
     By default the result is float64 with normalized integers mapped to [-1, 1] / [0, 1]
     as the spec says; with `raw=True` the storage values are returned unchanged (for
     indices and JOINTS_n). Matrices are column-major, 16 (or 9, 4) components per row.
+    Inside `decoded_once(asset)` the array is shared and read-only.
     """
+    cache = asset.decoded.get(CACHE_KEY)
+    if cache is None:
+        return _decode(asset, index, raw)
+    key = (index, raw)
+    if key not in cache:
+        cache[key] = _decode(asset, index, raw)
+        cache[key].setflags(write=False)
+    return cache[key]
+
+
+def _decode(asset: Asset, index: int, raw: bool) -> np.ndarray:
     accessors = asset.gltf.get("accessors", [])
     if not 0 <= index < len(accessors):
         raise AssetError(asset.path, f"accessor {index} does not exist")

@@ -17,6 +17,7 @@ from typing import Any
 
 from threadpoolctl import threadpool_limits
 
+from ..gltf.accessors import decoded_once
 from ..gltf.document import Asset, read_asset, serialize, write_asset
 from ..gltf.record import why_process
 from ..measure.metrics import PointError
@@ -64,11 +65,12 @@ def transform(asset: Asset, options: Options | None = None, **given: Any) -> Res
     if not why:
         return Result(asset, passed_report(asset, settings, started), measured=asset)
     run = steps.Run(asset, chosen, settings, why, started)
-    steps.prepare(run)
-    steps.plan(run)
-    steps.decimate(run)
-    steps.measure_and_repair(run)
-    summary = steps.summarize(run)
+    with decoded_once(asset):  # mesh and key data are decoded once for every step
+        steps.prepare(run)
+        steps.plan(run)
+        steps.decimate(run)
+        steps.measure_and_repair(run)
+        summary = steps.summarize(run)
     return Result(run.built.asset, summary, run.plans, run.errors, run.readback, run.glb)
 
 
@@ -123,5 +125,6 @@ def cull(
     summary.input, summary.output = str(src), str(dst)
     summary.seconds = time.perf_counter() - started
     if report_path is not None:
-        write_report(report_path, summary, original, done.measured, done.plans, done.errors)
+        with decoded_once(original):
+            write_report(report_path, summary, original, done.measured, done.plans, done.errors)
     return summary
