@@ -1,4 +1,4 @@
-"""The HTML report (`--report`, report.py): self-contained, one section per animation with
+"""The HTML report (`--report`, shell/report/): self-contained, one section per animation with
 the run's numbers, every vertex posed as the independent reference poses it, the paper's
 scores as eq. 1 / eq. 2 give them, and a page that headless Chromium renders."""
 
@@ -21,6 +21,8 @@ from gltf_framecull import cull
 from gltf_framecull.gltf.document import read_asset
 
 report = pytest.importorskip("gltf_framecull.shell.report", reason="matplotlib is not installed")
+figures = pytest.importorskip("gltf_framecull.shell.report.figures")
+views = pytest.importorskip("gltf_framecull.shell.report.views")
 Image = pytest.importorskip("PIL.Image", reason="Pillow is not installed")
 
 CESIUM = [p for p in REAL_ASSETS if p.id in ("CesiumMan.glb", "missing")]
@@ -162,14 +164,14 @@ def test_every_vertex_is_posed_as_the_reference_poses_it(
     out = tmp_path / f"out{Path(name).suffix}"
     cull(synthetic / name, out, report=tmp_path / "r.html", keep=0.5)
     original = seen["original"]
-    view = report.mesh_view(original, seen["summary"].model_size)
+    view = views.mesh_view(original, seen["summary"].model_size)
     worst = {
         p.index: float(seen["errors"][p.index].times[np.argmax(seen["errors"][p.index].per_time)])
         for p in seen["plans"]
     }
     ours = {
-        "original": report.meshes_at(view, original, worst),
-        "result": report.meshes_at(view, read_asset(out), worst),
+        "original": views.meshes_at(view, original, worst),
+        "result": views.meshes_at(view, read_asset(out), worst),
     }
     size = seen["summary"].model_size
     for side, path in (("original", synthetic / name), ("result", out)):
@@ -229,13 +231,13 @@ def test_error_image_shows_the_worst_time_and_no_more_than_the_probes_saw(
     summary, _, page = run_with_report(source, tmp_path, keep=0.4)
     assert summary.probe_stride == 1
     sections = {int(s["data-index"]): s for s in page.all("section") if "data-worst-time" in s}
-    view = report.mesh_view(seen["original"], summary.model_size)
+    view = views.mesh_view(seen["original"], summary.model_size)
     for plan in seen["plans"]:
         error = seen["errors"][plan.index]
         t = float(sections[plan.index]["data-worst-time"])
         assert error.per_time[np.flatnonzero(error.times == t)[0]] == error.maximum
-        before = report.meshes_at(view, seen["original"], {plan.index: t})[plan.index]
-        after = report.meshes_at(view, seen["result"], {plan.index: t})[plan.index]
+        before = views.meshes_at(view, seen["original"], {plan.index: t})[plan.index]
+        after = views.meshes_at(view, seen["result"], {plan.index: t})[plan.index]
         assert np.linalg.norm(after - before, axis=1).max() <= error.maximum * (1 + 1e-6) + 1e-12
 
 
@@ -256,9 +258,9 @@ def test_painters_order_and_front_projection() -> None:
         ]
     )
     triangles = np.array([[0, 1, 2], [3, 4, 5]])
-    corners, light, order = report.front_view(points, triangles)
+    corners, light, order = views.front_view(points, triangles)
     assert order.tolist() == [1, 0]  # the far one first
-    assert light.shape == (2, 3) and np.allclose(light, abs(report.LIGHT[2]))
+    assert light.shape == (2, 3) and np.allclose(light, abs(views.LIGHT[2]))
     colours = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]])[order]  # near red
     figure = Figure(figsize=(1, 1), dpi=100)
     canvas = FigureCanvasAgg(figure)
@@ -266,7 +268,7 @@ def test_painters_order_and_front_projection() -> None:
     ax.set_axis_off()
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1)
-    artist = report.Triangles()
+    artist = figures.Triangles()
     artist.set_transform(ax.transData)
     ax.add_artist(artist)
     artist.set_triangles(corners, np.repeat(colours[:, None], 3, axis=1))
