@@ -21,6 +21,7 @@ from threadpoolctl import threadpool_limits
 
 from .anim import criteria
 from .anim.pose import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+from .anim.quaternion import sign_continuous
 from .anim.rewrite import (
     AccessorWriter,
     NewSampler,
@@ -28,7 +29,6 @@ from .anim.rewrite import (
     is_dense,
     keep_clip_span,
     rewrite_sampler,
-    sign_continuous,
     write_samplers,
 )
 from .anim.sample import Sampler, channels, frame_grid, read_samplers, rest_transforms, sample

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from gltf_framecull.anim.sample import Sampler, frame_grid, midpoints, sample, slerp
+from gltf_framecull.anim.quaternion import slerp
+from gltf_framecull.anim.sample import Sampler, frame_grid, midpoints, sample
 
 
 def z_rotation(degrees: float) -> list[float]:

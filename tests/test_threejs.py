@@ -31,9 +31,9 @@ from gltf_framecull.anim.pose import (
     node_matrices,
     node_parents,
     pose,
-    quaternion_matrices,
     world_matrices,
 )
+from gltf_framecull.anim.quaternion import quaternion_matrices
 from gltf_framecull.anim.sample import (
     Sampler,
     channels,

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..gltf.document import Asset, AssetError
+from .quaternion import quaternion_matrices
 from .sample import (
     Channel,
     LocalTransforms,
@@ -46,20 +47,6 @@ def depth_levels(parents: np.ndarray, asset: Asset | None = None) -> list[np.nda
         where = asset.path if asset else "hierarchy"
         raise AssetError(where, "the node hierarchy has a cycle")
     return levels
-
-
-def quaternion_matrices(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices [..., 3, 3] of quaternions [..., 4] (x, y, z, w; normalized here)."""
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def trs_matrices(local: LocalTransforms) -> np.ndarray:

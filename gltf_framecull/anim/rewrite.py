@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..gltf.accessors import FLOAT, encode_components
+from .quaternion import sign_continuous
 from .sample import Sampler, sample
 
 ACCESSOR_TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4"}
@@ -60,15 +61,6 @@ def is_constant(sampler: Sampler) -> bool:
     if sampler.interpolation == "CUBICSPLINE":
         same = same and not np.any(sampler.values[:, [0, 2]])
     return same
-
-
-def sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Flip quaternions [K, 4] so that neighbouring keys have a non-negative dot product."""
-    if q.shape[0] < 2:
-        return q
-    flips = np.sum(q[1:] * q[:-1], axis=-1) < 0
-    signs = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2, -1.0, 1.0)])
-    return q * signs[:, None]
 
 
 def values_at(sampler: Sampler, times: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset, AssetError
+from .quaternion import normalize, slerp
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
 TIME_TOLERANCE = 1e-6  # s: key times closer than this are one frame of the grid
@@ -66,31 +67,6 @@ def read_sampler(asset: Asset, animation: dict[str, Any], index: int, path: str)
         raise AssetError(asset.path, f"a {path} sampler has {width} components per key")
     shape = (times.size, 3, width) if elements_per_key == 3 else (times.size, width)
     return Sampler(times, output.reshape(shape), interpolation, path)
-
-
-def normalize(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions [..., 4]; zero-length input stays zero."""
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Spherical linear interpolation [F, 4] along the shortest path (Appendix C).
-
-    q0, q1: [F, 4] quaternions, normalized here (quantized keys are only nearly unit);
-    u: [F] in [0, 1]. Where the angle is close to zero the spec's note applies: slerp turns
-    into linear interpolation (then normalized).
-    """
-    q0, q1 = normalize(q0), normalize(q1)
-    d = np.sum(q0 * q1, axis=-1)
-    sign = np.where(d < 0.0, -1.0, 1.0)
-    angle = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
-    sin_angle = np.sin(angle)
-    small = sin_angle < 1e-6
-    safe = np.where(small, 1.0, sin_angle)
-    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
-    w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
-    return normalize(w0[:, None] * q0 + w1[:, None] * q1)
 
 
 def interpolate(path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:

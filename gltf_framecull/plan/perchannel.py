@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..anim.quaternion import angle_between
 from ..anim.sample import Channel, Sampler, interpolate, midpoints, sample
 from ..anim.select import select_within_bound, span_rows
 from ..measure.probes import Probes, probe_anchors, probe_positions
@@ -98,9 +99,7 @@ def channel_error(path: str, rebuilt: np.ndarray, original: np.ndarray) -> np.nd
     radians for rotations, scene units for translations, relative for scales, summed
     absolute weight for morph weights."""
     if path == "rotation":
-        dot = np.abs(np.sum(rebuilt * original, axis=-1))
-        norms = np.linalg.norm(rebuilt, axis=-1) * np.linalg.norm(original, axis=-1)
-        return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
+        return angle_between(rebuilt, original)
     if path == "translation":
         return np.linalg.norm(rebuilt - original, axis=-1)
     if path == "scale":

@@ -1,0 +1,64 @@
+"""Quaternions (x, y, z, w), the one implementation of the project: normalizing, slerp
+(glTF 2.0 Appendix C), the angle between two rotations, rotation matrices and sign
+continuity of a key sequence. Batched over leading axes; plain numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions [..., 4]; zero-length input stays zero."""
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation [F, 4] along the shortest path (Appendix C).
+
+    q0, q1: [F, 4] quaternions, normalized here (quantized keys are only nearly unit);
+    u: [F] in [0, 1]. Where the angle is close to zero the spec's note applies: slerp turns
+    into linear interpolation (then normalized).
+    """
+    q0, q1 = normalize(q0), normalize(q1)
+    d = np.sum(q0 * q1, axis=-1)
+    sign = np.where(d < 0.0, -1.0, 1.0)
+    angle = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
+    sin_angle = np.sin(angle)
+    small = sin_angle < 1e-6
+    safe = np.where(small, 1.0, sin_angle)
+    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
+    w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
+    return normalize(w0[:, None] * q0 + w1[:, None] * q1)
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation angle [...] in radians, in [0, π], between quaternions a, b [..., 4] (not
+    necessarily unit; q and -q are the same rotation)."""
+    dot = np.abs(np.sum(a * b, axis=-1))
+    norms = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
+
+
+def quaternion_matrices(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices [..., 3, 3] of quaternions [..., 4] (x, y, z, w; normalized here)."""
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def sign_continuous(q: np.ndarray) -> np.ndarray:
+    """Flip quaternions [K, 4] so that neighbouring keys have a non-negative dot product."""
+    if q.shape[0] < 2:
+        return q
+    flips = np.sum(q[1:] * q[:-1], axis=-1) < 0
+    signs = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2, -1.0, 1.0)])
+    return q * signs[:, None]
