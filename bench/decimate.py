@@ -29,7 +29,7 @@ sys.path.insert(0, str(HERE))
 import run as peers  # noqa: E402  (bench/run.py: process timing, node matching, versions)
 
 from gltf_framecull import read_asset  # noqa: E402
-from gltf_framecull.anim.pose import node_parents, world_matrices  # noqa: E402
+from gltf_framecull.anim.pose import world_matrices  # noqa: E402
 from gltf_framecull.anim.sample import (  # noqa: E402
     LocalTransforms,
     channels,
@@ -40,6 +40,7 @@ from gltf_framecull.anim.sample import (  # noqa: E402
 )
 from gltf_framecull.gltf.accessors import read_accessor  # noqa: E402
 from gltf_framecull.gltf.document import Asset  # noqa: E402
+from gltf_framecull.gltf.scene import node_parents  # noqa: E402
 from gltf_framecull.mesh.decimate import (  # noqa: E402
     animated_poses,
     decimate_asset,

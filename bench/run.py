@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from gltf_framecull import pipeline, read_asset
-from gltf_framecull.anim.pose import node_parents, world_matrices
+from gltf_framecull.anim.pose import world_matrices
 from gltf_framecull.anim.sample import (
     LocalTransforms,
     channels,
@@ -49,6 +49,7 @@ from gltf_framecull.anim.sample import (
 )
 from gltf_framecull.gltf.document import Asset
 from gltf_framecull.gltf.prune import animation_bytes
+from gltf_framecull.gltf.scene import node_parents
 from gltf_framecull.measure.metrics import (
     ROWS_TIMES_PROBES,
     AnimationEvaluator,

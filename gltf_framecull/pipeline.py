@@ -20,7 +20,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .anim import criteria
-from .anim.pose import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+from .anim.pose import joint_positions, pose, tracked_nodes, world_matrices
 from .anim.quaternion import sign_continuous
 from .anim.rewrite import (
     AccessorWriter,
@@ -51,6 +51,7 @@ from .gltf.document import (
 )
 from .gltf.prune import animation_bytes, repack
 from .gltf.record import NO_RECORD, output_settings, stamp, why_process
+from .gltf.scene import node_parents
 from .measure.metrics import AnimationEvaluator, PointError, joint_error, vertex_error
 from .measure.probes import Probes, build_probes, model_size
 from .mesh.decimate import (

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 from reference import Reference
 
-from gltf_framecull.anim.pose import node_parents, pose, world_matrices
+from gltf_framecull.anim.pose import pose, world_matrices
 from gltf_framecull.anim.sample import rest_transforms
 from gltf_framecull.gltf.document import Asset, read_asset
+from gltf_framecull.gltf.scene import node_parents
 
 
 def doc_asset(nodes: list[dict]) -> Asset:

@@ -26,13 +26,7 @@ import pytest
 from conftest import JS_DIR, MOCAP_ASSETS, REAL_ASSETS
 
 from gltf_framecull import Asset, read_asset
-from gltf_framecull.anim.pose import (
-    depth_levels,
-    node_matrices,
-    node_parents,
-    pose,
-    world_matrices,
-)
+from gltf_framecull.anim.pose import node_matrices, pose, world_matrices
 from gltf_framecull.anim.quaternion import quaternion_matrices
 from gltf_framecull.anim.sample import (
     Sampler,
@@ -44,6 +38,7 @@ from gltf_framecull.anim.sample import (
     rest_transforms,
     sample,
 )
+from gltf_framecull.gltf.scene import depth_levels, node_parents
 from gltf_framecull.measure.probes import model_size
 
 TOLERANCE_REL = 1e-5  # of the model size, absolute, per coordinate (the project's spec)

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ..gltf.document import Asset, AssetError
+from ..gltf.document import Asset
+from ..gltf.scene import depth_levels
 from .quaternion import quaternion_matrices
 from .sample import (
     Channel,
@@ -20,33 +21,6 @@ from .sample import (
     local_transforms,
     read_samplers,
 )
-
-
-def node_parents(asset: Asset) -> np.ndarray:
-    """Parent index of every node [N] (-1 for roots). Rejects shared children and cycles."""
-    nodes = asset.gltf.get("nodes", [])
-    parents = np.full(len(nodes), -1, dtype=np.int64)
-    for index, node in enumerate(nodes):
-        for child in node.get("children", []):
-            if not 0 <= child < len(nodes) or parents[child] != -1 or child == index:
-                raise AssetError(asset.path, f"node {index} has an invalid or shared child")
-            parents[child] = index
-    depth_levels(parents, asset)
-    return parents
-
-
-def depth_levels(parents: np.ndarray, asset: Asset | None = None) -> list[np.ndarray]:
-    """Node indices grouped by depth: level 0 the roots, level d children of level d-1."""
-    levels, placed = [], np.zeros(parents.size, bool)
-    current = np.flatnonzero(parents < 0)
-    while current.size:
-        levels.append(current)
-        placed[current] = True
-        current = np.flatnonzero(np.isin(parents, current) & ~placed)
-    if not placed.all():
-        where = asset.path if asset else "hierarchy"
-        raise AssetError(where, "the node hierarchy has a cycle")
-    return levels
 
 
 def trs_matrices(local: LocalTransforms) -> np.ndarray:

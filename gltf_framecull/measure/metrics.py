@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..anim.pose import joint_positions, node_parents, pose, tracked_nodes, world_matrices
+from ..anim.pose import joint_positions, pose, tracked_nodes, world_matrices
 from ..anim.sample import (
     Sampler,
     channels,
@@ -28,6 +28,7 @@ from ..anim.sample import (
 )
 from ..anim.select import span_rows
 from ..gltf.document import Asset
+from ..gltf.scene import node_parents
 from .probes import Probes, probe_positions
 
 ROWS_TIMES_PROBES = 1 << 19  # times × probe points evaluated at once (bounds memory)

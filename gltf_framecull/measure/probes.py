@@ -21,6 +21,8 @@ import numpy as np
 
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
+from ..gltf.scene import animated_nodes
+from ..gltf.scene import subtree as _subtree
 
 DEFAULT_BUDGET = 2048
 VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal
@@ -95,27 +97,6 @@ def _influences(asset: Asset, attributes: dict[str, int]) -> tuple[np.ndarray, n
         weights.append(read_accessor(asset, attributes[f"WEIGHTS_{n}"]))
         n += 1
     return np.concatenate(joints, axis=1), np.concatenate(weights, axis=1)
-
-
-def _subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
-    """`roots` and all their descendants."""
-    nodes, found, stack = gltf.get("nodes", []), set(), list(roots)
-    while stack:
-        index = stack.pop()
-        if index not in found:
-            found.add(index)
-            stack.extend(nodes[index].get("children", []))
-    return found
-
-
-def animated_nodes(gltf: dict[str, Any]) -> set[int]:
-    """Nodes that some animation channel targets."""
-    return {
-        c["target"]["node"]
-        for a in gltf.get("animations", [])
-        for c in a.get("channels", [])
-        if "node" in c.get("target", {})
-    }
 
 
 def mesh_points(asset: Asset) -> list[MeshPoints]:

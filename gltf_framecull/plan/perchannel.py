@@ -26,6 +26,7 @@ import numpy as np
 from ..anim.quaternion import angle_between
 from ..anim.sample import Channel, Sampler, interpolate, midpoints, sample
 from ..anim.select import select_within_bound, span_rows
+from ..gltf.scene import chain_maxima, descendant_mask
 from ..measure.probes import Probes, probe_anchors, probe_positions
 
 SPAN_ROWS = 1 << 18  # evaluation rows rebuilt at once (bounds memory)
@@ -37,22 +38,10 @@ def lever_arms(gltf: dict[str, Any], probes: Probes, rest_world: np.ndarray) -> 
     points = probe_positions(probes, rest_world[None], {})[0]
     anchors = probe_anchors(probes, count)
     nodes = gltf.get("nodes", [])
-    descendants = np.eye(count, dtype=bool)  # descendants[n, d]: d is n or below n
-    for index in reversed(_breadth_first(nodes)):
-        for child in nodes[index].get("children", []):
-            descendants[index] |= descendants[child]
+    descendants = descendant_mask(nodes, count)  # descendants[n, d]: d is n or below n
     moved = (anchors.astype(np.float32) @ descendants.T.astype(np.float32)) > 0  # [P, N]
     distance = np.linalg.norm(points[:, None, :] - rest_world[None, :, :3, 3], axis=-1)
     return np.where(moved, distance, 0.0).max(axis=0, initial=0.0)
-
-
-def _breadth_first(nodes: list[dict[str, Any]]) -> list[int]:
-    """Node indices, every parent before its children."""
-    children = {c for n in nodes for c in n.get("children", [])}
-    order = [i for i in range(len(nodes)) if i not in children]
-    for index in order:
-        order.extend(nodes[index].get("children", []))
-    return order
 
 
 def chain_depths(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
@@ -61,16 +50,7 @@ def chain_depths(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
     own = np.zeros(len(nodes), dtype=np.int64)
     for channel in chans:
         own[channel.node] += 1
-    above = np.zeros(len(nodes), dtype=np.int64)  # channels on the path root..n, n included
-    below = np.zeros(len(nodes), dtype=np.int64)  # most channels on a path n..leaf, n excluded
-    parents = {c: p for p, n in enumerate(nodes) for c in n.get("children", [])}
-    order = _breadth_first(nodes)
-    for index in order:
-        above[index] = own[index] + (above[parents[index]] if index in parents else 0)
-    for index in reversed(order):
-        children = nodes[index].get("children", [])
-        below[index] = max((own[c] + below[c] for c in children), default=0)
-    return np.maximum(above + below, 1)
+    return chain_maxima(nodes, own)
 
 
 def displacement_scale(

@@ -12,10 +12,11 @@ from typing import Any
 
 import numpy as np
 
-from ...anim.pose import node_parents, world_matrices
+from ...anim.pose import world_matrices
 from ...anim.sample import channels, local_transforms, read_samplers, rest_transforms
 from ...gltf.accessors import read_accessor
 from ...gltf.document import Asset
+from ...gltf.scene import node_parents
 from ...measure.probes import Probes, build_probes, probe_positions
 
 LIGHT = np.array([-0.35, 0.55, 1.0]) / np.linalg.norm([-0.35, 0.55, 1.0])  # from the viewer

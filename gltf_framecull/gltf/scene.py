@@ -1,0 +1,93 @@
+"""The node hierarchy of a glTF document (glTF 2.0 §3.5.3): parents, depth levels,
+breadth-first order, subtrees and the nodes the animations drive. Node indices are those of
+`gltf["nodes"]`; reads the JSON only (depends on `document` alone).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .document import Asset, AssetError
+
+
+def node_parents(asset: Asset) -> np.ndarray:
+    """Parent index of every node [N] (-1 for roots). Rejects shared children and cycles."""
+    nodes = asset.gltf.get("nodes", [])
+    parents = np.full(len(nodes), -1, dtype=np.int64)
+    for index, node in enumerate(nodes):
+        for child in node.get("children", []):
+            if not 0 <= child < len(nodes) or parents[child] != -1 or child == index:
+                raise AssetError(asset.path, f"node {index} has an invalid or shared child")
+            parents[child] = index
+    depth_levels(parents, asset)
+    return parents
+
+
+def depth_levels(parents: np.ndarray, asset: Asset | None = None) -> list[np.ndarray]:
+    """Node indices grouped by depth: level 0 the roots, level d children of level d-1."""
+    levels, placed = [], np.zeros(parents.size, bool)
+    current = np.flatnonzero(parents < 0)
+    while current.size:
+        levels.append(current)
+        placed[current] = True
+        current = np.flatnonzero(np.isin(parents, current) & ~placed)
+    if not placed.all():
+        where = asset.path if asset else "hierarchy"
+        raise AssetError(where, "the node hierarchy has a cycle")
+    return levels
+
+
+def breadth_first(nodes: list[dict[str, Any]]) -> list[int]:
+    """Node indices, every parent before its children."""
+    children = {c for n in nodes for c in n.get("children", [])}
+    order = [i for i in range(len(nodes)) if i not in children]
+    for index in order:
+        order.extend(nodes[index].get("children", []))
+    return order
+
+
+def subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
+    """`roots` and all their descendants."""
+    nodes, found, stack = gltf.get("nodes", []), set(), list(roots)
+    while stack:
+        index = stack.pop()
+        if index not in found:
+            found.add(index)
+            stack.extend(nodes[index].get("children", []))
+    return found
+
+
+def animated_nodes(gltf: dict[str, Any]) -> set[int]:
+    """Nodes that some animation channel targets."""
+    return {
+        c["target"]["node"]
+        for a in gltf.get("animations", [])
+        for c in a.get("channels", [])
+        if "node" in c.get("target", {})
+    }
+
+
+def descendant_mask(nodes: list[dict[str, Any]], count: int) -> np.ndarray:
+    """[count, count] bool: descendants[n, d] is True when d is n or below n."""
+    descendants = np.eye(count, dtype=bool)  # descendants[n, d]: d is n or below n
+    for index in reversed(breadth_first(nodes)):
+        for child in nodes[index].get("children", []):
+            descendants[index] |= descendants[child]
+    return descendants
+
+
+def chain_maxima(nodes: list[dict[str, Any]], own: np.ndarray) -> np.ndarray:
+    """[N]: for each node n, the largest sum of `own` [N] (int) over the nodes of any
+    root-to-leaf chain through n (at least 1)."""
+    above = np.zeros(len(nodes), dtype=np.int64)  # sum of `own` on the path root..n, n included
+    below = np.zeros(len(nodes), dtype=np.int64)  # largest sum on a path n..leaf, n excluded
+    parents = {c: p for p, n in enumerate(nodes) for c in n.get("children", [])}
+    order = breadth_first(nodes)
+    for index in order:
+        above[index] = own[index] + (above[parents[index]] if index in parents else 0)
+    for index in reversed(order):
+        children = nodes[index].get("children", [])
+        below[index] = max((own[c] + below[c] for c in children), default=0)
+    return np.maximum(above + below, 1)
