@@ -56,7 +56,6 @@ STYLE = {
 }
 
 
-
 class Triangles(Artist):
     """Triangles [T, 3, 2] with colours per corner [T, 3, 4], drawn in the given order in
     one renderer call (Gouraud shading): fast enough for every vertex of a character."""
@@ -77,7 +76,6 @@ class Triangles(Artist):
         renderer.draw_gouraud_triangles(gc, self.corners, self.colors, self.get_transform())
         gc.restore()
         self.stale = False
-
 
 
 def _png(canvas: FigureCanvasAgg, colors: int | None) -> bytes:
@@ -287,4 +285,3 @@ def colour_scale(vmax: float, size: float) -> bytes:
     figure.text(0.33, 0.935, "% of\nmodel", ha="right", va="top", fontsize=8, color="#444444")
     figure.text(0.64, 0.935, "scene\nunits", ha="left", va="top", fontsize=8, color="#444444")
     return _png(canvas, None)
-

@@ -34,9 +34,7 @@ class MeshView:
     parts: tuple[tuple[int, int, int], ...]
 
 
-
-
-# TODO(layout): gltf.primitives
+# TODO(layout): gltf.primitives - the triangle reader is being centralized there; swap at merge
 def _primitive_triangles(asset: Asset, primitive: dict[str, Any], count: int) -> np.ndarray:
     """Triangles [T, 3] of a TRIANGLES, TRIANGLE_STRIP or TRIANGLE_FAN primitive of `count`
     vertices (none for points and lines)."""
@@ -122,4 +120,3 @@ def front_view(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, .
 def shading(light: np.ndarray) -> np.ndarray:
     """Brightness factor of a colour under Lambert light in [0, 1]: ambient plus diffuse."""
     return 0.38 + 0.62 * light
-
