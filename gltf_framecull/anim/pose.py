@@ -10,7 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from ..gltf.document import Asset, AssetError
+from ..gltf.document import Asset
+from ..gltf.scene import depth_levels
+from .quaternion import quaternion_matrices
 from .sample import (
     Channel,
     LocalTransforms,
@@ -19,47 +21,6 @@ from .sample import (
     local_transforms,
     read_samplers,
 )
-
-
-def node_parents(asset: Asset) -> np.ndarray:
-    """Parent index of every node [N] (-1 for roots). Rejects shared children and cycles."""
-    nodes = asset.gltf.get("nodes", [])
-    parents = np.full(len(nodes), -1, dtype=np.int64)
-    for index, node in enumerate(nodes):
-        for child in node.get("children", []):
-            if not 0 <= child < len(nodes) or parents[child] != -1 or child == index:
-                raise AssetError(asset.path, f"node {index} has an invalid or shared child")
-            parents[child] = index
-    depth_levels(parents, asset)
-    return parents
-
-
-def depth_levels(parents: np.ndarray, asset: Asset | None = None) -> list[np.ndarray]:
-    """Node indices grouped by depth: level 0 the roots, level d children of level d-1."""
-    levels, placed = [], np.zeros(parents.size, bool)
-    current = np.flatnonzero(parents < 0)
-    while current.size:
-        levels.append(current)
-        placed[current] = True
-        current = np.flatnonzero(np.isin(parents, current) & ~placed)
-    if not placed.all():
-        where = asset.path if asset else "hierarchy"
-        raise AssetError(where, "the node hierarchy has a cycle")
-    return levels
-
-
-def quaternion_matrices(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices [..., 3, 3] of quaternions [..., 4] (x, y, z, w; normalized here)."""
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def trs_matrices(local: LocalTransforms) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
+from ..gltf.scene import animated_nodes, subtree
 
 DEFAULT_BUDGET = 2048
 VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal
@@ -97,27 +98,6 @@ def _influences(asset: Asset, attributes: dict[str, int]) -> tuple[np.ndarray, n
     return np.concatenate(joints, axis=1), np.concatenate(weights, axis=1)
 
 
-def _subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
-    """`roots` and all their descendants."""
-    nodes, found, stack = gltf.get("nodes", []), set(), list(roots)
-    while stack:
-        index = stack.pop()
-        if index not in found:
-            found.add(index)
-            stack.extend(nodes[index].get("children", []))
-    return found
-
-
-def animated_nodes(gltf: dict[str, Any]) -> set[int]:
-    """Nodes that some animation channel targets."""
-    return {
-        c["target"]["node"]
-        for a in gltf.get("animations", [])
-        for c in a.get("channels", [])
-        if "node" in c.get("target", {})
-    }
-
-
 def mesh_points(asset: Asset) -> list[MeshPoints]:
     """The vertices of every triangle-or-other primitive of every mesh node (subsample them
     with `MeshPoints.every`). Skinned nodes carry their influences."""
@@ -175,7 +155,7 @@ def build_probes(
 ) -> Probes:
     """The probe set of an asset. rest_world: [N, 4, 4] world matrices at rest."""
     gltf = asset.gltf
-    moving = _subtree(gltf, animated_nodes(gltf))
+    moving = subtree(gltf, animated_nodes(gltf))
     chosen = [m for m in mesh_points(asset) if m.skin is not None or m.node in moving]
     total = sum(m.positions.shape[0] for m in chosen)
     stride = max(1, -(-total // budget)) if budget else 1

@@ -109,7 +109,7 @@ def cull(
     chosen = _options(options, given)
     report_path = None if chosen.report is None else Path(chosen.report)
     if report_path is not None:
-        from ..shell.report import write_report  # matplotlib: fails before anything is written
+        from ..report import write_report  # matplotlib: fails before anything is written
     started = time.perf_counter()
     original = read_asset(src)
     dst = Path(src if dst is None else dst)

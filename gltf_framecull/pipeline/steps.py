@@ -9,11 +9,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from ..anim.pose import node_parents, world_matrices
+from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid, rest_transforms
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
 from ..gltf.prune import animation_bytes
 from ..gltf.record import NO_RECORD, stamp
+from ..gltf.scene import node_parents
 from ..measure.metrics import PointError, joint_error, vertex_error
 from ..measure.probes import build_probes, model_size
 from ..mesh.decimate import Decimation, animated_poses, decimate_asset, triangle_count

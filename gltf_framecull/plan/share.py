@@ -14,7 +14,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..anim.rewrite import NewSampler, sign_continuous
+from ..anim.quaternion import sign_continuous
+from ..anim.rewrite import NewSampler
 from ..anim.sample import Sampler, channels, sample
 from ..gltf.accessors import COMPONENT_DTYPES
 from ..gltf.document import Asset

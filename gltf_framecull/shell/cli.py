@@ -245,7 +245,7 @@ def _check_single(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
         if not args.report.parent.is_dir():
             parser.error(f"{args.report}: folder {args.report.parent} does not exist")
         try:
-            importlib.import_module(f"{__package__}.report")  # matplotlib, before any work
+            importlib.import_module("gltf_framecull.report")  # matplotlib, before any work
         except ImportError as exc:
             parser.error(f"--report: {exc}")
 
