@@ -40,12 +40,9 @@ from gltf_framecull.anim.sample import (  # noqa: E402
 )
 from gltf_framecull.gltf.accessors import read_accessor  # noqa: E402
 from gltf_framecull.gltf.document import Asset  # noqa: E402
-from gltf_framecull.mesh.decimate import (  # noqa: E402
-    animated_poses,
-    decimate_asset,
-    primitive_triangles,
-    surface_deviation,
-)
+from gltf_framecull.gltf.primitives import primitive_triangles  # noqa: E402
+from gltf_framecull.mesh import animated_poses, decimate_asset  # noqa: E402
+from gltf_framecull.mesh.deviation import surface_deviation  # noqa: E402
 from gltf_framecull.pipeline import unprocessable  # noqa: E402
 
 RATIO = 0.5
@@ -199,7 +196,7 @@ def posed_locals(original: Asset, output: Asset, pose: tuple[int, float]) -> Loc
 
 
 def deviation(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> float:
-    """Two-sided sampled surface distance (gltf_framecull.mesh.decimate.surface_deviation, the
+    """Two-sided sampled surface distance (gltf_framecull.mesh.deviation.surface_deviation, the
     measure the tool reports) over the diagonal of `a`'s bounding box."""
     if not b[1].size:
         return float("inf")
@@ -329,7 +326,7 @@ METHOD = """\
 - Every tool runs as its own process (bench/run.py's launcher: wall time from spawn to exit),
   one after another, writing a `.glb`. gltf-framecull's wall time includes its whole run: the
   animation is culled too (in its default bound, 0.1% of the model's size; the preset: 0.2%);
-  the *decimation stage* column is `decimate.decimate_asset` alone, in this process.
+  the *decimation stage* column is `mesh.decimate_asset` alone, in this process.
 - gltfpack runs with its defaults besides `-si` (its error limit `-se 0.01`, quantization,
   animation resampling); `-noq` leaves the vertex data unquantized, so its file bytes compare
   with the others'. gltf-transform simplify gets `--error 1` so that only the ratio stops it,
@@ -340,7 +337,7 @@ METHOD = """\
 - *Deviation*: the whole model as one surface in world space: every mesh node's primitives,
   morphed (default or animated weights) and skinned (weights normalized to sum 1) or moved by
   its node's world matrix. Original and output are compared by gltf-framecull's own measure
-  (`decimate.surface_deviation`: area-weighted random samples and all vertices of each
+  (`mesh.deviation.surface_deviation`: area-weighted random samples and all vertices of each
   surface, exact closest point on the other, the largest distance either way), as a
   fraction of the diagonal of the original's bounding box in that pose. *At rest*: each file's
   own rest pose. *Animated*: the original's first playable animation halfway through its

@@ -53,7 +53,7 @@ from .gltf.prune import animation_bytes, repack
 from .gltf.record import NO_RECORD, output_settings, stamp, why_process
 from .measure.metrics import AnimationEvaluator, PointError, joint_error, vertex_error
 from .measure.probes import Probes, build_probes, model_size
-from .mesh.decimate import (
+from .mesh import (
     Decimation,
     PrimitiveReport,
     animated_poses,

@@ -26,25 +26,21 @@ from reference import Reference
 from scipy.spatial import cKDTree
 
 from gltf_framecull import Report, cull, read_asset
-from gltf_framecull.gltf.accessors import NORMALIZED_DIVISOR
-from gltf_framecull.mesh.decimate import (
+from gltf_framecull.gltf.accessors import NORMALIZED_DIVISOR, UNSIGNED_INT, UNSIGNED_SHORT
+from gltf_framecull.mesh.collapse import (
     AGGRESSIVENESS,
-    MIN_TRIANGLES,
     REACHED_REL,
-    UNSIGNED_INT,
-    UNSIGNED_SHORT,
     Attempt,
-    Unwelded,
     _collapse,
-    _new_primitive,
-    _Stored,
-    _weights,
     border_walls,
     collapse,
-    simplify_primitive,
-    surface_deviation,
-    weld,
 )
+from gltf_framecull.mesh.decimate import MIN_TRIANGLES
+from gltf_framecull.mesh.deviation import surface_deviation
+from gltf_framecull.mesh.primitive_io import Stored, _weights, new_primitive
+from gltf_framecull.mesh.simplify import simplify_primitive
+from gltf_framecull.mesh.unweld import Unwelded
+from gltf_framecull.mesh.weld import weld
 from gltf_framecull.shell.cli import main
 
 _spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "generate.py")
@@ -208,13 +204,13 @@ def test_skin_weights_sum_to_one_and_joints_exist(source, decimated) -> None:
 
 def test_weights_are_renormalized_in_their_component_type() -> None:
     raw = np.array([[200, 40, 10, 0], [100, 100, 0, 0], [0, 0, 0, 0]], np.uint8)
-    stored = _Stored({"componentType": 5121, "normalized": True}, raw, raw / 255.0)
+    stored = Stored({"componentType": 5121, "normalized": True}, raw, raw / 255.0)
     (encoded,) = _weights([stored], np.array([0, 1, 2]))
     assert encoded.dtype == np.uint8
     assert encoded[:2].astype(int).sum(axis=1).tolist() == [255, 255]  # largest remainder
     assert encoded[1].tolist() == [128, 127, 0, 0] or encoded[1].tolist() == [127, 128, 0, 0]
     assert encoded[2].tolist() == [0, 0, 0, 0]  # nothing to normalize
-    floats = _Stored({"componentType": 5126}, raw / 300.0, raw / 300.0)
+    floats = Stored({"componentType": 5126}, raw / 300.0, raw / 300.0)
     (encoded,) = _weights([floats], np.array([0, 1]))
     assert encoded.dtype == np.float32
     np.testing.assert_allclose(encoded.sum(axis=1), 1.0, atol=1e-7)
@@ -222,7 +218,7 @@ def test_weights_are_renormalized_in_their_component_type() -> None:
 
 
 def test_indices_take_the_smallest_type_from_unsigned_short() -> None:
-    position = _Stored({"componentType": 5126}, np.zeros((1, 3), np.float32), np.zeros((1, 3)))
+    position = Stored({"componentType": 5126}, np.zeros((1, 3), np.float32), np.zeros((1, 3)))
     for top, expected in ((65534, UNSIGNED_SHORT), (65535, UNSIGNED_INT)):
         result = Unwelded(
             np.array([[0, 1, top]]),
@@ -230,7 +226,7 @@ def test_indices_take_the_smallest_type_from_unsigned_short() -> None:
             np.zeros(top + 1, int),
             np.zeros(top + 1, int),
         )
-        new = _new_primitive({"POSITION": position}, [], result)
+        new = new_primitive({"POSITION": position}, [], result)
         assert new.indices.component_type == expected
         assert new.indices.values.max() == top
 
@@ -864,10 +860,10 @@ def test_moved_vertices_take_the_attributes_of_their_place() -> None:
         None,
     )
     result = found.result
-    stored_uv = _Stored({"componentType": 5126}, uv.astype(np.float32), uv)
-    stored_colour = _Stored({"componentType": 5126}, colour.astype(np.float32), colour)
-    position = _Stored({"componentType": 5126}, positions.astype(np.float32), positions)
-    new = _new_primitive(
+    stored_uv = Stored({"componentType": 5126}, uv.astype(np.float32), uv)
+    stored_colour = Stored({"componentType": 5126}, colour.astype(np.float32), colour)
+    position = Stored({"componentType": 5126}, positions.astype(np.float32), positions)
+    new = new_primitive(
         {"POSITION": position, "TEXCOORD_0": stored_uv, "COLOR_0": stored_colour}, [], result
     )
     moved = np.linalg.norm(result.positions - positions[result.source], axis=1) > 1e-9

@@ -1,7 +1,16 @@
-"""Forward kinematics: local transforms and the node hierarchy → world matrices.
+"""Forward kinematics: local transforms and the node hierarchy → world matrices; and linear
+blend skinning with glTF's joint matrices.
 
 The one FK implementation of the project, batched over frames: the only Python loop is
 over the depth levels of the hierarchy.
+
+The one skinning of the project: v' = Σ_k w_k · M_{j_k} · v with the joint matrices
+M_j = world(joint_j) · inverseBind_j. Three evaluation orders of that formula are used,
+each where it is cheapest, and each rounds in its own way (callers rely on their bits):
+`skin_vertices` moves the vertices by every influence and sums (float64, measurement of
+morphed meshes), `blend_matrices` sums the matrices first and `transform_points` applies
+them (float64, decimation, which also inverts the blended matrices), and `skin_stacked`
+is one float32 matrix product over a stacked blend (measurement of static meshes).
 """
 
 from __future__ import annotations
@@ -122,3 +131,44 @@ def pose(
         samplers = read_samplers(asset, animation)
     local = local_transforms(asset.gltf, samplers, chans, times)
     return world_matrices(asset, local, parents)
+
+
+def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points [..., 3] moved by affine matrices [..., 3, 4] (or [..., 4, 4]): A · p + t."""
+    return np.einsum("...ij,...j->...i", matrices[..., :3, :3], points) + matrices[..., :3, 3]
+
+
+def blend_matrices(
+    joints: np.ndarray, weights: np.ndarray, joint_matrices: np.ndarray
+) -> np.ndarray:
+    """Each vertex's blended skinning matrix [P, V, 3, 4] at P poses: Σ_k weights [V, K] ×
+    the joint matrix [P, J, 4, 4] of joints [V, K] (weights used as given)."""
+    return np.einsum("vk,pvkij->pvij", weights, joint_matrices[:, joints, :3, :])
+
+
+def skin_vertices(
+    vertices: np.ndarray, joints: np.ndarray, weights: np.ndarray, joint_matrices: np.ndarray
+) -> np.ndarray:
+    """Linear blend skinning [T, V, 3] of vertices [T, V, 3] (or [1, V, 3]) with joint
+    matrices [T, J, 4, 4] and influences joints, weights [V, K]: each influence slot moves
+    only the vertices it weighs, and the weighted results are summed, slot by slot."""
+    times, count = joint_matrices.shape[0], joints.shape[0]
+    vertices = np.broadcast_to(vertices, (times, count, 3))
+    result = np.zeros((times, count, 3))
+    for slot in range(joints.shape[1]):
+        used = np.flatnonzero(weights[:, slot] > 0)
+        if used.size == 0:
+            continue
+        moved = transform_points(joint_matrices[:, joints[used, slot]], vertices[:, used])
+        result[:, used] += weights[used, slot, None] * moved
+    return result
+
+
+def skin_stacked(blend: np.ndarray, joint_matrices: np.ndarray) -> np.ndarray:
+    """Skinned positions [T, V, 3] from a stacked blend H [V, 4B] (float32, H[v, 4b + c] =
+    weight(v, b) · (x, y, z, 1)[c]) over B bones with matrices M [T, B, 4, 4], as one float32
+    matrix product: p[t, v, i] = Σ_{b,c} H[v, 4b + c] · M_b(t)[i, c]."""
+    times, bones = joint_matrices.shape[:2]
+    stacked = np.transpose(joint_matrices[..., :3, :4], (1, 3, 0, 2)).reshape(4 * bones, -1)
+    product = blend @ stacked.astype(np.float32)
+    return np.transpose(product.reshape(-1, times, 3), (1, 0, 2)).astype(np.float64)

@@ -27,10 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from ..gltf.accessors import FLOAT, encode_components
+from ..gltf.accessors import FLOAT, AccessorWriter
 from .sample import Sampler, sample
-
-ACCESSOR_TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4"}
 
 
 @dataclass(frozen=True)
@@ -139,61 +137,6 @@ def rewrite_sampler(
     if sampler.path == "rotation":
         values = sign_continuous(values)
     return NewSampler(kept_times, values, "LINEAR", sampler.path, component_type, normalized)
-
-
-class AccessorWriter:
-    """Appends new accessors to a document, their data in one new bufferView.
-
-    `buffer_index` is the index the new data's buffer will have in the document's list.
-    """
-
-    def __init__(self, doc: dict[str, Any], buffer_index: int) -> None:
-        self.doc = doc
-        self.buffer_index = buffer_index
-        self.data = bytearray()
-        self.view_index = len(doc.setdefault("bufferViews", []))
-        self._time_cache: dict[bytes, int] = {}
-
-    def _append(self, payload: bytes) -> int:
-        self.data += b"\0" * (-len(self.data) % 4)
-        offset = len(self.data)
-        self.data += payload
-        return offset
-
-    def add(self, values: np.ndarray, component_type: int, normalized: bool) -> int:
-        """A new accessor holding `values` [K, C]; returns its index."""
-        count, width = values.shape
-        accessor: dict[str, Any] = {
-            "bufferView": self.view_index,
-            "byteOffset": self._append(encode_components(values, component_type, normalized)),
-            "componentType": component_type,
-            "count": count,
-            "type": ACCESSOR_TYPES[width],
-        }
-        if normalized:
-            accessor["normalized"] = True
-        self.doc.setdefault("accessors", []).append(accessor)
-        return len(self.doc["accessors"]) - 1
-
-    def add_times(self, times: np.ndarray) -> int:
-        """A float input accessor of key times [K] with min/max, shared when repeated."""
-        stored = times.astype(np.float32)
-        key = stored.tobytes()
-        if key not in self._time_cache:
-            index = self.add(stored[:, None].astype(np.float64), FLOAT, False)
-            accessor = self.doc["accessors"][index]
-            accessor["min"] = [float(stored.min())]
-            accessor["max"] = [float(stored.max())]
-            self._time_cache[key] = index
-        return self._time_cache[key]
-
-    def finish(self) -> bytes:
-        """Register the bufferView holding everything added; returns its bytes."""
-        if self.data:
-            self.doc["bufferViews"].append(
-                {"buffer": self.buffer_index, "byteLength": len(self.data)}
-            )
-        return bytes(self.data)
 
 
 def keep_clip_span(new: dict[int, NewSampler], first: float, last: float) -> None:

@@ -3,6 +3,7 @@
 The one accessor decoder of the project: every stage reads accessor data through
 `read_accessor`, which handles every component type, `normalized` integers, `byteStride`,
 matrix column padding, sparse accessors and accessors without a bufferView (zeros).
+The one accessor writer is `AccessorWriter` (new animation samplers and new mesh geometry).
 """
 
 from __future__ import annotations
@@ -30,7 +31,11 @@ TYPE_COMPONENTS: dict[str, int] = {
     "MAT3": 9,
     "MAT4": 16,
 }
+# the type of an accessor of n components (the first name above with that many: 4 is VEC4)
+ACCESSOR_TYPES: dict[int, str] = {n: name for name, n in reversed(TYPE_COMPONENTS.items())}
 FLOAT = 5126
+UNSIGNED_SHORT, UNSIGNED_INT = 5123, 5125
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963  # bufferView targets
 # Divisors of the spec's normalized-integer decoding: f = max(c / divisor, -1).
 NORMALIZED_DIVISOR: dict[int, float] = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
@@ -134,19 +139,129 @@ def read_accessor(asset: Asset, index: int, *, raw: bool = False) -> np.ndarray:
     return result
 
 
-def encode_components(values: np.ndarray, component_type: int, normalized: bool) -> bytes:
-    """Encode float values [count, n] as little-endian bytes of `component_type`.
-
-    Normalized integers use the spec's inverse mapping c = round(f × divisor).
-    """
+def encode_values(values: np.ndarray, component_type: int, normalized: bool) -> np.ndarray:
+    """Float values [count, n] in a component type's storage dtype: normalized integers by
+    the spec's inverse mapping c = round(f × divisor), other integers rounded; both clipped
+    to the type's range."""
     dtype = COMPONENT_DTYPES[component_type]
     if component_type == FLOAT:
-        return np.ascontiguousarray(values, dtype=dtype).tobytes()
-    if normalized:
-        info = np.iinfo(dtype)
-        scaled = np.round(values * NORMALIZED_DIVISOR[component_type])
-        return np.clip(scaled, info.min, info.max).astype(dtype).tobytes()
-    return np.ascontiguousarray(np.round(values), dtype=dtype).tobytes()
+        return values.astype(dtype)
+    scale = NORMALIZED_DIVISOR[component_type] if normalized else 1.0
+    info = np.iinfo(dtype)
+    return np.clip(np.round(values * scale), info.min, info.max).astype(dtype)
+
+
+def encode_components(values: np.ndarray, component_type: int, normalized: bool) -> bytes:
+    """Encode float values [count, n] as little-endian bytes of `component_type`
+    (`encode_values`)."""
+    return np.ascontiguousarray(encode_values(values, component_type, normalized)).tobytes()
+
+
+class AccessorWriter:
+    """Appends new accessors to a document, their data in one new buffer.
+
+    `buffer_index` is the index the new data's buffer will have in the document's list.
+    Two layouts: by default every accessor lies in one shared bufferView (registered by
+    `finish`) at its own 4-byte aligned byteOffset (animation data); with
+    `view_per_accessor`, every accessor gets its own bufferView, 4-byte aligned in the
+    buffer, with its `target`, and vertex elements (ARRAY_BUFFER) padded to a multiple of
+    4 bytes (byteStride) as glTF requires (mesh data).
+    """
+
+    def __init__(
+        self, doc: dict[str, Any], buffer_index: int, *, view_per_accessor: bool = False
+    ) -> None:
+        self.doc = doc
+        self.buffer_index = buffer_index
+        self.view_per_accessor = view_per_accessor
+        self.data = bytearray()
+        self.view_index = len(doc.setdefault("bufferViews", []))
+        self._time_cache: dict[bytes, int] = {}
+
+    def _append(self, payload: bytes) -> int:
+        self.data += b"\0" * (-len(self.data) % 4)
+        offset = len(self.data)
+        self.data += payload
+        return offset
+
+    def _own_view(self, values: np.ndarray, target: int) -> int:
+        """A new bufferView holding values [count, n] (storage dtype) for `target`."""
+        count, components = values.shape
+        size = values.itemsize * components
+        stride = -(-size // 4) * 4 if target == ARRAY_BUFFER else size
+        rows = np.zeros((count, stride), np.uint8)
+        rows[:, :size] = values.view(np.uint8).reshape(count, size)
+        self.data += b"\0" * (-len(self.data) % 4)
+        view: dict[str, Any] = {
+            "buffer": self.buffer_index,
+            "byteOffset": len(self.data),
+            "byteLength": rows.nbytes,
+            "target": target,
+        }
+        if stride != size:
+            view["byteStride"] = stride
+        self.data += rows.tobytes()
+        views = self.doc.setdefault("bufferViews", [])
+        views.append(view)
+        return len(views) - 1
+
+    def add(self, values: np.ndarray, component_type: int, normalized: bool) -> int:
+        """A new accessor holding float `values` [K, C] (encoded here); returns its index."""
+        encoded = encode_values(values, component_type, normalized)
+        return self.add_stored(encoded, component_type, normalized)
+
+    def add_stored(
+        self,
+        values: np.ndarray,
+        component_type: int,
+        normalized: bool = False,
+        *,
+        target: int = ARRAY_BUFFER,
+        bounds: bool = False,
+        name: str | None = None,
+    ) -> int:
+        """A new accessor holding `values` [K, C] as stored (cast to the storage dtype, not
+        encoded), with min and max when `bounds`; returns its index. `target`: the
+        bufferView's, with `view_per_accessor`."""
+        values = np.ascontiguousarray(values, dtype=COMPONENT_DTYPES[component_type])
+        count, components = values.shape
+        accessor: dict[str, Any] = {}
+        if self.view_per_accessor:
+            accessor["bufferView"] = self._own_view(values, target)
+        else:
+            accessor["bufferView"] = self.view_index
+            accessor["byteOffset"] = self._append(values.tobytes())
+        accessor["componentType"] = component_type
+        accessor["count"] = count
+        accessor["type"] = ACCESSOR_TYPES[components]
+        if normalized:
+            accessor["normalized"] = True
+        if bounds and count:
+            number = float if component_type == FLOAT else int
+            accessor["min"] = [number(v) for v in values.min(axis=0)]
+            accessor["max"] = [number(v) for v in values.max(axis=0)]
+        if name:
+            accessor["name"] = name
+        accessors = self.doc.setdefault("accessors", [])
+        accessors.append(accessor)
+        return len(accessors) - 1
+
+    def add_times(self, times: np.ndarray) -> int:
+        """A float input accessor of key times [K] with min/max, shared when repeated."""
+        stored = times.astype(np.float32)
+        key = stored.tobytes()
+        if key not in self._time_cache:
+            self._time_cache[key] = self.add_stored(stored[:, None], FLOAT, bounds=True)
+        return self._time_cache[key]
+
+    def finish(self) -> bytes:
+        """Register the shared bufferView holding everything added (unless every accessor
+        has its own); returns the new buffer's bytes."""
+        if self.data and not self.view_per_accessor:
+            self.doc["bufferViews"].append(
+                {"buffer": self.buffer_index, "byteLength": len(self.data)}
+            )
+        return bytes(self.data)
 
 
 def data_bytes(accessor: dict[str, Any]) -> int:

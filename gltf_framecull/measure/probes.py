@@ -19,8 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from ..anim.pose import skin_stacked, skin_vertices
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
+from ..gltf.primitives import read_influences
 
 DEFAULT_BUDGET = 2048
 VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal
@@ -88,15 +90,6 @@ class Probes:
     animated_weights: frozenset[int] = frozenset()
 
 
-def _influences(asset: Asset, attributes: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
-    joints, weights, n = [], [], 0
-    while f"JOINTS_{n}" in attributes and f"WEIGHTS_{n}" in attributes:
-        joints.append(read_accessor(asset, attributes[f"JOINTS_{n}"], raw=True).astype(np.int64))
-        weights.append(read_accessor(asset, attributes[f"WEIGHTS_{n}"]))
-        n += 1
-    return np.concatenate(joints, axis=1), np.concatenate(weights, axis=1)
-
-
 def _subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
     """`roots` and all their descendants."""
     nodes, found, stack = gltf.get("nodes", []), set(), list(roots)
@@ -138,7 +131,7 @@ def mesh_points(asset: Asset) -> list[MeshPoints]:
             )
             skin = node.get("skin")
             if skin is not None and "JOINTS_0" in attributes:
-                joints, weights = _influences(asset, attributes)
+                joints, weights = read_influences(asset, attributes)
                 mesh = node["mesh"]
                 found.append(
                     MeshPoints(index, mesh, number, positions, deltas, skin, joints, weights)
@@ -258,32 +251,6 @@ def _bone_layout(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
     return blend.reshape(count, 4 * bones), np.array(rigid, dtype=np.int64)
 
 
-def _skin_static(blend: np.ndarray, joint_matrices: np.ndarray) -> np.ndarray:
-    """Skinned positions [T, V, 3]: H [V, 4B] @ M [4B, T·3], one float32 matrix product:
-    p[t, v, i] = Σ_{b,c} H[v, 4b + c] · M_b(t)[i, c], glTF's joint-matrix formula."""
-    times, bones = joint_matrices.shape[:2]
-    stacked = np.transpose(joint_matrices[..., :3, :4], (1, 3, 0, 2)).reshape(4 * bones, -1)
-    product = blend @ stacked.astype(np.float32)
-    return np.transpose(product.reshape(-1, times, 3), (1, 0, 2)).astype(np.float64)
-
-
-def _skin(vertices: np.ndarray, joint_matrices: np.ndarray, points: MeshPoints) -> np.ndarray:
-    """Linear blend skinning [T, V, 3] of morphed vertices [T, V, 3] with the skin's joint
-    matrices [T, J, 4, 4]; each influence slot only over the vertices it weighs."""
-    times, count = joint_matrices.shape[0], points.positions.shape[0]
-    vertices = np.broadcast_to(vertices, (times, count, 3))
-    result = np.zeros((times, count, 3))
-    for slot in range(points.joints.shape[1]):
-        used = np.flatnonzero(points.weights[:, slot] > 0)
-        if used.size == 0:
-            continue
-        matrices = joint_matrices[:, points.joints[used, slot]]
-        moved = np.einsum("tvij,tvj->tvi", matrices[..., :3, :3], vertices[:, used])
-        moved += matrices[..., :3, 3]
-        result[:, used] += points.weights[used, slot, None] * moved
-    return result
-
-
 def probe_positions(
     probes: Probes, world: np.ndarray, morph_weights: dict[int, np.ndarray]
 ) -> np.ndarray:
@@ -299,7 +266,7 @@ def probe_positions(
         for s in sorted(probes.skin_joints)
     ]
     bones.append(world[:, rigid])
-    parts = [_skin_static(blend, np.concatenate(bones, axis=1))] if blend.size else []
+    parts = [skin_stacked(blend, np.concatenate(bones, axis=1))] if blend.size else []
     for points in probes.morphed_meshes():
         weights = morph_weights.get(points.node, probes.default_weights.get(points.node))
         vertices = np.broadcast_to(
@@ -313,7 +280,7 @@ def probe_positions(
         else:
             skin = points.skin
             joint_matrices = world[:, probes.skin_joints[skin]] @ probes.inverse_binds[skin]
-            parts.append(_skin(vertices, joint_matrices, points))
+            parts.append(skin_vertices(vertices, points.joints, points.weights, joint_matrices))
     return np.concatenate(parts, axis=1) if parts else np.zeros((times, 0, 3))
 
 
