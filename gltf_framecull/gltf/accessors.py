@@ -34,7 +34,7 @@ TYPE_COMPONENTS: dict[str, int] = {
 # the type of an accessor of n components (the first name above with that many: 4 is VEC4)
 ACCESSOR_TYPES: dict[int, str] = {n: name for name, n in reversed(TYPE_COMPONENTS.items())}
 FLOAT = 5126
-UNSIGNED_SHORT, UNSIGNED_INT = 5123, 5125
+UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT = 5121, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963  # bufferView targets
 # Divisors of the spec's normalized-integer decoding: f = max(c / divisor, -1).
 NORMALIZED_DIVISOR: dict[int, float] = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}

@@ -90,17 +90,22 @@ def unweld(welded: Welded, collapsed: Collapsed, wedge_values: np.ndarray) -> Un
     best = group_firsts(np.lexsort((gap, pair_corner)), pair_corner)
     chosen[pair_corner[best]] = pair_candidate[best]
     # new vertices: one per (surviving vertex, chosen wedge), numbered by first use
-    ids = row_ids(np.column_stack([corner_vertex, welded.wedge[chosen]]))
-    first = first_of(ids, int(ids.max()) + 1 if ids.size else 0)
-    order = np.argsort(first)
-    renumber = np.empty_like(order)
-    renumber[order] = np.arange(order.size)
-    first = first[order]
+    numbers, first = _by_first_use(row_ids(np.column_stack([corner_vertex, welded.wedge[chosen]])))
     anchor = welded.first[corner_vertex[first]]
     positions = collapsed.positions[corner_vertex[first]]
     source = chosen[first]
     corners, barycentric = reproject(welded, positions, corner_chart[first], source)
-    return Unwelded(renumber[ids].reshape(-1, 3), positions, anchor, source, corners, barycentric)
+    return Unwelded(numbers.reshape(-1, 3), positions, anchor, source, corners, barycentric)
+
+
+def _by_first_use(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ids [N] renumbered 0, 1, … in the order of their first occurrence [N], and that first
+    index of each new number [M]."""
+    first = first_of(ids, int(ids.max()) + 1 if ids.size else 0)
+    order = np.argsort(first)
+    renumber = np.empty_like(order)
+    renumber[order] = np.arange(order.size)
+    return renumber[ids], first[order]
 
 
 def reproject(
