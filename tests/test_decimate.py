@@ -1,4 +1,4 @@
-"""Mesh decimation (gltf_framecull/decimate.py) on the real assets and a textured synthetic
+"""Mesh decimation (gltf_framecull/mesh/) on the real assets and a textured synthetic
 fixture: triangle counts, every attribute, skin weights and joints, the animation (unchanged),
 the skinned surface at an animated frame, texture seams, the validator and three.js.
 

@@ -70,7 +70,6 @@ class NewPrimitive:
     targets: list[dict[str, NewAccessor]]
 
 
-
 @dataclass(frozen=True)
 class Stored:
     """A primitive's accessors, read: raw [V, C] as stored and decoded float [V, C]."""
@@ -91,7 +90,6 @@ def read_stored(asset: Asset, index: int, count: int) -> Stored:
             asset.path, f"accessor {index} has {stored.raw.shape[0]} elements, not {count}"
         )
     return stored
-
 
 
 def _influence_key(attributes: dict[str, Stored]) -> np.ndarray:
@@ -159,9 +157,7 @@ def _new(stored: Stored, values: np.ndarray, bounds: bool | None = None) -> NewA
     )
 
 
-def _interpolated(
-    name: str, stored: Stored, result: Unwelded, offsets: bool = False
-) -> np.ndarray:
+def _interpolated(name: str, stored: Stored, result: Unwelded, offsets: bool = False) -> np.ndarray:
     """An attribute's values [V', C] for the new vertices, in its own storage type: for
     INTERPOLATED attributes, blended at each vertex's place on its chart (`reproject`;
     normals and tangent directions renormalized unless they are morph-target `offsets`, a

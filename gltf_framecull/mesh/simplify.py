@@ -43,7 +43,6 @@ class Simplified:
     posed_deviation_rel: float | None = None
 
 
-
 def posed_collapses(
     welded: Welded, blend: np.ndarray, target: int, free_border: bool = False
 ) -> list[Collapsed]:
