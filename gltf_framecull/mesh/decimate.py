@@ -108,7 +108,7 @@ def check_options(ratio: float | None, max_error_rel: float | None) -> None:
         raise ValueError(f"decimate_error must be a non-negative number, not {max_error_rel!r}")
 
 
-Result = tuple[NewPrimitive, "Simplified"] | None
+_Result = tuple[NewPrimitive, "Simplified"] | None
 
 
 @dataclass
@@ -120,9 +120,9 @@ class _Primitives:
     ratio: float | None
     max_error_rel: float | None
     matrices: dict[int, np.ndarray]
-    cache: dict[str, Result] = field(default_factory=dict)
+    cache: dict[str, _Result] = field(default_factory=dict)
 
-    def simplified(self, primitive: dict[str, Any], skin: int | None, free_border: bool) -> Result:
+    def simplified(self, primitive: dict[str, Any], skin: int | None, free_border: bool) -> _Result:
         """`simplify_stored` of a primitive drawn with `skin` (None: measured at rest);
         raises AssetError (cannot be read) or RuntimeError (the simplifier's result did not
         check out)."""
