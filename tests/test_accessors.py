@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 from pygltflib import GLTF2
 
-from gltf_framecull.gltf.accessors import read_accessor
+from gltf_framecull.gltf.accessors import (
+    ACCESSOR_TYPES,
+    ELEMENT_ARRAY_BUFFER,
+    FLOAT,
+    TYPE_COMPONENTS,
+    AccessorWriter,
+    read_accessor,
+)
 from gltf_framecull.gltf.document import Asset, AssetError, read_asset
 
 
@@ -114,3 +121,58 @@ def test_glb_container_agrees_with_pygltflib(synthetic: Path, name: str) -> None
     assert ours.buffers[0] == theirs.binary_blob()[: len(ours.buffers[0])]
     assert len(ours.gltf["accessors"]) == len(theirs.accessors)
     assert [n.get("name") for n in ours.gltf["nodes"]] == [n.name for n in theirs.nodes]
+
+
+def test_one_type_table() -> None:
+    assert all(TYPE_COMPONENTS[name] == n for n, name in ACCESSOR_TYPES.items())
+    assert ACCESSOR_TYPES[4] == "VEC4" and ACCESSOR_TYPES[16] == "MAT4"
+
+
+def test_writer_shares_one_view_by_default() -> None:
+    """Animation data: every accessor in one bufferView, each at a 4-byte aligned offset."""
+    doc: dict = {"bufferViews": [{"buffer": 0, "byteLength": 8}]}
+    writer = AccessorWriter(doc, 1)
+    first = writer.add(np.array([[0.5], [1.0]]), 5121, True)  # two normalized bytes
+    times = writer.add_times(np.array([0.0, 0.5, 1.0]))
+    assert writer.add_times(np.array([0.0, 0.5, 1.0])) == times  # shared when repeated
+    data = writer.finish()
+    assert doc["accessors"][first] == {
+        "bufferView": 1,
+        "byteOffset": 0,
+        "componentType": 5121,
+        "count": 2,
+        "type": "SCALAR",
+        "normalized": True,
+    }
+    assert doc["accessors"][times]["byteOffset"] == 4
+    assert doc["accessors"][times]["min"] == [0.0] and doc["accessors"][times]["max"] == [1.0]
+    assert doc["bufferViews"][1] == {"buffer": 1, "byteLength": len(data)} and len(data) == 16
+    assert data[:2] == bytes([128, 255])
+
+
+def test_writer_gives_every_accessor_its_view() -> None:
+    """Mesh data: a bufferView each, vertex elements padded to 4 bytes (byteStride)."""
+    doc: dict = {}
+    writer = AccessorWriter(doc, 0, view_per_accessor=True)
+    colour = writer.add_stored(np.array([[1, 2, 3], [4, 5, 6]]), 5121, True, bounds=True)
+    indices = writer.add_stored(np.array([[0], [1], [1]]), 5123, target=ELEMENT_ARRAY_BUFFER)
+    position = writer.add_stored(np.zeros((1, 3)), FLOAT, name="p")
+    data = writer.finish()
+    assert [a["bufferView"] for a in doc["accessors"]] == [0, 1, 2]
+    assert doc["accessors"][colour]["min"] == [1, 2, 3] and "byteOffset" not in doc["accessors"][0]
+    assert doc["bufferViews"][0] == {
+        "buffer": 0,
+        "byteOffset": 0,
+        "byteLength": 8,
+        "target": 34962,
+        "byteStride": 4,
+    }
+    assert doc["bufferViews"][1] == {
+        "buffer": 0,
+        "byteOffset": 8,
+        "byteLength": 6,
+        "target": ELEMENT_ARRAY_BUFFER,
+    }
+    assert doc["bufferViews"][2]["byteOffset"] == 16 and doc["accessors"][position]["name"] == "p"
+    assert len(data) == 28 and data[:8] == bytes([1, 2, 3, 0, 4, 5, 6, 0])
+    assert indices == 1
