@@ -302,7 +302,7 @@ def _as_bytes(keys: list[np.ndarray], count: int) -> np.ndarray:
     )
 
 
-def weld_key(read: ReadPrimitive) -> np.ndarray:
+def weld_key_of(read: ReadPrimitive) -> np.ndarray:
     """What welds vertices, as bytes [V, B]: position and morph-target position offsets
     (each to WELD_TOLERANCE_REL of the diagonal) and skin influences (`_influence_key`)."""
     positions, count = read.positions, read.positions.shape[0]
@@ -317,7 +317,7 @@ def weld_key(read: ReadPrimitive) -> np.ndarray:
     return _as_bytes(keys, count)
 
 
-def wedges(read: ReadPrimitive) -> tuple[np.ndarray, np.ndarray]:
+def wedges_of(read: ReadPrimitive) -> tuple[np.ndarray, np.ndarray]:
     """The wedge attributes (all but POSITION and skin, and the morph offsets but POSITION's):
     as stored, as bytes [V, B] (the wedge key), and decoded side by side [V, A] (values)."""
     count = read.positions.shape[0]

@@ -18,7 +18,14 @@ from ..anim.pose import transform_points
 from ..gltf.document import Asset
 from .collapse import REACHED_REL, Collapsed, collapse
 from .deviation import Deviation, sample_count
-from .primitive_io import NewPrimitive, blends, new_primitive, read_primitive, wedges, weld_key
+from .primitive_io import (
+    NewPrimitive,
+    blends,
+    new_primitive,
+    read_primitive,
+    wedges_of,
+    weld_key_of,
+)
 from .unweld import Unwelded, unweld
 from .weld import Welded, weld
 
@@ -234,14 +241,14 @@ def simplify_stored(
     joint_matrices [P, J, 4, 4]: its skin's joint matrices at P animated poses; free_border
     as in `simplify_primitive`."""
     read = read_primitive(asset, primitive)
-    wedge_key, wedge_values = wedges(read)
+    wedge_key, wedge_values = wedges_of(read)
     poses = None
     if joint_matrices is not None and read.skinned:
         poses = blends(read.attributes, joint_matrices)
     simplified = simplify_primitive(
         read.positions,
         read.triangles,
-        weld_key(read),
+        weld_key_of(read),
         wedge_key,
         wedge_values,
         ratio,
