@@ -59,14 +59,21 @@ def subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
     return found
 
 
-def animated_nodes(gltf: dict[str, Any]) -> set[int]:
-    """Nodes that some animation channel targets."""
+def animated_targets(gltf: dict[str, Any], skip: int | None = None) -> set[tuple[int, str]]:
+    """(node, path) of every animation channel that targets a node, over every animation
+    but number `skip`."""
     return {
-        c["target"]["node"]
-        for a in gltf.get("animations", [])
+        (c["target"]["node"], c["target"].get("path"))
+        for i, a in enumerate(gltf.get("animations", []))
+        if i != skip
         for c in a.get("channels", [])
         if "node" in c.get("target", {})
     }
+
+
+def animated_nodes(gltf: dict[str, Any], path: str | None = None) -> set[int]:
+    """Nodes that some animation channel targets (on `path` only, when given)."""
+    return {node for node, p in animated_targets(gltf) if path is None or p == path}
 
 
 def descendant_mask(nodes: list[dict[str, Any]], count: int) -> np.ndarray:

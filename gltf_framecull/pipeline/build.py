@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any
 
 from ..anim.rewrite import (
     AccessorWriter,
@@ -16,7 +15,8 @@ from ..anim.rewrite import (
 )
 from ..gltf.document import Asset
 from ..gltf.prune import repack
-from ..mesh.decimate import Decimation
+from ..gltf.scene import animated_targets
+from ..mesh import Decimation
 from ..plan.state import AnimationPlan, new_samplers
 
 
@@ -28,17 +28,6 @@ class Built:
     asset: Asset
     written: dict[int, dict[int, NewSampler]]
     warnings: list[str]
-
-
-def driven_elsewhere(doc: dict[str, Any], animation_index: int) -> set[tuple[int, str]]:
-    """(node, path) pairs that animations other than `animation_index` drive."""
-    return {
-        (c["target"]["node"], c["target"].get("path"))
-        for i, a in enumerate(doc.get("animations", []))
-        if i != animation_index
-        for c in a.get("channels", [])
-        if "node" in c.get("target", {})
-    }
 
 
 def build(
@@ -54,7 +43,7 @@ def build(
     written = {}
     for plan in plans:
         new = plan.per_channel.copy() if plan.per_channel else new_samplers(original, plan, bounded)
-        new = drop_rest_channels(doc, plan.index, new, driven_elsewhere(doc, plan.index))
+        new = drop_rest_channels(doc, plan.index, new, animated_targets(doc, skip=plan.index))
         keep_clip_span(new, float(plan.frames[0]), float(plan.frames[-1]))
         write_samplers(doc, plan.index, new, writer)
         written[plan.index] = new

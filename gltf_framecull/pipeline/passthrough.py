@@ -9,8 +9,8 @@ from typing import Any
 
 from ..anim.sample import frame_grid, read_samplers
 from ..gltf.document import Asset, AssetError, atomic_write, write_asset
+from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
-from ..mesh.decimate import triangle_count
 from ..results import AnimationReport, AnimationStatus, Report, RunStatus
 
 ALREADY_NOTE = "already processed with these settings"

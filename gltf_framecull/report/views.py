@@ -8,14 +8,13 @@ as the metrics use them; plain numpy, no matplotlib.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
 
 import numpy as np
 
 from ..anim.pose import world_matrices
 from ..anim.sample import channels, local_transforms, read_samplers, rest_transforms
-from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
+from ..gltf.primitives import read_triangles
 from ..gltf.scene import node_parents
 from ..measure.probes import Probes, build_probes, probe_positions
 
@@ -34,26 +33,6 @@ class MeshView:
     parts: tuple[tuple[int, int, int], ...]
 
 
-# TODO(layout): gltf.primitives - the triangle reader is being centralized there; swap at merge
-def _primitive_triangles(asset: Asset, primitive: dict[str, Any], count: int) -> np.ndarray:
-    """Triangles [T, 3] of a TRIANGLES, TRIANGLE_STRIP or TRIANGLE_FAN primitive of `count`
-    vertices (none for points and lines)."""
-    if "indices" in primitive:
-        indices = read_accessor(asset, primitive["indices"], raw=True).ravel().astype(np.int64)
-    else:
-        indices = np.arange(count)
-    mode = primitive.get("mode", 4)
-    if mode == 4:
-        triangles = indices[: indices.size // 3 * 3].reshape(-1, 3)
-    elif mode in (5, 6) and indices.size >= 3:
-        i = np.arange(indices.size - 2)
-        first = indices[i] if mode == 5 else np.full(i.size, indices[0])
-        triangles = np.stack([first, indices[i + 1], indices[i + 2]], axis=1)
-    else:
-        return np.zeros((0, 3), np.int64)
-    return triangles[(triangles < count).all(axis=1)]
-
-
 def mesh_view(asset: Asset, model_size: float) -> MeshView:
     """The animated meshes of `asset` in full: skinned ones, and rigid ones under animated
     nodes (the meshes `build_probes` measures, without its subsampling)."""
@@ -66,7 +45,7 @@ def mesh_view(asset: Asset, model_size: float) -> MeshView:
     for points in probes.static_meshes() + probes.morphed_meshes():  # probe_positions' order
         count, index = points.positions.shape[0], points.primitive
         spec = asset.gltf["meshes"][points.mesh]["primitives"][index]
-        triangles.append(_primitive_triangles(asset, spec, count) + start)
+        triangles.append(read_triangles(asset, spec, count) + start)
         parts.append((points.node, index, count))
         start += count
     tris = np.concatenate(triangles) if triangles else np.zeros((0, 3), np.int64)
