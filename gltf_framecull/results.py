@@ -102,8 +102,10 @@ class Report:
     max_vertex_error_rel: float = 0.0
     model_size: float = 0.0
     error_bound: float | None = None
-    probe_points: int = 0
-    probe_stride: int = 1
+    probe_points: int = 0  # points evaluated: hull points, morphing vertices, virtual points
+    probe_stride: int = 1  # 1: no vertex is left out (kept for readers of older reports)
+    vertices_covered: int = 0  # real vertices whose error the bound covers (measure/cover.py)
+    virtual_points: int = 0  # points of bare nodes, which have no geometry to measure
     animations: list[AnimationReport] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0

@@ -194,13 +194,25 @@ class Reference:
         samplers = self.gltf.animations[animation].samplers
         return np.unique(np.concatenate([self.accessor(s.input)[:, 0] for s in samplers]))
 
+    def measured_times(self, animation: int, per_interval: int | None = None) -> np.ndarray:
+        """The times the tool's bound is documented to hold at: every frame and the midpoints
+        between frames, or 8 evenly spaced times per frame interval when a sampler is
+        CUBICSPLINE (`per_interval` forces a count)."""
+        frames = self.frame_times(animation)
+        if per_interval is None:
+            samplers = self.gltf.animations[animation].samplers
+            spline = any(s.interpolation == "CUBICSPLINE" for s in samplers)
+            per_interval = 8 if spline else 2
+        u = np.arange(per_interval) / per_interval
+        inside = frames[:-1, None] + u[None] * np.diff(frames)[:, None]
+        return np.concatenate([inside.ravel(), frames[-1:]])
+
 
 def joint_error(original: Path, result: Path, animation: int, nodes: list[int]) -> float:
-    """Largest world distance of `nodes` between the two files, at every frame of the
-    original animation and every midpoint between frames."""
+    """Largest world distance of `nodes` between the two files, at the original animation's
+    measured times (`Reference.measured_times`)."""
     ref_a, ref_b = Reference(original), Reference(result)
-    frames = ref_a.frame_times(animation)
-    times = np.sort(np.concatenate([frames, 0.5 * (frames[1:] + frames[:-1])]))
+    times = ref_a.measured_times(animation)
     pa, pb = ref_a.world_positions(animation, times), ref_b.world_positions(animation, times)
     return max(float(np.linalg.norm(pa[n] - pb[n], axis=1).max()) for n in nodes)
 
@@ -262,12 +274,13 @@ def vertex_positions(
     return np.concatenate(result, axis=1)
 
 
-def vertex_error(original: Path, result: Path, animation: int, stride: int = 1) -> float:
-    """Largest distance of any (every stride-th) vertex between the two files, at every frame
-    of the original animation and every midpoint between frames."""
+def vertex_error(
+    original: Path, result: Path, animation: int, stride: int = 1, per_interval: int | None = None
+) -> float:
+    """Largest distance of any (every stride-th) vertex between the two files, at the
+    original animation's measured times, or `per_interval` times per frame interval."""
     ref_a, ref_b = Reference(original), Reference(result)
-    frames = ref_a.frame_times(animation)
-    times = np.sort(np.concatenate([frames, 0.5 * (frames[1:] + frames[:-1])]))
+    times = ref_a.measured_times(animation, per_interval)
     worst = 0.0
     for start in range(0, times.size, 128):
         t = times[start : start + 128]

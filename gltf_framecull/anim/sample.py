@@ -7,6 +7,7 @@ animation into the local T/R/S of every node on a grid of times.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,6 +18,7 @@ from ..gltf.document import Asset, AssetError
 from .quaternion import normalize, slerp
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
+SPLINE_PARTS = 8  # evaluation times per frame interval of a CUBICSPLINE animation
 TIME_TOLERANCE = 1e-6  # s: key times closer than this are one frame of the grid
 
 
@@ -161,8 +163,27 @@ def frame_grid(key_times: list[np.ndarray]) -> np.ndarray:
 
 def midpoints(times: np.ndarray) -> np.ndarray:
     """Every frame time and the midpoint between consecutive frames, sorted [2F - 1]."""
-    mids = 0.5 * (times[:-1] + times[1:])
-    return np.sort(np.concatenate([times, mids]))
+    return subdivide(times, 2)
+
+
+def subdivide(times: np.ndarray, parts: int) -> np.ndarray:
+    """Every frame time [F] and `parts` − 1 evenly spaced times inside each interval between
+    consecutive frames, sorted [(F − 1) · parts + 1]: frame f is row parts · f."""
+    if times.size < 2:
+        return times.copy()
+    k = np.arange(1, parts)[:, None]
+    inside = (times[:-1] * (parts - k) + times[1:] * k) / parts  # [parts − 1, F − 1]
+    grid = np.concatenate([times[:-1][None], inside]).T.ravel()
+    return np.concatenate([grid, times[-1:]])
+
+
+def evaluation_parts(samplers: Iterable[Sampler]) -> int:
+    """Evaluation times per frame interval for an animation with these samplers: 2 (frames
+    and midpoints) when all are STEP or LINEAR; SPLINE_PARTS when one is CUBICSPLINE, whose
+    curve between keys the midpoint alone does not see (a zero-tangent spline is a
+    smoothstep, equal to the straight line at its keys and midpoints)."""
+    splines = any(s.interpolation == "CUBICSPLINE" for s in samplers)
+    return SPLINE_PARTS if splines else 2
 
 
 @dataclass

@@ -95,14 +95,17 @@ def select_fraction(sums: np.ndarray, deviations: np.ndarray, keep: float) -> Se
 SpanError = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
-def span_rows(before: np.ndarray, after: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def span_rows(
+    before: np.ndarray, after: np.ndarray, parts: int = 2
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The evaluation rows strictly inside each span (before[i], after[i]) of frames, where
-    frame f is row 2f and row 2f + 1 the midpoint after it.
+    frame f is row parts · f and the rows after it up to the next frame lie between them
+    (parts = 2: frames and midpoints).
 
     Returns rows [R], owner [R] (the span each row belongs to) and offsets [S] (where each
     span's rows start), so `np.maximum.reduceat(error, offsets)` gives each span's maximum.
     """
-    starts, lengths = 2 * before + 1, 2 * (after - before) - 1
+    starts, lengths = parts * before + 1, parts * (after - before) - 1
     owner = np.repeat(np.arange(before.size), lengths)
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     return starts[owner] + np.arange(owner.size) - offsets[owner], owner, offsets

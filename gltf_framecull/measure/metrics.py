@@ -19,11 +19,12 @@ from ..anim.pose import joint_positions, pose, tracked_nodes, world_matrices
 from ..anim.sample import (
     Sampler,
     channels,
+    evaluation_parts,
     frame_grid,
     interpolate,
-    midpoints,
     read_samplers,
     sample,
+    subdivide,
     transforms_from_values,
 )
 from ..anim.select import span_rows
@@ -40,7 +41,7 @@ CACHE_BYTES = 1 << 29  # cache the original's probe positions (float32) up to th
 class PointError:
     """Error of one animation over a set of points (joints or probe points), scene units.
 
-    times: [T] the original frames and their midpoints (s); per_time: [T] the largest
+    times: [T] the original frames and the times between them (s); per_time: [T] the largest
     distance over the points at each time; maximum: its largest value.
     """
 
@@ -50,9 +51,12 @@ class PointError:
 
 
 def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
-    """The original frames of an animation and the midpoints between them [2F − 1] (s)."""
+    """The original frames of an animation and the times between them (s): the midpoints
+    [2F − 1], or SPLINE_PARTS per interval for a CUBICSPLINE animation (`evaluation_parts`)."""
     animation = asset.gltf["animations"][animation_index]
-    return midpoints(frame_grid([s.times for s in read_samplers(asset, animation).values()]))
+    samplers = read_samplers(asset, animation).values()
+    frames = frame_grid([s.times for s in samplers])
+    return subdivide(frames, evaluation_parts(samplers))
 
 
 def joint_error(original: Asset, result: Asset, animation_index: int) -> PointError:
@@ -131,7 +135,8 @@ def vertex_error(
 
 class AnimationEvaluator:
     """Probe positions of one animation of the original, and of reconstructions from kept
-    frames, at the evaluation times (frames and midpoints; frame i is row 2i).
+    frames, at the evaluation times (frames and the times between them: frame i is row
+    parts · i, `evaluation_parts`).
 
     `dense` samplers are the ones rebuilt from the kept frames (LINEAR interpolation between
     kept keys); all others are written losslessly and evaluate as in the original.
@@ -150,9 +155,10 @@ class AnimationEvaluator:
         self.asset, self.parents, self.probes = asset, parents, probes
         self.animation = asset.gltf["animations"][animation_index]
         self.samplers, self.frames, self.dense = samplers, frames, dense
-        self.times = midpoints(frames)
+        self.parts = evaluation_parts(samplers.values())
+        self.times = subdivide(frames, self.parts)
         self.eval_values = {i: sample(s, self.times) for i, s in samplers.items()}
-        self.frame_values = {i: self.eval_values[i][0::2] for i in dense}
+        self.frame_values = {i: self.eval_values[i][0 :: self.parts] for i in dense}
         self._target: np.ndarray | None = None
         if self.times.size * probes.count * 3 * 4 <= CACHE_BYTES:
             self._target = np.empty((self.times.size, probes.count, 3), dtype=np.float32)
@@ -213,7 +219,7 @@ class AnimationEvaluator:
     def interval_error(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """For each pair of kept frames, the largest probe error strictly between them when
         the dense samplers are interpolated linearly from those two frames."""
-        rows, owner, offsets = span_rows(before, after)
+        rows, owner, offsets = span_rows(before, after, self.parts)
         distance = np.empty(rows.size)
         for part in _row_slices(rows.size, self.probes):
             values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])

@@ -3,13 +3,13 @@
 - Skinned vertices: linear blend skinning of the real mesh with glTF's joint matrices,
   v' = Σ_k w_k · (world(joint_k) · inverseBind_k) · v, morph targets applied first.
 - Vertices of non-skinned meshes under an animated node: world(node) · v, morphs first.
-- Virtual points (after ACL's "virtual vertices") for nodes without a mesh under an animated
-  node (bone ends, attachment points, cameras, lights): the node's origin and three points at
-  `virtual_distance` along its local axes, so that a rotation is never invisible.
+- Virtual points (after ACL's "virtual vertices") only for bare nodes: a node without a
+  mesh under an animated node whose subtree holds no measured vertex (bone ends, attachment
+  points, cameras, lights), sized by what hangs below it (measure/cover.py).
 
-Big meshes are subsampled deterministically: every k-th vertex, with k chosen so that all
-meshes together give at most `budget` vertices (default 2048). The subsample is the same for
-the original and the result, so both are measured on the same points.
+No vertex is left out: the vertices of a mesh that does not morph are stood for by their
+convex hull points, per skin joint, which bound the error of every one of them
+(measure/cover.py); morphing meshes are measured on every vertex.
 """
 
 from __future__ import annotations
@@ -23,10 +23,8 @@ from ..anim.pose import skin_stacked, skin_vertices
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
 from ..gltf.primitives import read_influences
-from ..gltf.scene import animated_nodes, subtree
-
-DEFAULT_BUDGET = 2048
-VIRTUAL_DISTANCE_REL = 0.02  # of the model's rest bounding-box diagonal
+from ..gltf.scene import animated_nodes, node_parents, subtree
+from .cover import below_mask, hull_indices, joint_hull_sets, reach_below, virtual_offsets
 
 
 @dataclass(frozen=True)
@@ -69,7 +67,8 @@ class Probes:
     inverse_binds: dict[int, np.ndarray] = field(default_factory=dict)
     skin_joints: dict[int, np.ndarray] = field(default_factory=dict)
     default_weights: dict[int, np.ndarray] = field(default_factory=dict)
-    stride: int = 1  # every stride-th vertex of each mesh is a probe
+    stride: int = 1  # every vertex is covered (kept for the report's probe_stride)
+    vertices: int = 0  # the real vertices whose error the probes bound
     _layout: tuple[np.ndarray, np.ndarray] | None = None  # (blend, rigid bone nodes), lazily
 
     @property
@@ -146,35 +145,87 @@ def _default_weights(gltf: dict[str, Any], node: int) -> np.ndarray | None:
 
 
 def build_probes(
-    asset: Asset, rest_world: np.ndarray, model_size: float, budget: int = DEFAULT_BUDGET
+    asset: Asset, rest_world: np.ndarray, model_size: float, cover: bool = True
 ) -> Probes:
-    """The probe set of an asset. rest_world: [N, 4, 4] world matrices at rest."""
+    """The probe set of an asset (rest_world: [N, 4, 4] world matrices at rest): every mesh
+    that moves (skinned, or under an animated node) and the virtual points of bare nodes.
+    cover: stand for the vertices of non-morphing meshes by their hull points, which bound
+    the error of every one of them (measure/cover.py); False: every vertex as it is drawn
+    (the report's pictures)."""
     gltf = asset.gltf
     moving = subtree(gltf, animated_nodes(gltf))
     chosen = [m for m in mesh_points(asset) if m.skin is not None or m.node in moving]
-    total = sum(m.positions.shape[0] for m in chosen)
-    stride = max(1, -(-total // budget)) if budget else 1
-    meshes = [m.every(stride) for m in chosen] if stride > 1 else chosen
     inverse_binds, joints = skin_data(asset)
-    bare = sorted(i for i in moving if "mesh" not in gltf["nodes"][i])
-    nodes = np.array(bare, dtype=np.int64)
-    offsets = np.zeros((nodes.size, 4, 3))
-    if nodes.size:
-        scale = np.cbrt(np.abs(np.linalg.det(rest_world[nodes, :3, :3])))
-        scale = np.where(scale > 1e-12, scale, 1.0)
-        distance = VIRTUAL_DISTANCE_REL * model_size / scale
-        offsets[:, 1:, :] = np.eye(3)[None] * distance[:, None, None]
-    defaults = {m.node: w for m in meshes if (w := _default_weights(gltf, m.node)) is not None}
+    defaults = {m.node: w for m in chosen if (w := _default_weights(gltf, m.node)) is not None}
     weighted = frozenset(animated_nodes(gltf, "weights"))
-    return Probes(
-        meshes,
-        nodes,
-        offsets,
-        inverse_binds,
-        joints,
-        defaults,
-        stride=stride,
-        animated_weights=weighted,
+    probes = Probes(
+        chosen, inverse_binds=inverse_binds, skin_joints=joints, default_weights=defaults,
+        animated_weights=weighted, vertices=sum(m.positions.shape[0] for m in chosen),
+    )
+    if cover:
+        probes.meshes = _covering_points(probes)
+    parents = node_parents(asset)
+    probes.virtual_nodes = _bare_nodes(gltf, moving, chosen, joints, parents)
+    reach = reach_below(parents, rest_world)
+    probes.virtual_offsets = virtual_offsets(
+        gltf, probes.virtual_nodes, reach, rest_world, model_size
+    )
+    return probes
+
+
+def _covering_points(probes: Probes) -> list[MeshPoints]:
+    """Morphing meshes as they are; every other skinned mesh of one skin as the hull points
+    of each joint's vertices (one point set per skin); each rigid mesh by its hull."""
+    found = list(probes.morphed_meshes())
+    by_skin: dict[int, list[MeshPoints]] = {}
+    for mesh in probes.static_meshes():
+        if mesh.skin is None:
+            hull = hull_indices(mesh.positions)
+            found.append(replace(mesh, positions=mesh.positions[hull], morph_deltas=None))
+        else:
+            by_skin.setdefault(mesh.skin, []).append(mesh)
+    for skin, meshes in by_skin.items():
+        width = max(m.joints.shape[1] for m in meshes)
+        joints = np.concatenate([_padded(m.joints, width) for m in meshes])
+        weights = np.concatenate([_padded(m.weights, width) for m in meshes])
+        positions = np.concatenate([m.positions for m in meshes])
+        sets = joint_hull_sets(joints, weights, positions, probes.skin_joints[skin].size)
+        if not sets:
+            continue
+        hull_joints = np.concatenate([np.full((h.shape[0], 1), k) for k, h, _ in sets])
+        hull_weights = np.concatenate([np.full((h.shape[0], 1), s) for _, h, s in sets])
+        points = np.concatenate([h for _, h, _ in sets])
+        first = meshes[0]
+        found.append(MeshPoints(first.node, -1, -1, points, None, skin, hull_joints, hull_weights))
+    return found
+
+
+def _padded(values: np.ndarray, width: int) -> np.ndarray:
+    """[V, K] values padded with zero columns to [V, width]."""
+    return np.pad(values, ((0, 0), (0, width - values.shape[1])))
+
+
+def _bare_nodes(
+    gltf: dict[str, Any],
+    moving: set[int],
+    meshes: list[MeshPoints],
+    skin_joints: dict[int, np.ndarray],
+    parents: np.ndarray,
+) -> np.ndarray:
+    """The moving nodes without a mesh whose subtree holds no measured vertex: no rigid
+    mesh node and no joint that weighs a vertex (sorted node indices)."""
+    marked = np.zeros(parents.size, dtype=bool)
+    for mesh in meshes:
+        if mesh.skin is None:
+            marked[mesh.node] = True
+        else:
+            used = mesh.joints[mesh.weights > 0]
+            used = used[(used >= 0) & (used < skin_joints[mesh.skin].size)]
+            marked[skin_joints[mesh.skin][used]] = True
+    below = below_mask(parents, marked)
+    nodes = gltf.get("nodes", [])
+    return np.array(
+        sorted(i for i in moving if "mesh" not in nodes[i] and not below[i]), dtype=np.int64
     )
 
 

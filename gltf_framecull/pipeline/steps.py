@@ -196,6 +196,8 @@ def summarize(run: Run) -> Report:
         error_bound=run.bound,
         probe_points=run.geometry.probes.count,
         probe_stride=run.geometry.probes.stride,
+        vertices_covered=run.geometry.probes.vertices,
+        virtual_points=4 * run.geometry.probes.virtual_nodes.size,
         animations=run.reports,
         warnings=run.warnings,
         seconds=time.perf_counter() - run.started,

@@ -90,7 +90,9 @@ def new_samplers(
 
 
 def frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> np.ndarray:
-    """Removed frames next to the evaluation times [2F − 1] whose error exceeds the bound."""
+    """Removed frames next to the evaluation times [(F − 1) · parts + 1] whose error exceeds
+    the bound."""
+    parts = max(1, (per_time.size - 1) // max(plan.frames.size - 1, 1))
     rows = np.flatnonzero(per_time > bound)
-    frames = np.unique(np.concatenate([rows // 2, (rows + 1) // 2]))
+    frames = np.unique(np.concatenate([rows // parts, -(-rows // parts)]))
     return frames[~plan.kept[frames]]

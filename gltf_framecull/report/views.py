@@ -19,7 +19,6 @@ from ..gltf.scene import node_parents
 from ..measure.probes import Probes, build_probes, probe_positions
 
 LIGHT = np.array([-0.35, 0.55, 1.0]) / np.linalg.norm([-0.35, 0.55, 1.0])  # from the viewer
-ALL_VERTICES = 1 << 62  # a probe budget no asset reaches: every vertex is a probe
 
 
 @dataclass(frozen=True)
@@ -35,9 +34,9 @@ class MeshView:
 
 def mesh_view(asset: Asset, model_size: float) -> MeshView:
     """The animated meshes of `asset` in full: skinned ones, and rigid ones under animated
-    nodes (the meshes `build_probes` measures, without its subsampling)."""
+    nodes (the meshes `build_probes` measures, every vertex as drawn)."""
     rest = world_matrices(asset, rest_transforms(asset.gltf), node_parents(asset))[0]
-    probes = build_probes(asset, rest, model_size, budget=ALL_VERTICES)
+    probes = build_probes(asset, rest, model_size, cover=False)
     probes = replace(
         probes, virtual_nodes=np.zeros(0, np.int64), virtual_offsets=np.zeros((0, 4, 3))
     )

@@ -1,0 +1,137 @@
+"""The points that bound the error of every vertex, and the virtual points of bare nodes.
+
+Linear blend skinning moves a vertex v (mesh space) to Σ_k w_k · J_k · v, with J_k the joint
+matrix world(joint_k) · inverseBind_k. Between the original (J_k) and the result (J'_k) the
+vertex moves by
+
+    e(v) = Σ_k w_k · D_k · v,   D_k = J'_k − J_k  (an affine map),
+
+so |e(v)| ≤ Σ_k w_k |D_k v| ≤ S · max_k |D_k v| with S = Σ_k w_k (1 for normalized weights).
+|D_k v| is a convex function of v, and the largest value of a convex function over a point
+set is reached on a vertex of the set's convex hull. So the error of every vertex that joint
+k influences is at most S_k times the largest |D_k h| over the hull vertices h of that set:
+`joint_hull_points` gives those points, each attached to its joint alone with the weight S_k
+(the largest weight sum among the vertices the joint influences). The bound is exact for a
+vertex weighted to one joint alone at a hull vertex, and conservative where weights blend.
+A mesh without a skin moves by one affine map (its node's world matrix): the hull of its
+vertices bounds all of them exactly. Meshes whose morph targets are animated or weighted are
+measured on every vertex (`build_probes`): their points move with the weights.
+
+Virtual points (after ACL's) stand for what has no geometry to measure: a node without a
+mesh whose subtree holds no measured vertex (a bone end, an attachment point, a camera, a
+light). Its origin and three points along its axes at the reach of what hangs below it (the
+rest distance to its farthest descendant), so a rotation of a node with something below it
+is never invisible; a leaf has its origin only, unless it carries a camera or a light
+(then VIRTUAL_DISTANCE_REL of the model size).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from ..gltf.scene import depth_levels
+
+VIRTUAL_DISTANCE_REL = 0.02  # a camera's or light's axes: of the model's rest diagonal
+FLAT_REL = 1e-9  # a point set thinner than this × its extent is flat (hull in its plane)
+
+
+def hull_indices(points: np.ndarray) -> np.ndarray:
+    """Indices [H] of the points [V, 3] that are vertices of their convex hull (every
+    extreme point: the maximum of any convex function over the points is at one of them).
+    Flat or collinear sets are hulled in their own plane or line; where Qhull cannot
+    decide, every point is kept."""
+    count = points.shape[0]
+    if count <= 4:
+        return np.arange(count)
+    centred = points - points.mean(axis=0)
+    _, singular, axes = np.linalg.svd(centred, full_matrices=False)
+    extent = singular[0]
+    if extent <= 0.0:
+        return np.arange(1)
+    rank = int(np.sum(singular > FLAT_REL * extent))
+    if rank == 1:
+        along = centred @ axes[0]
+        return np.unique([int(np.argmin(along)), int(np.argmax(along))])
+    try:
+        hull = ConvexHull(centred @ axes[:rank].T)
+    except QhullError:
+        return np.arange(count)
+    return np.sort(hull.vertices)
+
+
+def joint_hull_sets(
+    joints: np.ndarray, weights: np.ndarray, positions: np.ndarray, joint_count: int
+) -> list[tuple[int, np.ndarray, float]]:
+    """Per joint k of a skin that some vertex weighs (w > 0): (k, hull vertices [H, 3] of
+    the vertices it influences, S_k the largest weight sum among them). joints, weights:
+    [V, K] influences; positions [V, 3] in mesh space."""
+    sums = weights.sum(axis=1)
+    used = weights > 0
+    rows = np.repeat(np.arange(joints.shape[0]), joints.shape[1])[used.ravel()]
+    owners = joints.ravel()[used.ravel()]
+    valid = (owners >= 0) & (owners < joint_count)
+    rows, owners = rows[valid], owners[valid]
+    order = np.argsort(owners, kind="stable")
+    rows, owners = rows[order], owners[order]
+    starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
+    found = []
+    for start, end in zip(starts, [*starts[1:], owners.size], strict=True):
+        members = np.unique(rows[start:end])
+        hull = members[hull_indices(positions[members])]
+        found.append((int(owners[start]), positions[hull], float(sums[members].max())))
+    return found
+
+
+def reach_below(parents: np.ndarray, rest_world: np.ndarray) -> np.ndarray:
+    """[N] for every node an upper bound of the rest distance from its origin to any of its
+    descendants' origins (scene units; 0 for a leaf): the largest over its children c of
+    |o_c − o_n| + reach(c), by one pass from the deepest level up."""
+    origins = rest_world[:, :3, 3]
+    reach = np.zeros(parents.size)
+    for level in reversed(depth_levels(parents)):
+        children = level[parents[level] >= 0]
+        if not children.size:
+            continue
+        up = parents[children]
+        step = np.linalg.norm(origins[children] - origins[up], axis=1) + reach[children]
+        np.maximum.at(reach, up, step)
+    return reach
+
+
+def below_mask(parents: np.ndarray, marked: np.ndarray) -> np.ndarray:
+    """[N] bool: the node or one of its descendants is marked ([N] bool)."""
+    found = marked.copy()
+    for level in reversed(depth_levels(parents)):
+        children = level[parents[level] >= 0]
+        np.logical_or.at(found, parents[children], found[children])
+    return found
+
+
+def carries_something(node: dict[str, Any]) -> bool:
+    """A node whose own orientation is seen with no geometry: a camera or a light."""
+    return "camera" in node or "KHR_lights_punctual" in node.get("extensions", {})
+
+
+def virtual_offsets(
+    gltf: dict[str, Any],
+    nodes: np.ndarray,
+    reach: np.ndarray,
+    rest_world: np.ndarray,
+    model_size: float,
+) -> np.ndarray:
+    """[B, 4, 3] node-local points of the bare `nodes`: the origin and one point along each
+    local axis at the node's reach (below its own rest scale), VIRTUAL_DISTANCE_REL × the
+    model size for a camera or light leaf, the origin alone for any other leaf."""
+    offsets = np.zeros((nodes.size, 4, 3))
+    if not nodes.size:
+        return offsets
+    distance = reach[nodes].copy()
+    lit = np.array([carries_something(gltf["nodes"][int(n)]) for n in nodes], dtype=bool)
+    distance[(distance <= 0) & lit] = VIRTUAL_DISTANCE_REL * model_size
+    scale = np.cbrt(np.abs(np.linalg.det(rest_world[nodes, :3, :3])))
+    scale = np.where(scale > 1e-12, scale, 1.0)
+    offsets[:, 1:, :] = np.eye(3)[None] * (distance / scale)[:, None, None]
+    return offsets
