@@ -224,8 +224,6 @@ def render_html(summary: Report, images: dict[int, Images], scale: str) -> str:
         else ""
     )
     source, output = html.escape(Path(summary.input).name), html.escape(Path(summary.output).name)
-    stride = summary.probe_stride
-    sampled = "every vertex" if stride == 1 else f"one vertex in {stride}"
     triangles, decimated = _decimation(summary)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
@@ -261,8 +259,9 @@ culled</span></div>
 {rows}
 </table></div>
 </div>
-<p class="sub">Errors are measured on {summary.probe_points:,} probe points ({sampled}
-and virtual points on bones). The images draw every vertex of
+<p class="sub">The error bound covers all {summary.vertices_covered:,} vertices (through
+{summary.probe_points:,} points: joint hull points, morphing vertices and
+{summary.virtual_points:,} virtual points on bare nodes). The images draw every vertex of
 the animated meshes at each animation's worst time, seen from the front (+Z), all in one
 colour scale.{decimated}</p>
 {key}
