@@ -209,7 +209,7 @@ def _options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Optio
 
 def _many(parser: argparse.ArgumentParser, args: argparse.Namespace, options: Options) -> int:
     """--in-place, --check and --out-dir (console.py)."""
-    from . import console
+    from . import console  # rich, for the progress display: loaded only for many files
 
     for name, spec in SPECS.items():
         if spec.role is Role.RUN and name != "force" and getattr(args, name) is not None:
