@@ -139,6 +139,14 @@ class Options:
         help="process files again from scratch even when they were already processed with "
         "the same settings (the error is then measured against the file as it is)",
     )
+    keep_invalid: bool = _option(
+        False,
+        kind="switch",
+        role=Role.RUN,
+        help="leave animations whose keys cannot be decoded (times not increasing, values "
+        "not finite, counts that do not match) unchanged with a warning instead of refusing "
+        "the file",
+    )
     report: str | None = _option(
         None,
         kind="path",

@@ -129,6 +129,7 @@ class FileResult:
     reason: str = ""  # check_many: why the file would change
     report: dict[str, Any] | None = None
     seconds: float = 0.0
+    internal: bool = False  # failed by a bug of the tool (exit 3), not by bad input
 
     @property
     def ok(self) -> bool:

@@ -15,24 +15,10 @@ from typing import Any
 import numpy as np
 
 from .document import Asset, AssetError
+from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, column_layout, element_size
 
-COMPONENT_DTYPES: dict[int, np.dtype[Any]] = {
-    5120: np.dtype("<i1"),
-    5121: np.dtype("<u1"),
-    5122: np.dtype("<i2"),
-    5123: np.dtype("<u2"),
-    5125: np.dtype("<u4"),
-    5126: np.dtype("<f4"),
-}
-TYPE_COMPONENTS: dict[str, int] = {
-    "SCALAR": 1,
-    "VEC2": 2,
-    "VEC3": 3,
-    "VEC4": 4,
-    "MAT2": 4,
-    "MAT3": 9,
-    "MAT4": 16,
-}
+__all__ = ["COMPONENT_DTYPES", "TYPE_COMPONENTS", "element_size"]
+
 # the type of an accessor of n components (the first name above with that many: 4 is VEC4)
 ACCESSOR_TYPES: dict[int, str] = {n: name for name, n in reversed(TYPE_COMPONENTS.items())}
 FLOAT = 5126
@@ -41,22 +27,6 @@ UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT = 5121, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963  # bufferView targets
 # Divisors of the spec's normalized-integer decoding: f = max(c / divisor, -1).
 NORMALIZED_DIVISOR: dict[int, float] = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
-
-
-def _column_layout(type_name: str, component_size: int) -> tuple[int, int, int]:
-    """(columns, rows, padded column bytes) of one element; vectors are one column."""
-    if type_name.startswith("MAT"):
-        n = int(type_name[3])
-        return n, n, (n * component_size + 3) & ~3
-    count = TYPE_COMPONENTS[type_name]
-    return 1, count, count * component_size
-
-
-def element_size(accessor: dict[str, Any]) -> int:
-    """Bytes of one element, including the matrix column padding the spec requires."""
-    dtype = COMPONENT_DTYPES[accessor["componentType"]]
-    columns, _, column_bytes = _column_layout(accessor["type"], dtype.itemsize)
-    return columns * column_bytes
 
 
 def _buffer_view_bytes(asset: Asset, view_index: int) -> tuple[bytes, int, int, int | None]:
@@ -79,7 +49,7 @@ def _read_elements(
 ) -> np.ndarray:
     """Raw components [count, n] in storage dtype from a bufferView (strided or packed)."""
     dtype = COMPONENT_DTYPES[accessor["componentType"]]
-    columns, rows, column_bytes = _column_layout(accessor["type"], dtype.itemsize)
+    columns, rows, column_bytes = column_layout(accessor["type"], dtype.itemsize)
     size = columns * column_bytes
     data, view_offset, view_length, stride = _buffer_view_bytes(asset, view_index)
     stride = stride or size

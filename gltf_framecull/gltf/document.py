@@ -8,7 +8,6 @@ it was read. Buffers are decoded into bytes once; accessors are decoded by `acce
 from __future__ import annotations
 
 import base64
-import binascii
 import json
 import os
 import re
@@ -20,19 +19,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-GLB_MAGIC = b"glTF"
-CHUNK_JSON = 0x4E4F534A
-CHUNK_BIN = 0x004E4942
+from .framing import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, parse_glb, parse_json
+from .problems import AssetError, pointer
+from .source import (
+    BUFFER_TYPES,
+    confined_file,
+    decode_data_uri,
+    read_buffer_file,
+    regular_input,
+    regular_size,
+    relative_file,
+)
+from .strict import check_contents, check_document
+
 DATA_URI_PREFIX = "data:application/octet-stream;base64,"
-
-
-class AssetError(Exception):
-    """Bad input: the message names the file and the problem in one line."""
-
-    def __init__(self, path: str | os.PathLike[str], problem: str) -> None:
-        super().__init__(f"{path}: {problem}")
-        self.path = str(path)
-        self.problem = problem
+__all__ = ["GLB_MAGIC", "Asset", "AssetError", "parse_asset", "read_asset", "write_asset"]
 
 
 @dataclass
@@ -58,108 +59,51 @@ def _is_external_uri(uri: str) -> bool:
 
 
 def resolve_uri(path: Path, base_dir: Path, uri: str) -> Path:
-    """Resolve a relative URI of `path`'s asset to a file; refuse network and absolute URIs."""
-    parsed = urllib.parse.urlsplit(uri)
-    if parsed.scheme or parsed.netloc:
-        raise AssetError(path, f"URI {uri!r} is not a relative file reference")
-    relative = urllib.parse.unquote(parsed.path)
-    if os.path.isabs(relative):
-        raise AssetError(path, f"URI {uri!r} is an absolute path")
-    return base_dir / relative
+    """Where a relative URI of `path`'s asset lands below `base_dir` (for writing; reading
+    goes through `source.confined_file`); refuses network and absolute URIs."""
+    return base_dir / relative_file(path, uri, "")
 
 
-def _decode_data_uri(path: Path, uri: str) -> bytes:
-    header, sep, payload = uri.partition(",")
-    if not sep or ";base64" not in header:
-        raise AssetError(path, "data URI buffer is not base64-encoded")
-    try:
-        return base64.b64decode(payload, validate=True)
-    except (binascii.Error, ValueError) as exc:
-        raise AssetError(path, f"data URI buffer is not valid base64 ({exc})") from exc
-
-
-def _parse_glb(path: Path, data: bytes) -> tuple[dict[str, Any], bytes | None]:
-    if len(data) < 20:
-        raise AssetError(path, "file is too short to be a GLB")
-    magic, version, length = struct.unpack_from("<4sII", data, 0)
-    if magic != GLB_MAGIC:
-        raise AssetError(path, "not a GLB file (bad magic)")
-    if version != 2:
-        raise AssetError(path, f"GLB version {version} is not supported (only 2)")
-    if length > len(data):
-        raise AssetError(path, f"GLB header says {length} bytes but the file has {len(data)}")
-    offset, doc, binary = 12, None, None
-    while offset + 8 <= length:
-        chunk_length, chunk_type = struct.unpack_from("<II", data, offset)
-        body = data[offset + 8 : offset + 8 + chunk_length]
-        if len(body) != chunk_length:
-            raise AssetError(path, "GLB chunk runs past the end of the file")
-        if chunk_type == CHUNK_JSON and doc is None:
-            doc = _parse_json(path, body)
-        elif chunk_type == CHUNK_BIN and binary is None and doc is not None:
-            binary = body
-        offset += 8 + chunk_length
-    if doc is None:
-        raise AssetError(path, "GLB has no JSON chunk")
-    return doc, binary
-
-
-def _parse_json(path: Path, text: bytes) -> dict[str, Any]:
-    try:
-        doc = json.loads(text.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise AssetError(path, f"invalid JSON ({exc})") from exc
-    if not isinstance(doc, dict):
-        raise AssetError(path, "the glTF JSON is not an object")
-    return doc
+def _buffer_bytes(path: Path, index: int, buffer: dict[str, Any], binary: bytes | None) -> bytes:
+    """The bytes of buffer `index` (checked by strict.check_document): the GLB chunk, a
+    data URI or a file confined to the asset's folder."""
+    where, uri, length = pointer("buffers", index), buffer.get("uri"), buffer["byteLength"]
+    if uri is None:
+        if index != 0 or binary is None:
+            raise AssetError(path, "buffer has no uri and no GLB binary chunk", where)
+        content = binary
+    elif uri.startswith("data:"):
+        content = decode_data_uri(path, uri, BUFFER_TYPES, where + "/uri")
+    else:
+        return read_buffer_file(path, path.parent, uri, length, where + "/uri")
+    if length > len(content):
+        raise AssetError(path, f"byteLength is {length} but the data holds {len(content)}", where)
+    return content[:length]
 
 
 def read_asset(path: str | os.PathLike[str]) -> Asset:
     """Read a .glb or .gltf file and all its buffers. Raises `AssetError` on bad input."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise AssetError(path, f"cannot read file ({exc.strerror or exc})") from exc
-    return parse_asset(path, data)
+    return parse_asset(path, regular_input(path))
 
 
 def parse_asset(path: Path, data: bytes) -> Asset:
-    """Parse the bytes of a .glb or .gltf file named `path` (used to resolve URIs)."""
+    """Parse the bytes of a .glb or .gltf file named `path` (used to resolve URIs): the
+    framing, the whole document's structure (strict.py), then the buffers."""
     if data[:4] == GLB_MAGIC:
-        doc, binary = _parse_glb(path, data)
+        doc, binary = parse_glb(path, data)
         pretty = False
     else:
-        doc, binary = _parse_json(path, data), None
+        doc, binary = parse_json(path, data), None
         pretty = re.search(rb'^\s*[{\[]\s*\n\s+"', data[:256]) is not None
-    version = str(doc.get("asset", {}).get("version", ""))
-    if not version.startswith("2."):
-        raise AssetError(path, f"asset.version is {version or 'missing'}; only glTF 2.x is read")
-    base_dir = path.parent
-    buffers: list[bytes] = []
-    embedded = bool(doc.get("buffers"))
-    for index, buffer in enumerate(doc.get("buffers", [])):
-        uri = buffer.get("uri")
-        if uri is None:
-            if index != 0 or binary is None:
-                raise AssetError(path, f"buffer {index} has no uri and no GLB binary chunk")
-            content = binary
-        elif uri.startswith("data:"):
-            content = _decode_data_uri(path, uri)
-        else:
-            embedded = False
-            file = resolve_uri(path, base_dir, uri)
-            try:
-                content = file.read_bytes()
-            except OSError as exc:
-                raise AssetError(path, f"cannot read buffer {uri!r} ({exc.strerror})") from exc
-        length = buffer.get("byteLength")
-        if not isinstance(length, int) or length > len(content):
-            raise AssetError(
-                path, f"buffer {index} declares {length} bytes but holds {len(content)}"
-            )
-        buffers.append(content[:length])
-    return Asset(path, doc, buffers, base_dir, pretty_json=pretty, embedded_buffers=embedded)
+    check_document(path, doc)
+    buffers = [_buffer_bytes(path, i, b, binary) for i, b in enumerate(doc.get("buffers", []))]
+    embedded = bool(buffers) and all(
+        not isinstance(b.get("uri"), str) or b["uri"].startswith("data:") for b in doc["buffers"]
+    )
+    asset = Asset(path, doc, buffers, path.parent, pretty_json=pretty, embedded_buffers=embedded)
+    check_contents(asset)
+    return asset
 
 
 def _pad(data: bytes, fill: bytes) -> bytes:
@@ -196,6 +140,9 @@ def _new_file_mode(target: Path) -> int:
 def _atomic_write(files: dict[Path, bytes]) -> None:
     """Write every file to a temporary name in its folder, then rename all of them."""
     staged: list[tuple[Path, Path]] = []
+    for target in files:
+        if target.is_dir():
+            raise AssetError(target, "is a folder, not a file to write")
     try:
         for target, content in files.items():
             with tempfile.NamedTemporaryFile(
@@ -246,7 +193,9 @@ def serialize(
     """The files `write_asset(asset, path)` writes and their bytes (see there): the one
     encoder of a document."""
     path = Path(path)
-    doc = json.loads(json.dumps(asset.gltf))
+    doc = json.loads(json.dumps(asset.gltf, allow_nan=False))
+    for key in [k for k, v in doc.items() if v == []]:
+        del doc[key]  # an empty top-level array is not valid glTF (what pruning left)
     binary = asset.buffers[0] if asset.buffers else None
     if len(asset.buffers) > 1:
         raise ValueError("write_asset expects the buffers to be merged into one")
@@ -274,12 +223,15 @@ def _copy_images(asset: Asset, out_dir: Path) -> None:
     """Copy images referenced by relative URI when the output goes to another folder."""
     if out_dir.resolve() == asset.source_dir.resolve():
         return
-    for image in asset.gltf.get("images", []):
+    for index, image in enumerate(asset.gltf.get("images", [])):
         uri = image.get("uri")
         if not uri or not _is_external_uri(uri):
             continue
-        source = resolve_uri(asset.path, asset.source_dir, uri)
+        where = pointer("images", index, "uri")
+        source = confined_file(asset.path, asset.source_dir, uri, where)
         target = resolve_uri(asset.path, out_dir, uri)
-        if source.is_file() and not target.exists():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(source, target)
+        if not source.exists() or target.exists():
+            continue
+        regular_size(asset.path, source, uri, where)  # a FIFO is refused, never opened
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source, target)

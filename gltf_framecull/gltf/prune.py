@@ -16,23 +16,10 @@ from collections.abc import Iterator
 from typing import Any
 
 from .accessors import data_bytes
+from .strict import KEEPABLE_EXTENSIONS
 
-EXTENSIONS_WITHOUT_HIDDEN_REFERENCES = frozenset(
-    {
-        "KHR_draco_mesh_compression",
-        "EXT_mesh_gpu_instancing",
-        "KHR_mesh_quantization",
-        "KHR_texture_transform",
-        "KHR_texture_basisu",
-        "EXT_texture_webp",
-        "EXT_texture_avif",
-        "KHR_lights_punctual",
-        "KHR_materials_variants",
-        "KHR_xmp_json_ld",
-        "KHR_animation_pointer",
-        "KHR_node_visibility",
-    }
-)
+# the strict reader refuses a Draco file (not decoded yet); its references are known here
+EXTENSIONS_WITHOUT_HIDDEN_REFERENCES = KEEPABLE_EXTENSIONS | {"KHR_draco_mesh_compression"}
 
 Slot = tuple[dict[str, Any], str]
 

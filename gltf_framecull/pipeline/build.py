@@ -3,7 +3,7 @@ primitives written, then everything no longer referenced pruned into one buffer.
 
 from __future__ import annotations
 
-import copy
+import json
 from dataclasses import dataclass
 
 from ..anim.rewrite import (
@@ -38,7 +38,7 @@ def build(
 ) -> Built:
     """The rewritten document and its merged buffer. `decimation`: simplified mesh
     primitives to write too (the old geometry is pruned)."""
-    doc = copy.deepcopy(original.gltf)
+    doc = json.loads(json.dumps(original.gltf))  # a copy without Python recursion
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
     for plan in plans:

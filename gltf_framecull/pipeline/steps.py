@@ -28,10 +28,6 @@ from .build import Built, build
 from .passthrough import input_bytes
 
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
-UNSUPPORTED_EXTENSIONS = {
-    "EXT_meshopt_compression": "its compressed bufferViews cannot be read",
-    "KHR_meshopt_compression": "its compressed bufferViews cannot be read",
-}
 
 
 @dataclass
@@ -57,17 +53,10 @@ class Run:
     errors: dict[int, PointError] = field(default_factory=dict)
 
 
-def _check_extensions(asset: Asset) -> None:
-    for name in asset.gltf.get("extensionsUsed", []):
-        if name in UNSUPPORTED_EXTENSIONS:
-            raise AssetError(asset.path, f"{name} is not supported: {UNSUPPORTED_EXTENSIONS[name]}")
-
-
 def prepare(run: Run) -> None:
     """The geometry the bound is measured on: hierarchy, rest pose, model size, probes,
     lever arms (per-channel keys only), and the bound in scene units."""
     original = run.original
-    _check_extensions(original)
     parents = node_parents(original)
     rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
     run.size = model_size(original, rest)

@@ -30,7 +30,7 @@ from ..gltf.record import why_process
 from ..options import Options
 from ..pipeline import cull
 from ..results import FileResult, FileStatus
-from .errors import bad_input
+from .errors import EXIT_INTERNAL, classify
 
 SUFFIXES = (".glb", ".gltf")
 PROCESSED, ALREADY, FAILED = FileStatus.PROCESSED, FileStatus.ALREADY, FileStatus.FAILED
@@ -77,10 +77,19 @@ def collect(
     return list(unique.values())
 
 
-def _failure(source: Path, target: Path, problem: str, started: float) -> FileResult:
+def _failure(
+    source: Path, target: Path, problem: str, started: float, internal: bool = False
+) -> FileResult:
+    seconds = time.perf_counter() - started
     return FileResult(
-        str(source), str(target), FAILED, error=problem, seconds=time.perf_counter() - started
+        str(source), str(target), FAILED, error=problem, seconds=seconds, internal=internal
     )
+
+
+def _failed(exc: Exception, source: Path, target: Path | None, started: float) -> FileResult:
+    """The FileResult of a file whose run raised `exc` (errors.py says how it reads)."""
+    code, problem = classify(exc, source, target)
+    return _failure(source, target or source, problem, started, code == EXIT_INTERNAL)
 
 
 def run_one(source: Path, target: Path, options: Options) -> FileResult:
@@ -92,8 +101,7 @@ def run_one(source: Path, target: Path, options: Options) -> FileResult:
         target.parent.mkdir(parents=True, exist_ok=True)
         report = cull(source, target, options)
     except Exception as exc:  # one file's failure must not stop a batch
-        problem = bad_input(exc, source, target) or f"{source}: {type(exc).__name__}: {exc}"
-        return _failure(source, target, problem, started)
+        return _failed(exc, source, target, started)
     status = ALREADY if report.status == ALREADY else PROCESSED
     return FileResult(
         str(source), str(target), status, report=report.to_dict(), seconds=report.seconds
@@ -108,10 +116,7 @@ def check_one(source: Path, settings: dict[str, Any]) -> FileResult:
     try:
         reason = why_process(read_asset(source), settings)
     except Exception as exc:
-        problem = bad_input(exc, source)
-        if problem is None:
-            raise
-        return _failure(source, source, problem, started)
+        return _failed(exc, source, None, started)
     status = WOULD_CHANGE if reason else UP_TO_DATE
     seconds = time.perf_counter() - started
     return FileResult(str(source), str(source), status, reason=reason, seconds=seconds)
@@ -130,11 +135,11 @@ def _run(
     results: list[FileResult | None] = [None] * len(pairs)
     for future in as_completed(futures):
         index = futures[future]
-        source, target = pairs[index]
+        source, _ = pairs[index]
         try:
             result = future.result()
         except Exception as exc:  # the worker died or the task could not be sent
-            result = _failure(source, target, f"{source}: {type(exc).__name__}: {exc}", 0.0)
+            result = _failed(exc, source, None, time.perf_counter())
         results[index] = result
         if on_result is not None:
             on_result(result)

@@ -20,7 +20,7 @@ from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_
 from ..pipeline import cull
 from ..results import Report, RunStatus
 from . import config
-from .errors import EXIT_BAD_INPUT, EXIT_OK, bad_input
+from .errors import EXIT_BAD_INPUT, EXIT_OK, classify, debug_trace, error_line
 
 
 class _Parser(argparse.ArgumentParser):
@@ -122,6 +122,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_option_flags(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="after the one line of an internal error (exit 3), print its traceback",
+    )
     return parser
 
 
@@ -212,7 +217,7 @@ def _many(parser: argparse.ArgumentParser, args: argparse.Namespace, options: Op
     from . import console
 
     for name, spec in SPECS.items():
-        if spec.role is Role.RUN and name != "force" and getattr(args, name) is not None:
+        if spec.role is Role.RUN and name not in MANY and getattr(args, name) is not None:
             parser.error(f"{flag(name)} applies to one file (IN OUT)")
     extra = {"config": args.config}
     if args.check:
@@ -230,6 +235,9 @@ def _many(parser: argparse.ArgumentParser, args: argparse.Namespace, options: Op
     )
 
 
+MANY = ("force", "keep_invalid")  # run options that apply to many files too
+
+
 def _check_single(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """IN OUT: two paths, an output that can be written, the report's folder and matplotlib."""
     if args.jobs is not None or args.dask is not None:
@@ -241,6 +249,8 @@ def _check_single(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
         parser.error(f"{args.output}: output must end in .glb or .gltf")
     if not args.output.parent.is_dir():
         parser.error(f"{args.output}: folder {args.output.parent} does not exist")
+    if args.output.is_dir():
+        parser.error(f"{args.output}: is a folder, not a file to write")
     if args.report is not None:
         if not args.report.parent.is_dir():
             parser.error(f"{args.report}: folder {args.report.parent} does not exist")
@@ -248,6 +258,23 @@ def _check_single(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
             importlib.import_module("gltf_framecull.report")  # matplotlib, before any work
         except ImportError as exc:
             parser.error(f"--report: {exc}")
+
+
+def _single(args: argparse.Namespace, options: Options) -> int:
+    """IN OUT: one `cull`, its summary printed; every failure one line (errors.py)."""
+    try:
+        report = cull(args.input, args.output, options)
+    except Exception as exc:
+        code, problem = classify(exc, args.input, args.output)
+        print(error_line(problem), file=sys.stderr)
+        if args.debug and code != EXIT_BAD_INPUT:
+            print(debug_trace(exc), file=sys.stderr, end="")
+        return code
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(format_summary(report))
+    return EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -258,16 +285,4 @@ def main(argv: list[str] | None = None) -> int:
     if args.in_place or args.check or args.out_dir is not None:
         return _many(parser, args, options)
     _check_single(parser, args)
-    try:
-        report = cull(args.input, args.output, options)
-    except Exception as exc:
-        problem = bad_input(exc, args.input, args.output)
-        if problem is None:
-            raise
-        print(f"gltf-framecull: error: {problem}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.json:
-        print(json.dumps(report.to_dict(), indent=2))
-    else:
-        print(format_summary(report))
-    return EXIT_OK
+    return _single(args, options)

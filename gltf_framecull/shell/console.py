@@ -20,7 +20,7 @@ from ..options import Options
 from ..results import FileResult
 from . import batch
 from .batch import ALREADY, FAILED, PROCESSED, WOULD_CHANGE
-from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_WOULD_CHANGE
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, EXIT_WOULD_CHANGE
 
 
 def _percent(after: int, before: int) -> str:
@@ -209,7 +209,12 @@ def _finish(results: list[FileResult], seconds: float, as_json: bool, extra: dic
         _print_table(results, seconds)
     else:
         print(summary_text(results, seconds))
-    return EXIT_BAD_INPUT if failed else EXIT_OK
+    return _failure_code(results) if failed else EXIT_OK
+
+
+def _failure_code(results: list[FileResult]) -> int:
+    """3 when some file failed by a bug of the tool, else 2 (bad input)."""
+    return EXIT_INTERNAL if any(r.internal for r in results) else EXIT_BAD_INPUT
 
 
 def run_batch(
@@ -283,5 +288,5 @@ def run_check(
     for result in failed:
         print(f"gltf-framecull: error: {result.error}", file=sys.stderr)
     if failed:
-        return EXIT_BAD_INPUT
+        return _failure_code(failed)
     return EXIT_WOULD_CHANGE if changing else EXIT_OK

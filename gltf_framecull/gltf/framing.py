@@ -1,0 +1,130 @@
+"""The bytes of a .glb or .gltf file to its JSON document and binary chunk, as the spec
+frames them (glTF 2.0 §4.4): the JSON chunk first, at most one BIN chunk right after it,
+chunk lengths multiples of 4, the header's length the file's. The JSON is refused when it
+nests deeper than MAX_DEPTH (checked by a linear scan before parsing, so no recursion
+limit is met) or holds a number that is not finite (NaN, Infinity, 1e309).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .problems import AssetError, pointer
+
+GLB_MAGIC = b"glTF"
+CHUNK_JSON = 0x4E4F534A
+CHUNK_BIN = 0x004E4942
+MAX_DEPTH = 200  # JSON nesting levels; glTF itself needs fewer than 15
+_ESCAPE = re.compile(rb"\\.", re.DOTALL)
+_STRING = re.compile(rb'"[^"]*"')
+
+
+def nesting_depth(text: bytes) -> int:
+    """The deepest nesting of arrays and objects in JSON `text` (strings skipped)."""
+    bare = _STRING.sub(b"", _ESCAPE.sub(b"", text))
+    codes = np.frombuffer(bare, dtype=np.uint8)
+    steps = np.isin(codes, (0x5B, 0x7B)).astype(np.int64) - np.isin(codes, (0x5D, 0x7D))
+    return int(np.cumsum(steps).max(initial=0))
+
+
+class _NotFinite(float):
+    """A number literal that is not finite, kept to be named by its pointer."""
+
+
+def _number(text: str) -> float:
+    value = float(text)
+    return value if math.isfinite(value) else _NotFinite(value)
+
+
+def _constant(text: str) -> float:
+    return _NotFinite(float(text))
+
+
+def _find_not_finite(doc: Any) -> str | None:
+    """The JSON pointer of the first non-finite number in `doc` (iterative walk)."""
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(doc, ())]
+    while stack:
+        value, parts = stack.pop()
+        if isinstance(value, _NotFinite):
+            return pointer(*parts) or "/"
+        if isinstance(value, dict):
+            stack.extend((v, (*parts, k)) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, (*parts, i)) for i, v in enumerate(value))
+    return None
+
+
+def parse_json(path: Path, text: bytes) -> dict[str, Any]:
+    """The JSON object of a document; refuses deep nesting and non-finite numbers."""
+    depth = nesting_depth(text)
+    if depth > MAX_DEPTH:
+        raise AssetError(path, f"JSON nests {depth} levels deep, more than {MAX_DEPTH}")
+    found: list[bool] = []
+
+    def number(literal: str) -> float:
+        value = _number(literal)
+        if isinstance(value, _NotFinite):
+            found.append(True)
+        return value
+
+    def constant(literal: str) -> float:
+        found.append(True)
+        return _constant(literal)
+
+    try:
+        doc = json.loads(text.decode("utf-8"), parse_float=number, parse_constant=constant)
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise AssetError(path, f"invalid JSON ({exc})") from exc
+    if not isinstance(doc, dict):
+        raise AssetError(path, "the glTF JSON is not an object")
+    where = _find_not_finite(doc) if found else None
+    if where is not None:
+        raise AssetError(path, "number is not finite (NaN, Infinity or out of range)", where)
+    return doc
+
+
+def _chunks(path: Path, data: bytes) -> list[tuple[int, bytes]]:
+    """(type, body) of every chunk after the 12-byte header, each length checked."""
+    chunks, offset = [], 12
+    while offset < len(data):
+        if offset + 8 > len(data):
+            raise AssetError(path, "GLB chunk header runs past the end of the file")
+        length, kind = struct.unpack_from("<II", data, offset)
+        if length % 4:
+            problem = f"GLB chunk at byte {offset} has length {length}, not a multiple of 4"
+            raise AssetError(path, problem)
+        if offset + 8 + length > len(data):
+            raise AssetError(path, "GLB chunk runs past the end of the file")
+        chunks.append((kind, data[offset + 8 : offset + 8 + length]))
+        offset += 8 + length
+    return chunks
+
+
+def parse_glb(path: Path, data: bytes) -> tuple[dict[str, Any], bytes | None]:
+    """The JSON document and BIN chunk (None without one) of GLB bytes."""
+    if len(data) < 20:
+        raise AssetError(path, "file is too short to be a GLB")
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    if magic != GLB_MAGIC:
+        raise AssetError(path, "not a GLB file (bad magic)")
+    if version != 2:
+        raise AssetError(path, f"GLB version {version} is not supported (only 2)")
+    if length != len(data):
+        raise AssetError(path, f"GLB header says {length} bytes but the file has {len(data)}")
+    chunks = _chunks(path, data)
+    if not chunks or chunks[0][0] != CHUNK_JSON:
+        raise AssetError(path, "GLB does not start with a JSON chunk")
+    kinds = [kind for kind, _ in chunks]
+    if kinds.count(CHUNK_JSON) > 1 or kinds.count(CHUNK_BIN) > 1:
+        raise AssetError(path, "GLB has more than one JSON or BIN chunk")
+    if CHUNK_BIN in kinds and kinds.index(CHUNK_BIN) != 1:
+        raise AssetError(path, "GLB BIN chunk does not follow the JSON chunk")
+    binary = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == CHUNK_BIN else None
+    return parse_json(path, chunks[0][1]), binary

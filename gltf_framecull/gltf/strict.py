@@ -1,0 +1,359 @@
+"""The strict structural reader: the whole document checked before anything is computed,
+since the tool reads accessors and rewrites indices across all of it.
+
+JSON types of every property the tool reads, every index an integer in range (not a bool,
+a float, a negative number or null), the accessor / bufferView / buffer layout (offsets,
+alignment, strides, lengths, sparse storage), `extensionsRequired` the tool can keep, and
+no compressed data it cannot decode yet. A problem is an `AssetError` with the JSON pointer
+(`/accessors/12/byteOffset: -4 is negative`). `check_contents` checks what needs the bytes:
+index and joint values in range.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, element_size
+from .problems import AssetError, pointer
+from .source import IMAGE_TYPES, confined_file
+
+# Extensions whose objects hold no accessor or bufferView index the repack cannot see, so a
+# document that requires them is kept correct (prune.py renumbers around them).
+KEEPABLE_EXTENSIONS = frozenset(
+    {
+        "EXT_mesh_gpu_instancing",
+        "KHR_mesh_quantization",
+        "KHR_texture_transform",
+        "KHR_texture_basisu",
+        "EXT_texture_webp",
+        "EXT_texture_avif",
+        "KHR_lights_punctual",
+        "KHR_materials_variants",
+        "KHR_xmp_json_ld",
+        "KHR_animation_pointer",
+        "KHR_node_visibility",
+    }
+)
+DECOMPRESS = "decompress the file first (e.g. gltf-transform copy)"
+COMPRESSED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
+TOP_LISTS = (
+    "accessors", "animations", "buffers", "bufferViews", "cameras", "images", "materials",
+    "meshes", "nodes", "samplers", "scenes", "skins", "textures",
+)  # fmt: skip
+INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
+INDEX_TYPES = (5121, 5123, 5125)
+TEXTURE_SLOTS = ("baseColorTexture", "metallicRoughnessTexture")
+VECTORS = {"translation": 3, "rotation": 4, "scale": 3, "matrix": 16}
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+class _Check:
+    """One document's checks; every method raises AssetError on the first problem."""
+
+    def __init__(self, path: Path, doc: dict[str, Any]) -> None:
+        self.path, self.doc = path, doc
+
+    def fail(self, where: str, problem: str) -> None:
+        raise AssetError(self.path, problem, where)
+
+    def items(self, name: str) -> list[dict[str, Any]]:
+        return self.doc.get(name, [])
+
+    def obj(self, holder: dict[str, Any], key: str, where: str, required: bool = False) -> Any:
+        """holder[key] checked to be an object (None when absent and not required)."""
+        if key not in holder:
+            if required:
+                self.fail(where, f"'{key}' is missing")
+            return None
+        if not isinstance(holder[key], dict):
+            self.fail(f"{where}/{key}", f"{type(holder[key]).__name__} where an object belongs")
+        return holder[key]
+
+    def array(self, holder: dict[str, Any], key: str, where: str, of: type | None = dict) -> list:
+        """holder[key] checked to be an array (of objects by default; [] when absent)."""
+        value = holder.get(key, [])
+        if not isinstance(value, list):
+            self.fail(f"{where}/{key}", f"{type(value).__name__} where an array belongs")
+        for i, item in enumerate(value):
+            if of is not None and not isinstance(item, of):
+                self.fail(f"{where}/{key}/{i}", f"{type(item).__name__} is not {of.__name__}")
+        return value
+
+    def integer(
+        self, holder: dict[str, Any], key: str, where: str, low: int = 0, required: bool = False
+    ) -> int | None:
+        """holder[key] checked to be an integer ≥ low (None when absent and not required)."""
+        if key not in holder:
+            if required:
+                self.fail(where, f"'{key}' is missing")
+            return None
+        value = holder[key]
+        if not _is_int(value):
+            self.fail(f"{where}/{key}", f"{value!r} is not an integer")
+        if value < low:
+            self.fail(f"{where}/{key}", f"{value} is less than {low}")
+        return value
+
+    def index(
+        self, holder: dict[str, Any], key: str | int, where: str, target: str | int,
+        required: bool = False,
+    ) -> int | None:  # fmt: skip
+        """holder[key] checked to be an index into `target` (a top-level array, or a count)."""
+        if isinstance(holder, dict) and key not in holder:
+            if required:
+                self.fail(where, f"'{key}' is missing")
+            return None
+        value = holder[key]
+        count = target if isinstance(target, int) else len(self.items(target))
+        if not _is_int(value) or not 0 <= value < count:
+            name = "index" if isinstance(target, int) else f"index into /{target}"
+            self.fail(f"{where}/{key}", f"{value!r} is not a valid {name} (0..{count - 1})")
+        return value
+
+    def indices(self, values: list, where: str, target: str) -> None:
+        for i in range(len(values)):
+            self.index(values, i, where, target)
+
+    def string(self, holder: dict[str, Any], key: str, where: str, choices=None) -> str | None:
+        value = holder.get(key)
+        if key in holder and (not isinstance(value, str) or (choices and value not in choices)):
+            self.fail(f"{where}/{key}", f"{value!r} is not one of {choices or 'the strings'}")
+        return value
+
+    def numbers(self, holder: dict[str, Any], key: str, where: str, size: int | None) -> None:
+        values = holder.get(key)
+        if key not in holder:
+            return
+        if not isinstance(values, list) or not all(map(_is_number, values)):
+            self.fail(f"{where}/{key}", "is not an array of numbers")
+        if size is not None and len(values) != size:
+            self.fail(f"{where}/{key}", f"has {len(values)} numbers, not {size}")
+
+    def top_level(self) -> None:
+        """JSON types of the top-level properties, the asset version, the extensions."""
+        doc = self.doc
+        asset = self.obj(doc, "asset", "", required=True)
+        version = asset.get("version")
+        if not isinstance(version, str) or not version.startswith("2."):
+            self.fail("/asset/version", f"{version!r}: only glTF 2.x is read")
+        for name in TOP_LISTS:
+            self.array(doc, name, "")
+        for name in ("extensionsUsed", "extensionsRequired"):
+            self.array(doc, name, "", of=str)
+        self.obj(doc, "extensions", "")
+        self.index(doc, "scene", "", "scenes")
+        used = set(doc.get("extensionsUsed", [])) | set(doc.get("extensionsRequired", []))
+        for name in COMPRESSED:
+            if name in used:
+                self.fail("/extensionsUsed", f"{name} is not decoded yet; {DECOMPRESS}")
+        for i, name in enumerate(doc.get("extensionsRequired", [])):
+            if name not in KEEPABLE_EXTENSIONS and not name.startswith("KHR_materials_"):
+                self.fail(f"/extensionsRequired/{i}", f"{name} is required but not supported")
+
+    def buffers(self) -> None:
+        for i, buffer in enumerate(self.items("buffers")):
+            where = pointer("buffers", i)
+            self.integer(buffer, "byteLength", where, low=1, required=True)
+            self.string(buffer, "uri", where)
+
+    def buffer_views(self) -> None:
+        buffers = self.items("buffers")
+        for i, view in enumerate(self.items("bufferViews")):
+            where = pointer("bufferViews", i)
+            buffer = buffers[self.index(view, "buffer", where, "buffers", required=True)]
+            offset = self.integer(view, "byteOffset", where) or 0
+            length = self.integer(view, "byteLength", where, low=1, required=True)
+            if offset + length > buffer["byteLength"]:
+                self.fail(where, f"bytes {offset}..{offset + length} run past its buffer's "
+                          f"byteLength {buffer['byteLength']}")  # fmt: skip
+            stride = self.integer(view, "byteStride", where, low=4)
+            if stride is not None and (stride > 252 or stride % 4):
+                self.fail(f"{where}/byteStride", f"{stride} is not a multiple of 4 in 4..252")
+
+    def _span(self, where: str, view_index: int, offset: int, count: int, size: int, item: int,
+              stride: int | None = None) -> None:  # fmt: skip
+        """Elements of `size` bytes (components of `item`) inside their bufferView, aligned."""
+        view = self.items("bufferViews")[view_index]
+        step = stride or size
+        if (view.get("byteOffset", 0) + offset) % item:
+            self.fail(where, f"byteOffset {offset} is not aligned to its {item}-byte components")
+        end = offset + step * (count - 1) + size
+        if end > view["byteLength"]:
+            self.fail(where, f"data ends at byte {end}, past bufferView {view_index}'s "
+                      f"byteLength {view['byteLength']}")  # fmt: skip
+
+    def accessors(self) -> None:
+        for i, accessor in enumerate(self.items("accessors")):
+            where = pointer("accessors", i)
+            kind = accessor.get("componentType")
+            if not _is_int(kind) or kind not in COMPONENT_DTYPES:
+                self.fail(f"{where}/componentType", f"{kind!r} is not a component type")
+            self.string(accessor, "type", where, tuple(TYPE_COMPONENTS))
+            if "type" not in accessor:
+                self.fail(where, "'type' is missing")
+            count = self.integer(accessor, "count", where, low=1, required=True)
+            offset = self.integer(accessor, "byteOffset", where) or 0
+            components = TYPE_COMPONENTS[accessor["type"]]
+            for key in ("min", "max"):
+                self.numbers(accessor, key, where, components)
+            if not isinstance(accessor.get("normalized", False), bool):
+                self.fail(f"{where}/normalized", "is not a boolean")
+            size, item = element_size(accessor), COMPONENT_DTYPES[kind].itemsize
+            view = self.index(accessor, "bufferView", where, "bufferViews")
+            if view is not None:
+                stride = self.items("bufferViews")[view].get("byteStride")
+                if stride is not None and stride < size:
+                    self.fail(where, f"byteStride {stride} of bufferView {view} is less than "
+                              f"the {size}-byte element")  # fmt: skip
+                self._span(where, view, offset, count, size, item, stride)
+            sparse = self.obj(accessor, "sparse", where)
+            if sparse is not None:
+                self._sparse(f"{where}/sparse", sparse, count, size, item)
+
+    def _sparse(self, where: str, sparse: dict[str, Any], count: int, size: int, item: int) -> None:
+        n = self.integer(sparse, "count", where, low=1, required=True)
+        if n > count:
+            self.fail(f"{where}/count", f"{n} is more than the accessor's count {count}")
+        indices = self.obj(sparse, "indices", where, required=True)
+        values = self.obj(sparse, "values", where, required=True)
+        kind = indices.get("componentType")
+        if not _is_int(kind) or kind not in INDEX_TYPES:
+            self.fail(f"{where}/indices/componentType", f"{kind!r} is not an unsigned integer type")
+        for part, body, length, unit in (
+            ("indices", indices, COMPONENT_DTYPES[kind].itemsize, COMPONENT_DTYPES[kind].itemsize),
+            ("values", values, size, item),
+        ):
+            view = self.index(body, "bufferView", f"{where}/{part}", "bufferViews", required=True)
+            offset = self.integer(body, "byteOffset", f"{where}/{part}") or 0
+            if "byteStride" in self.items("bufferViews")[view]:
+                self.fail(f"{where}/{part}", f"bufferView {view} of sparse data has a byteStride")
+            self._span(f"{where}/{part}", view, offset, n, length, unit)
+
+    def meshes(self) -> None:
+        for i, mesh in enumerate(self.items("meshes")):
+            where = pointer("meshes", i)
+            for j, primitive in enumerate(self.array(mesh, "primitives", where)):
+                at = f"{where}/primitives/{j}"
+                if COMPRESSED[0] in (self.obj(primitive, "extensions", at) or {}):
+                    self.fail(at, f"{COMPRESSED[0]} is not decoded yet; {DECOMPRESS}")
+                attributes = self.obj(primitive, "attributes", at, required=True)
+                for name in attributes:
+                    self.index(attributes, name, f"{at}/attributes", "accessors")
+                self.index(primitive, "indices", at, "accessors")
+                self.index(primitive, "material", at, "materials")
+                mode = self.integer(primitive, "mode", at)
+                if mode is not None and mode > 6:
+                    self.fail(f"{at}/mode", f"{mode} is not a primitive mode (0..6)")
+                for k, target in enumerate(self.array(primitive, "targets", at)):
+                    for name in target:
+                        self.index(target, name, f"{at}/targets/{k}", "accessors")
+            self.numbers(mesh, "weights", where, None)
+
+    def nodes(self) -> None:
+        for i, node in enumerate(self.items("nodes")):
+            where = pointer("nodes", i)
+            self.indices(self.array(node, "children", where, of=None), f"{where}/children", "nodes")
+            for key, target in (("camera", "cameras"), ("skin", "skins"), ("mesh", "meshes")):
+                self.index(node, key, where, target)
+            for key, size in VECTORS.items():
+                self.numbers(node, key, where, size)
+            self.numbers(node, "weights", where, None)
+            instancing = (self.obj(node, "extensions", where) or {}).get("EXT_mesh_gpu_instancing")
+            attributes = instancing.get("attributes", {}) if isinstance(instancing, dict) else {}
+            at = f"{where}/extensions/EXT_mesh_gpu_instancing/attributes"
+            for name in attributes if isinstance(attributes, dict) else ():
+                self.index(attributes, name, at, "accessors")
+        for i, skin in enumerate(self.items("skins")):
+            where = pointer("skins", i)
+            joints = self.array(skin, "joints", where, of=None)
+            if not joints:
+                self.fail(f"{where}/joints", "a skin needs at least one joint")
+            self.indices(joints, f"{where}/joints", "nodes")
+            self.index(skin, "skeleton", where, "nodes")
+            self.index(skin, "inverseBindMatrices", where, "accessors")
+        for i, scene in enumerate(self.items("scenes")):
+            where = pointer("scenes", i)
+            self.indices(self.array(scene, "nodes", where, of=None), f"{where}/nodes", "nodes")
+
+    def animations(self) -> None:
+        for i, animation in enumerate(self.items("animations")):
+            where = pointer("animations", i)
+            samplers = self.array(animation, "samplers", where)
+            for j, sampler in enumerate(samplers):
+                at = f"{where}/samplers/{j}"
+                self.index(sampler, "input", at, "accessors", required=True)
+                self.index(sampler, "output", at, "accessors", required=True)
+                self.string(sampler, "interpolation", at, INTERPOLATIONS)
+            for j, channel in enumerate(self.array(animation, "channels", where)):
+                at = f"{where}/channels/{j}"
+                self.index(channel, "sampler", at, len(samplers), required=True)
+                target = self.obj(channel, "target", at, required=True)
+                self.index(target, "node", f"{at}/target", "nodes")
+                self.string(target, "path", f"{at}/target")
+
+    def images_and_textures(self) -> None:
+        for i, image in enumerate(self.items("images")):
+            where = pointer("images", i)
+            self.index(image, "bufferView", where, "bufferViews")
+            uri = self.string(image, "uri", where)
+            if uri is not None and uri.startswith("data:"):
+                mime = uri[5:].partition(",")[0].split(";")[0].strip().lower()
+                if mime not in IMAGE_TYPES:
+                    self.fail(f"{where}/uri", f"data URI type {mime!r} is not an image type")
+            elif uri is not None:
+                confined_file(self.path, self.path.parent, uri, f"{where}/uri")
+        for i, texture in enumerate(self.items("textures")):
+            self.index(texture, "sampler", pointer("textures", i), "samplers")
+            self.index(texture, "source", pointer("textures", i), "images")
+        for i, material in enumerate(self.items("materials")):
+            where = pointer("materials", i)
+            pbr = self.obj(material, "pbrMetallicRoughness", where) or {}
+            slots = [(pbr, key, f"{where}/pbrMetallicRoughness") for key in TEXTURE_SLOTS]
+            slots += [(material, key, where) for key in ("normalTexture", "occlusionTexture")]
+            for holder, key, at in [*slots, (material, "emissiveTexture", where)]:
+                info = self.obj(holder, key, at)
+                if info is not None:
+                    self.index(info, "index", f"{at}/{key}", "textures", required=True)
+
+
+def check_document(path: Path, doc: dict[str, Any]) -> None:
+    """Refuse (AssetError with a JSON pointer) a document the tool cannot read safely."""
+    check = _Check(path, doc)
+    check.top_level()
+    check.buffers()
+    check.buffer_views()
+    check.accessors()
+    check.meshes()
+    check.nodes()
+    check.animations()
+    check.images_and_textures()
+
+
+def check_contents(asset: Any) -> None:
+    """What needs the bytes: every primitive's index values below its vertex count (the
+    mesh code indexes vertex arrays with them)."""
+    from .accessors import read_accessor  # the one accessor reader (it imports document)
+
+    gltf = asset.gltf
+    accessors = gltf.get("accessors", [])
+    for i, mesh in enumerate(gltf.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            position = primitive["attributes"].get("POSITION")
+            if "indices" not in primitive or position is None:
+                continue
+            values = read_accessor(asset, primitive["indices"], raw=True)
+            if values.size and int(values.max()) >= accessors[position]["count"]:
+                raise AssetError(
+                    asset.path,
+                    f"index {int(values.max())} is not below the vertex count "
+                    f"{accessors[position]['count']}",
+                    pointer("meshes", i, "primitives", j, "indices"),
+                )
