@@ -49,24 +49,46 @@ class Channel:
     path: str
 
 
+def _check_times(asset: Asset, times: np.ndarray, where: str) -> None:
+    """Key times finite, ≥ 0 and strictly increasing (glTF 2.0 §3.11), or AssetError."""
+    if times.size == 0 or not np.isfinite(times).all():
+        raise AssetError(asset.path, "key times are empty or not finite", where)
+    if times[0] < 0 or np.any(np.diff(times) <= 0):
+        raise AssetError(asset.path, "key times are negative or not strictly increasing", where)
+
+
+def _check_values(asset: Asset, sampler: Sampler, where: str) -> None:
+    """Output values finite; rotation keys not zero quaternions (they cannot be normalized)."""
+    if not np.isfinite(sampler.values).all():
+        raise AssetError(asset.path, "output values are not finite", where)
+    if sampler.path == "rotation" and np.any(np.abs(sampler.key_values).sum(axis=-1) == 0):
+        raise AssetError(asset.path, "a rotation key is the zero quaternion", where)
+
+
 def read_sampler(asset: Asset, animation: dict[str, Any], index: int, path: str) -> Sampler:
-    """Decode sampler `index` of `animation` for a channel of `path`."""
+    """Decode sampler `index` of `animation` for a channel of `path`; refuses (AssetError
+    with a pointer) keys the tool cannot decode."""
     spec = animation["samplers"][index]
+    found = [i for i, a in enumerate(asset.gltf.get("animations", [])) if a is animation]
+    at = f"/animations/{found[0] if found else '?'}/samplers/{index}"
     interpolation = spec.get("interpolation", "LINEAR")
     if interpolation not in ("STEP", "LINEAR", "CUBICSPLINE"):
-        raise AssetError(asset.path, f"sampler interpolation {interpolation!r} is not glTF 2.0")
+        raise AssetError(asset.path, f"interpolation {interpolation!r} is not glTF 2.0", at)
+    if asset.gltf["accessors"][spec["input"]]["type"] != "SCALAR":
+        raise AssetError(asset.path, "the input accessor is not SCALAR", at + "/input")
     times = read_accessor(asset, spec["input"])[:, 0]
-    if times.size == 0 or np.any(np.diff(times) <= 0):
-        raise AssetError(asset.path, "a sampler's input times are empty or not increasing")
+    _check_times(asset, times, at + "/input")
     output = read_accessor(asset, spec["output"])
     elements_per_key = 3 if interpolation == "CUBICSPLINE" else 1
-    if output.size % (times.size * elements_per_key):
-        raise AssetError(asset.path, "a sampler's output count does not match its input")
+    if output.shape[0] % (times.size * elements_per_key):
+        raise AssetError(asset.path, "output count does not match the input count", at)
     width = output.size // (times.size * elements_per_key)
     if path in PATH_WIDTH and width != PATH_WIDTH[path]:
-        raise AssetError(asset.path, f"a {path} sampler has {width} components per key")
+        raise AssetError(asset.path, f"a {path} sampler has {width} components per key", at)
     shape = (times.size, 3, width) if elements_per_key == 3 else (times.size, width)
-    return Sampler(times, output.reshape(shape), interpolation, path)
+    sampler = Sampler(times, output.reshape(shape), interpolation, path)
+    _check_values(asset, sampler, at + "/output")
+    return sampler
 
 
 def interpolate(path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -145,6 +145,9 @@ def select_within_bound(
     kept = np.ones(frames, dtype=bool)
     if frames < 3:
         return kept
+    # equal ranks (keys merged within the frame tolerance) broken by position: with unique
+    # ranks the lowest passing candidate is always picked, so every round removes a frame
+    rank = np.argsort(np.argsort(rank, kind="stable"), kind="stable")
     error = np.full(frames, np.inf)
     movable = np.ones(frames, dtype=bool) if fixed is None else ~fixed
     movable[[0, frames - 1]] = False

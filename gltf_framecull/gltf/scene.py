@@ -19,24 +19,39 @@ def node_parents(asset: Asset) -> np.ndarray:
     for index, node in enumerate(nodes):
         for child in node.get("children", []):
             if not 0 <= child < len(nodes) or parents[child] != -1 or child == index:
-                raise AssetError(asset.path, f"node {index} has an invalid or shared child")
+                where = f"/nodes/{index}/children"
+                raise AssetError(asset.path, f"child {child} is invalid or shared", where)
             parents[child] = index
     depth_levels(parents, asset)
     return parents
 
 
+def node_depths(parents: np.ndarray) -> np.ndarray:
+    """Depth of every node [N] (0 for roots), -1 for nodes on a cycle: pointer jumping,
+    O(N log N) vectorized (a chain of 100,000 nodes takes 17 passes)."""
+    depth = (parents >= 0).astype(np.int64)  # steps from each node to `ancestor`
+    ancestor = parents.astype(np.int64, copy=True)
+    for _ in range(max(1, int(parents.size).bit_length() + 1)):
+        climbing = np.flatnonzero(ancestor >= 0)
+        if not climbing.size:
+            break
+        above = ancestor[climbing]
+        depth[climbing] += depth[above]
+        ancestor[climbing] = ancestor[above]
+    depth[ancestor >= 0] = -1  # never reached a root: a cycle
+    return depth
+
+
 def depth_levels(parents: np.ndarray, asset: Asset | None = None) -> list[np.ndarray]:
     """Node indices grouped by depth: level 0 the roots, level d children of level d-1."""
-    levels, placed = [], np.zeros(parents.size, bool)
-    current = np.flatnonzero(parents < 0)
-    while current.size:
-        levels.append(current)
-        placed[current] = True
-        current = np.flatnonzero(np.isin(parents, current) & ~placed)
-    if not placed.all():
+    depth = node_depths(parents)
+    if np.any(depth < 0):
         where = asset.path if asset else "hierarchy"
-        raise AssetError(where, "the node hierarchy has a cycle")
-    return levels
+        raise AssetError(where, "the node hierarchy has a cycle", "/nodes")
+    order = np.argsort(depth, kind="stable")
+    ends = np.cumsum(np.bincount(depth)) if depth.size else np.zeros(0, np.int64)
+    starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+    return [order[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True) if b > a]
 
 
 def breadth_first(nodes: list[dict[str, Any]]) -> list[int]:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..gltf.accessors import decoded_once
@@ -65,7 +66,8 @@ def transform(asset: Asset, options: Options | None = None, **given: Any) -> Res
     if not why:
         return Result(asset, passed_report(asset, settings, started), measured=asset)
     run = steps.Run(asset, chosen, settings, why, started)
-    with decoded_once(asset):  # mesh and key data are decoded once for every step
+    quiet = np.errstate(all="ignore")  # degenerate transforms: no RuntimeWarning on stderr
+    with decoded_once(asset), quiet:  # mesh and key data are decoded once for every step
         steps.prepare(run)
         steps.plan(run)
         steps.decimate(run)

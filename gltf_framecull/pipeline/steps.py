@@ -67,18 +67,33 @@ def prepare(run: Run) -> None:
     run.geometry = Geometry(parents, rest, probes, arms)
 
 
+def _matrix_targets(asset: Asset, index: int) -> None:
+    """Refuse channels that animate a node given by `matrix` (glTF 2.0 §3.5.2 forbids it)."""
+    nodes = asset.gltf.get("nodes", [])
+    for j, channel in enumerate(asset.gltf["animations"][index]["channels"]):
+        node = channel["target"].get("node")
+        if node is not None and "matrix" in nodes[node]:
+            where = f"/animations/{index}/channels/{j}/target"
+            raise AssetError(asset.path, f"animates node {node}, which has a matrix", where)
+
+
 def plan(run: Run) -> None:
-    """A plan per animation that can be processed; a report (and warning) for every one."""
+    """A plan per animation that can be processed; a report (and warning) for every one.
+    An animation the tool cannot decode refuses the file (AssetError), or with
+    `keep_invalid` is left unchanged with a warning."""
     original = run.original
     for index, animation in enumerate(original.gltf.get("animations", [])):
         name = animation.get("name") or f"animation {index}"
         reason = unprocessable(original, animation)
         if not reason:
             try:
+                _matrix_targets(original, index)
                 run.plans.append(
                     plan_animation(original, index, run.options, run.geometry, run.bound)
                 )
             except AssetError as exc:
+                if not run.options.keep_invalid:
+                    raise
                 reason = f"cannot be read ({exc.problem})"
         if reason:
             run.warnings.append(f"animation {name!r} {reason}; left unchanged")

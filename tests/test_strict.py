@@ -1,0 +1,323 @@
+"""Issue 12: every input handled. One table-driven test per class of bad input, each on
+inputs made here from the synthetic fixtures (strict_cases.py): the error boundary, the
+confined file system, valid output, the structural reader, animation content, bounded time.
+
+The contract: bad input → exit 2 and one line `gltf-framecull: error: FILE: /pointer:
+problem`, nothing written; a bug → exit 3 and one line."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from strict_cases import (
+    edited,
+    edited_floats,
+    glb_parts,
+    json_text_glb,
+    set_path,
+    write_glb,
+)
+
+from gltf_framecull.anim.select import select_within_bound
+from gltf_framecull.gltf.document import Asset, serialize
+from gltf_framecull.gltf.scene import depth_levels
+from gltf_framecull.shell import cli
+
+PREFIX = "gltf-framecull: error: "
+
+
+def run(capsys: pytest.CaptureFixture, *argv: str | Path) -> tuple[int, list[str]]:
+    """The CLI in this process: (exit code, stderr lines)."""
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as stop:  # argparse's usage errors
+        code = stop.code
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def assert_refused(capsys, source: Path, out: Path, expected: str, *flags: str) -> None:
+    """Exit 2, one line naming the file and containing `expected`, nothing written."""
+    code, lines = run(capsys, source, out, *flags)
+    assert code == 2, lines
+    assert len(lines) == 1 and lines[0].startswith(f"{PREFIX}{source}: "), lines
+    assert expected in lines[0], lines
+    assert not out.exists()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
+
+
+# --- 1. the error boundary --------------------------------------------------------------
+
+
+def test_error_boundary(capsys, synthetic: Path, tmp_path: Path, monkeypatch) -> None:
+    """Bad input: exit 2 with one line; a bug: exit 3 with one line, the traceback only
+    with --debug; a folder as the output: exit 2."""
+    folder = tmp_path / "out.glb"
+    folder.mkdir()
+    code, lines = run(capsys, synthetic / "chain.glb", folder)
+    assert code == 2 and len(lines) == 1 and "is a folder" in lines[0], lines
+
+    def broken(*args, **kwargs):
+        raise KeyError("a bug")
+
+    monkeypatch.setattr(cli, "cull", broken)
+    for flags, traceback in (([], False), (["--debug"], True)):
+        code, lines = run(capsys, synthetic / "chain.glb", tmp_path / "o.glb", *flags)
+        assert code == 3, lines
+        assert lines[0].startswith(PREFIX) and "internal error, please report" in lines[0]
+        assert ("Traceback (most recent call last):" in lines) is traceback
+        assert traceback or len(lines) == 1
+
+
+# --- 2. a confined file system ------------------------------------------------------------
+
+
+def _gltf_with_buffer_uri(synthetic: Path, folder: Path, uri: str) -> Path:
+    doc = json.loads((synthetic / "layouts.gltf").read_text())
+    doc["buffers"][0]["uri"] = uri
+    path = folder / "asset.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _outside(synthetic: Path, tmp: Path) -> tuple[Path, str]:
+    (tmp / "x.bin").write_bytes((synthetic / "layouts.bin").read_bytes())
+    return tmp / "in", "../x.bin"
+
+
+def _symlink(synthetic: Path, tmp: Path) -> tuple[Path, str]:
+    (tmp / "x.bin").write_bytes((synthetic / "layouts.bin").read_bytes())
+    (tmp / "in" / "link.bin").symlink_to(tmp / "x.bin")
+    return tmp / "in", "link.bin"
+
+
+def _fifo(synthetic: Path, tmp: Path) -> tuple[Path, str]:
+    os.mkfifo(tmp / "in" / "pipe.bin")
+    return tmp / "in", "pipe.bin"
+
+
+def _larger(synthetic: Path, tmp: Path) -> tuple[Path, str]:
+    (tmp / "in" / "big.bin").write_bytes((synthetic / "layouts.bin").read_bytes() + b"\0" * 64)
+    return tmp / "in", "big.bin"
+
+
+def _fixed(uri: str):
+    return lambda synthetic, tmp: (tmp / "in", uri)
+
+
+@pytest.mark.parametrize(
+    ("make", "expected"),
+    [
+        (_outside, "outside the asset's folder"),
+        (_fixed("..%2Fx.bin"), "outside the asset's folder"),
+        (_symlink, "outside the asset's folder"),
+        (_fifo, "is not a regular file"),
+        (_larger, "more than byteLength"),
+        (_fixed("/etc/passwd"), "/buffers/0/uri"),
+        (_fixed("file:///etc/passwd"), "not a relative file reference"),
+        (_fixed("https://example.com/x.bin"), "not a relative file reference"),
+        (_fixed("data:text/plain;base64,AAAA"), "is not one of"),
+        (_fixed("data:application/octet-stream,%00%01"), "byteLength is"),
+    ],
+    ids=["dotdot", "percent-dotdot", "symlink", "fifo", "larger", "absolute", "file-scheme",
+         "network", "data-mime", "data-percent-short"],
+)
+def test_confined_file_system(capsys, synthetic: Path, tmp_path: Path, make, expected) -> None:
+    (tmp_path / "in").mkdir()
+    folder, uri = make(synthetic, tmp_path)
+    source = _gltf_with_buffer_uri(synthetic, folder, uri)
+    started = time.monotonic()
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
+    assert time.monotonic() - started < 20  # a FIFO is never opened
+
+
+def test_percent_encoded_data_uri_is_read(capsys, synthetic: Path, tmp_path: Path) -> None:
+    import urllib.parse
+
+    data = (synthetic / "layouts.bin").read_bytes()
+    uri = "data:application/gltf-buffer," + urllib.parse.quote(data)
+    source = _gltf_with_buffer_uri(synthetic, tmp_path, uri)
+    code, lines = run(capsys, source, tmp_path / "out.glb")
+    assert code == 0, lines
+
+
+# --- 3. valid output ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("literal", "pointer"),
+    [("NaN", "/nodes/0/translation/0"), ("Infinity", "/nodes/0/translation/0"),
+     ("-Infinity", "/nodes/0/translation/0"), ("1e309", "/nodes/0/translation/0")],
+)  # fmt: skip
+def test_non_finite_numbers_are_refused(capsys, synthetic, tmp_path, literal, pointer) -> None:
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    doc["nodes"][0]["translation"][0] = "@@"
+    text = json.dumps(doc).replace('"@@"', literal)
+    source = json_text_glb(tmp_path / "in.glb", text, binary)
+    assert_refused(capsys, source, tmp_path / "out.glb", f"{pointer}: number is not finite")
+
+
+def test_no_empty_top_level_arrays_are_written(tmp_path: Path) -> None:
+    doc = {"asset": {"version": "2.0"}, "accessors": [], "bufferViews": [], "nodes": [{}]}
+    asset = Asset(tmp_path / "a.gltf", doc, [], tmp_path)
+    files = serialize(asset, tmp_path / "a.gltf")
+    written = json.loads(files[tmp_path / "a.gltf"])
+    assert written == {"asset": {"version": "2.0"}, "nodes": [{}]}
+
+
+# --- 4. the strict structural reader ------------------------------------------------------
+
+STRUCTURE = [
+    ("/asset", "2.0", "/asset: str where an object belongs"),
+    ("/nodes", {"a": 1}, "/nodes: dict where an array belongs"),
+    ("/nodes/0/children/0", True, "/nodes/0/children/0: True is not a valid"),
+    ("/nodes/0/children/0", 1.0, "/nodes/0/children/0: 1.0 is not a valid"),
+    ("/nodes/0/children/0", -1, "/nodes/0/children/0: -1 is not a valid"),
+    ("/nodes/6/mesh", None, "/nodes/6/mesh: None is not a valid"),
+    ("/nodes/6/skin", 1, "/nodes/6/skin: 1 is not a valid index into /skins"),
+    ("/meshes/0/primitives/0/indices", "4", "/meshes/0/primitives/0/indices: '4'"),
+    ("/animations/0/channels/0/target/node", 7, "/animations/0/channels/0/target/node: 7"),
+    ("/animations/0/channels/0/sampler", 5, "/animations/0/channels/0/sampler: 5"),
+    ("/accessors/0/byteOffset", -4, "/accessors/0/byteOffset: -4 is less than 0"),
+    ("/accessors/0/byteOffset", 2, "/accessors/0: byteOffset 2 is not aligned"),
+    ("/accessors/0/count", 41, "/accessors/0: data ends at byte 492, past bufferView 0"),
+    ("/accessors/0/componentType", 5130, "/accessors/0/componentType: 5130"),
+    ("/accessors/0/type", "VEC5", "/accessors/0/type: 'VEC5'"),
+    ("/bufferViews/0/byteStride", 6, "/bufferViews/0/byteStride: 6 is not a multiple of 4"),
+    ("/bufferViews/0/byteStride", 256, "/bufferViews/0/byteStride: 256"),
+    ("/bufferViews/0/byteStride", 8, "/accessors/0: byteStride 8 of bufferView 0 is less"),
+    ("/bufferViews/0/byteLength", 20000, "/bufferViews/0: bytes 0..20000 run past"),
+    ("/buffers/0/byteLength", "11588", "/buffers/0/byteLength: '11588' is not an integer"),
+    ("/accessors/0/sparse", {"count": 1, "indices": {"bufferView": 4, "componentType": 5126},
+                             "values": {"bufferView": 0}},
+     "/accessors/0/sparse/indices/componentType: 5126"),
+    ("/accessors/0/sparse", {"count": 1, "indices": {"bufferView": 4, "componentType": 5123},
+                             "values": {"bufferView": 4, "byteOffset": 428}},
+     "/accessors/0/sparse/values: data ends at byte 440"),
+    ("/extensionsRequired", ["EXT_unknown_thing"], "/extensionsRequired/0: EXT_unknown_thing"),
+    ("/extensionsUsed", ["KHR_draco_mesh_compression"], "is not decoded yet"),
+    ("/extensionsUsed", ["EXT_meshopt_compression"], "EXT_meshopt_compression is not decoded"),
+    ("/extras", json.loads("[" * 150 + "]" * 150), ""),  # accepted: below the depth limit
+    ("/asset/version", "1.0", "/asset/version: '1.0': only glTF 2.x"),
+    ("/scene", 3, "/scene: 3 is not a valid index into /scenes"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "expected"), STRUCTURE, ids=[f"{w}={v!r}"[:40] for w, v, _ in STRUCTURE]
+)
+def test_structure_is_checked(capsys, synthetic, tmp_path, where, value, expected) -> None:
+    source = edited(
+        synthetic / "chain.glb", tmp_path / "in.glb", lambda d: set_path(d, where, value)
+    )
+    if not expected:
+        assert run(capsys, source, tmp_path / "out.glb")[0] == 0
+        return
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
+
+
+def _deep(doc: dict) -> str:
+    return json.dumps(doc)[:-1] + ',"extras":' + "[" * 100_000 + "]" * 100_000 + "}"
+
+
+def _glb(synthetic: Path, change) -> bytes:
+    data = bytearray((synthetic / "chain.glb").read_bytes())
+    change(data)
+    return bytes(data)
+
+
+def _set_u32(offset: int, value: int):
+    return lambda data: data.__setitem__(slice(offset, offset + 4), value.to_bytes(4, "little"))
+
+
+@pytest.mark.parametrize(
+    ("make", "expected"),
+    [
+        (lambda s: _glb(s, _set_u32(8, len((s / "chain.glb").read_bytes()) - 4)),
+         "GLB header says"),
+        (lambda s: _glb(s, lambda d: d.extend(b"\0" * 4)), "GLB header says"),
+        (lambda s: _glb(s, _set_u32(12, 6)), "not a multiple of 4"),
+        (lambda s: _glb(s, _set_u32(16, 0x004E4942)), "does not start with a JSON chunk"),
+        (lambda s: _glb(s, lambda d: d.__setitem__(slice(0, 4), b"glTX")), ""),
+    ],
+    ids=["short-header", "long-file", "chunk-length", "bin-first", "bad-magic"],
+)  # fmt: skip
+def test_glb_framing_is_checked(capsys, synthetic, tmp_path, make, expected) -> None:
+    source = tmp_path / "in.glb"
+    source.write_bytes(make(synthetic))
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
+
+
+def test_deep_json_is_refused_without_recursion(capsys, synthetic, tmp_path) -> None:
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    source = json_text_glb(tmp_path / "in.glb", _deep(doc), binary)
+    assert_refused(capsys, source, tmp_path / "out.glb", "levels deep, more than")
+
+
+# --- 5. animation content -----------------------------------------------------------------
+
+ANIMATION = [
+    ("times-decreasing", 6, {5: 0.01}, "/animations/0/samplers/0/input: key times are negative"),
+    ("times-negative", 6, {0: -1.0}, "/animations/0/samplers/0/input: key times are negative"),
+    ("times-nan", 6, {3: float("nan")}, "/animations/0/samplers/0/input: key times are empty"),
+    ("value-inf", 11, {4: float("inf")}, "/animations/0/samplers/4/output: output values"),
+    ("zero-quaternion", 7, {0: 0.0, 1: 0.0, 2: 0.0, 3: 0.0}, "the zero quaternion"),
+]
+
+
+@pytest.mark.parametrize(("name", "accessor", "values", "expected"), ANIMATION,
+                         ids=[a[0] for a in ANIMATION])  # fmt: skip
+def test_animation_content_is_checked(
+    capsys, synthetic, tmp_path, name, accessor, values, expected
+) -> None:
+    source = edited_floats(synthetic / "chain.glb", tmp_path / "in.glb", accessor, values)
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
+    code = cli.main([str(source), str(tmp_path / "out.glb"), "--keep-invalid"])
+    lines = capsys.readouterr().out.splitlines()
+    assert code == 0 and any("'Wave' cannot be read" in line for line in lines), lines
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda d: set_path(d, "/accessors/7/count", 59), "output count does not match"),
+        (lambda d: set_path(d, "/nodes/2/matrix", [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]),
+         "/animations/0/channels/0/target: animates node 2, which has a matrix"),
+    ],
+    ids=["count", "matrix-node"],
+)  # fmt: skip
+def test_animation_structure_is_checked(capsys, synthetic, tmp_path, edit, expected) -> None:
+    source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
+    assert run(capsys, source, tmp_path / "out.glb", "--keep-invalid")[0] == 0
+
+
+# --- 6. bounded time ----------------------------------------------------------------------
+
+
+def test_depth_levels_of_a_long_chain_is_fast() -> None:
+    parents = np.arange(-1, 99_999)
+    started = time.perf_counter()
+    levels = depth_levels(parents)
+    assert time.perf_counter() - started < 2.0  # shared machine; one np.isin per level: 30 s
+    assert len(levels) == 100_000 and levels[-1].tolist() == [99_999]
+
+
+def test_selection_terminates_on_tied_ranks() -> None:
+    """Keys merged within the frame tolerance share a rank: the loop still ends."""
+    rank = np.array([0, 3, 3, 3, 3, 1, 1, 0])
+
+    def no_error(frames, before, after):
+        return np.zeros(frames.size)
+
+    kept = select_within_bound(rank, no_error, 1.0)
+    assert kept[0] and kept[-1] and kept.sum() == 2
+
+
+def test_write_glb_helper_round_trips(synthetic: Path, tmp_path: Path) -> None:
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    assert glb_parts(write_glb(tmp_path / "c.glb", doc, binary))[0] == doc
