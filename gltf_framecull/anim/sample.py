@@ -65,12 +65,17 @@ def _check_values(asset: Asset, sampler: Sampler, where: str) -> None:
         raise AssetError(asset.path, "a rotation key is the zero quaternion", where)
 
 
+def _animation_pointer(asset: Asset, animation: dict[str, Any]) -> str:
+    """The JSON pointer of `animation` in `asset` (found by identity)."""
+    found = [i for i, a in enumerate(asset.gltf.get("animations", [])) if a is animation]
+    return f"/animations/{found[0] if found else '?'}"
+
+
 def read_sampler(asset: Asset, animation: dict[str, Any], index: int, path: str) -> Sampler:
     """Decode sampler `index` of `animation` for a channel of `path`; refuses (AssetError
     with a pointer) keys the tool cannot decode."""
     spec = animation["samplers"][index]
-    found = [i for i, a in enumerate(asset.gltf.get("animations", [])) if a is animation]
-    at = f"/animations/{found[0] if found else '?'}/samplers/{index}"
+    at = f"{_animation_pointer(asset, animation)}/samplers/{index}"
     interpolation = spec.get("interpolation", "LINEAR")
     if interpolation not in ("STEP", "LINEAR", "CUBICSPLINE"):
         raise AssetError(asset.path, f"interpolation {interpolation!r} is not glTF 2.0", at)
@@ -166,6 +171,13 @@ def _read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler
     for channel in channels(animation):
         if channel.sampler not in decoded:
             decoded[channel.sampler] = read_sampler(asset, animation, channel.sampler, channel.path)
+        first = decoded[channel.sampler].path
+        if first != channel.path and {first, channel.path} - {"translation", "scale"}:
+            raise AssetError(
+                asset.path,
+                f"sampler {channel.sampler} drives both {first} and {channel.path}",
+                _animation_pointer(asset, animation) + "/channels",
+            )
     return decoded
 
 

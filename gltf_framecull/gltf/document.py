@@ -21,6 +21,7 @@ from typing import Any
 
 from .framing import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, parse_glb, parse_json
 from .problems import AssetError, pointer
+from .semantics import check_contents, check_semantics
 from .source import (
     BUFFER_TYPES,
     confined_file,
@@ -30,7 +31,7 @@ from .source import (
     regular_size,
     relative_file,
 )
-from .strict import check_contents, check_document
+from .strict import check_document
 
 DATA_URI_PREFIX = "data:application/octet-stream;base64,"
 __all__ = ["GLB_MAGIC", "Asset", "AssetError", "parse_asset", "read_asset", "write_asset"]
@@ -97,6 +98,7 @@ def parse_asset(path: Path, data: bytes) -> Asset:
         doc, binary = parse_json(path, data), None
         pretty = re.search(rb'^\s*[{\[]\s*\n\s+"', data[:256]) is not None
     check_document(path, doc)
+    check_semantics(path, doc)
     buffers = [_buffer_bytes(path, i, b, binary) for i, b in enumerate(doc.get("buffers", []))]
     embedded = bool(buffers) and all(
         not isinstance(b.get("uri"), str) or b["uri"].startswith("data:") for b in doc["buffers"]

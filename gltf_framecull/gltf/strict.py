@@ -335,25 +335,3 @@ def check_document(path: Path, doc: dict[str, Any]) -> None:
     check.nodes()
     check.animations()
     check.images_and_textures()
-
-
-def check_contents(asset: Any) -> None:
-    """What needs the bytes: every primitive's index values below its vertex count (the
-    mesh code indexes vertex arrays with them)."""
-    from .accessors import read_accessor  # the one accessor reader (it imports document)
-
-    gltf = asset.gltf
-    accessors = gltf.get("accessors", [])
-    for i, mesh in enumerate(gltf.get("meshes", [])):
-        for j, primitive in enumerate(mesh["primitives"]):
-            position = primitive["attributes"].get("POSITION")
-            if "indices" not in primitive or position is None:
-                continue
-            values = read_accessor(asset, primitive["indices"], raw=True)
-            if values.size and int(values.max()) >= accessors[position]["count"]:
-                raise AssetError(
-                    asset.path,
-                    f"index {int(values.max())} is not below the vertex count "
-                    f"{accessors[position]['count']}",
-                    pointer("meshes", i, "primitives", j, "indices"),
-                )

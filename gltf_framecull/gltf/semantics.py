@@ -1,0 +1,109 @@
+"""What the tool assumes of a primitive's and a skin's accessors, checked after the
+structure (strict.py): attribute types by semantic, one vertex count per primitive, index
+and joint values in range, enough inverse bind matrices. Refused with a JSON pointer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .problems import AssetError, pointer
+
+FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+QUANTIZED = (5120, 5121, 5122, 5123, FLOAT)  # KHR_mesh_quantization
+# semantic prefix → (types, component types); None: any component type
+SEMANTICS: dict[str, tuple[tuple[str, ...], tuple[int, ...] | None]] = {
+    "POSITION": (("VEC3",), QUANTIZED),
+    "NORMAL": (("VEC3",), (5120, 5122, FLOAT)),
+    "TANGENT": (("VEC4",), (5120, 5122, FLOAT)),
+    "JOINTS_": (("VEC4",), (UBYTE, USHORT)),
+    "WEIGHTS_": (("VEC4",), (UBYTE, USHORT, FLOAT)),
+    "TEXCOORD_": (("VEC2",), QUANTIZED),
+    "COLOR_": (("VEC3", "VEC4"), (UBYTE, USHORT, FLOAT)),
+}
+
+
+def _semantic(name: str) -> tuple[tuple[str, ...], tuple[int, ...] | None] | None:
+    for prefix, rule in SEMANTICS.items():
+        if name == prefix or (prefix.endswith("_") and name.startswith(prefix)):
+            return rule
+    return None
+
+
+def _check_attribute(path: Path, accessor: dict[str, Any], name: str, where: str) -> None:
+    rule = _semantic(name)
+    if rule is None:
+        return
+    types, kinds = rule
+    if accessor["type"] not in types or (kinds and accessor["componentType"] not in kinds):
+        raise AssetError(
+            path, f"{name} accessor is {accessor['type']} of {accessor['componentType']}", where
+        )
+
+
+def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any], at: str) -> None:
+    accessors = doc.get("accessors", [])
+    counts = set()
+    for holder, base in [(primitive["attributes"], f"{at}/attributes")] + [
+        (t, f"{at}/targets/{k}") for k, t in enumerate(primitive.get("targets", []))
+    ]:
+        for name, index in holder.items():
+            if holder is primitive["attributes"]:
+                _check_attribute(path, accessors[index], name, f"{base}/{name}")
+            counts.add(accessors[index]["count"])
+    if len(counts) > 1:
+        raise AssetError(path, f"attributes have different counts {sorted(counts)}", at)
+    if "indices" in primitive:
+        indices = accessors[primitive["indices"]]
+        if indices["type"] != "SCALAR" or indices["componentType"] not in (UBYTE, USHORT, UINT):
+            raise AssetError(path, "indices are not SCALAR unsigned integers", f"{at}/indices")
+
+
+def check_semantics(path: Path, doc: dict[str, Any]) -> None:
+    """Attribute and skin accessors of the types the mesh and skinning code read."""
+    accessors = doc.get("accessors", [])
+    for i, mesh in enumerate(doc.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            _check_primitive(path, doc, primitive, pointer("meshes", i, "primitives", j))
+    for i, skin in enumerate(doc.get("skins", [])):
+        if "inverseBindMatrices" not in skin:
+            continue
+        matrices = accessors[skin["inverseBindMatrices"]]
+        if matrices["type"] != "MAT4" or matrices["componentType"] != FLOAT:
+            raise AssetError(path, "is not MAT4 float", pointer("skins", i, "inverseBindMatrices"))
+        if matrices["count"] < len(skin["joints"]):
+            raise AssetError(
+                path,
+                f"{matrices['count']} matrices for {len(skin['joints'])} joints",
+                pointer("skins", i, "inverseBindMatrices"),
+            )
+
+
+def _largest(asset: Any, index: int) -> int:
+    from .accessors import read_accessor  # the one accessor reader (it imports document)
+
+    values = read_accessor(asset, index, raw=True)
+    return int(values.max()) if values.size else -1
+
+
+def check_contents(asset: Any) -> None:
+    """What needs the bytes: index values below the primitive's vertex count, joint
+    values below the joint count of every skin the mesh is used with."""
+    gltf = asset.gltf
+    accessors = gltf.get("accessors", [])
+    skins = {}
+    for node in gltf.get("nodes", []):
+        if "mesh" in node and "skin" in node:
+            joints = len(gltf["skins"][node["skin"]]["joints"])
+            skins[node["mesh"]] = min(joints, skins.get(node["mesh"], joints))
+    for i, mesh in enumerate(gltf.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            at = pointer("meshes", i, "primitives", j)
+            attributes = primitive["attributes"]
+            vertices = accessors[next(iter(attributes.values()))]["count"] if attributes else 0
+            if "indices" in primitive and _largest(asset, primitive["indices"]) >= vertices:
+                raise AssetError(asset.path, f"an index is not below {vertices}", f"{at}/indices")
+            for name in [n for n in attributes if n.startswith("JOINTS_")] if i in skins else []:
+                if _largest(asset, attributes[name]) >= skins[i]:
+                    problem = f"a joint index is not below the skin's {skins[i]} joints"
+                    raise AssetError(asset.path, problem, f"{at}/attributes/{name}")
