@@ -23,15 +23,16 @@ CHUNK_JSON = 0x4E4F534A
 CHUNK_BIN = 0x004E4942
 MAX_DEPTH = 200  # JSON nesting levels; glTF itself needs fewer than 15
 _ESCAPE = re.compile(rb"\\.", re.DOTALL)
-_STRING = re.compile(rb'"[^"]*"')
+_STEPS = np.zeros(256, dtype=np.int8)  # +1 for [ and {, -1 for ] and }
+_STEPS[[0x5B, 0x7B]], _STEPS[[0x5D, 0x7D]] = 1, -1
 
 
 def nesting_depth(text: bytes) -> int:
     """The deepest nesting of arrays and objects in JSON `text` (strings skipped)."""
-    bare = _STRING.sub(b"", _ESCAPE.sub(b"", text))
-    codes = np.frombuffer(bare, dtype=np.uint8)
-    steps = np.isin(codes, (0x5B, 0x7B)).astype(np.int64) - np.isin(codes, (0x5D, 0x7D))
-    return int(np.cumsum(steps).max(initial=0))
+    codes = np.frombuffer(_ESCAPE.sub(b"", text), dtype=np.uint8)
+    outside = np.cumsum(codes == 0x22, dtype=np.int32) % 2 == 0  # even quotes before: not a string
+    steps = np.where(outside, _STEPS[codes], 0)
+    return int(np.cumsum(steps, dtype=np.int32).max(initial=0))
 
 
 class _NotFinite(float):

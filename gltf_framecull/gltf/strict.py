@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, element_size
-from .problems import AssetError, pointer
+from .problems import AssetError
 from .source import IMAGE_TYPES, confined_file
 
 # Extensions whose objects hold no accessor or bufferView index the repack cannot see, so a
@@ -48,11 +48,11 @@ VECTORS = {"translation": 3, "rotation": 4, "scale": 3, "matrix": 16}
 
 
 def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+    return type(value) is int  # not a bool (a subclass), a float or a numeric string
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    return type(value) is int or type(value) is float  # finite: framing.py refused the rest
 
 
 class _Check:
@@ -60,6 +60,7 @@ class _Check:
 
     def __init__(self, path: Path, doc: dict[str, Any]) -> None:
         self.path, self.doc = path, doc
+        self.counts = {name: len(doc.get(name, [])) for name in TOP_LISTS}
 
     def fail(self, where: str, problem: str) -> None:
         raise AssetError(self.path, problem, where)
@@ -112,8 +113,8 @@ class _Check:
                 self.fail(where, f"'{key}' is missing")
             return None
         value = holder[key]
-        count = target if isinstance(target, int) else len(self.items(target))
-        if not _is_int(value) or not 0 <= value < count:
+        count = target if type(target) is int else self.counts[target]
+        if type(value) is not int or not 0 <= value < count:
             name = "index" if isinstance(target, int) else f"index into /{target}"
             self.fail(f"{where}/{key}", f"{value!r} is not a valid {name} (0..{count - 1})")
         return value
@@ -160,14 +161,14 @@ class _Check:
 
     def buffers(self) -> None:
         for i, buffer in enumerate(self.items("buffers")):
-            where = pointer("buffers", i)
+            where = f"/buffers/{i}"
             self.integer(buffer, "byteLength", where, low=1, required=True)
             self.string(buffer, "uri", where)
 
     def buffer_views(self) -> None:
         buffers = self.items("buffers")
         for i, view in enumerate(self.items("bufferViews")):
-            where = pointer("bufferViews", i)
+            where = f"/bufferViews/{i}"
             buffer = buffers[self.index(view, "buffer", where, "buffers", required=True)]
             offset = self.integer(view, "byteOffset", where) or 0
             length = self.integer(view, "byteLength", where, low=1, required=True)
@@ -192,7 +193,7 @@ class _Check:
 
     def accessors(self) -> None:
         for i, accessor in enumerate(self.items("accessors")):
-            where = pointer("accessors", i)
+            where = f"/accessors/{i}"
             kind = accessor.get("componentType")
             if not _is_int(kind) or kind not in COMPONENT_DTYPES:
                 self.fail(f"{where}/componentType", f"{kind!r} is not a component type")
@@ -239,7 +240,7 @@ class _Check:
 
     def meshes(self) -> None:
         for i, mesh in enumerate(self.items("meshes")):
-            where = pointer("meshes", i)
+            where = f"/meshes/{i}"
             for j, primitive in enumerate(self.array(mesh, "primitives", where)):
                 at = f"{where}/primitives/{j}"
                 if COMPRESSED[0] in (self.obj(primitive, "extensions", at) or {}):
@@ -259,7 +260,7 @@ class _Check:
 
     def nodes(self) -> None:
         for i, node in enumerate(self.items("nodes")):
-            where = pointer("nodes", i)
+            where = f"/nodes/{i}"
             self.indices(self.array(node, "children", where, of=None), f"{where}/children", "nodes")
             for key, target in (("camera", "cameras"), ("skin", "skins"), ("mesh", "meshes")):
                 self.index(node, key, where, target)
@@ -272,7 +273,7 @@ class _Check:
             for name in attributes if isinstance(attributes, dict) else ():
                 self.index(attributes, name, at, "accessors")
         for i, skin in enumerate(self.items("skins")):
-            where = pointer("skins", i)
+            where = f"/skins/{i}"
             joints = self.array(skin, "joints", where, of=None)
             if not joints:
                 self.fail(f"{where}/joints", "a skin needs at least one joint")
@@ -280,12 +281,12 @@ class _Check:
             self.index(skin, "skeleton", where, "nodes")
             self.index(skin, "inverseBindMatrices", where, "accessors")
         for i, scene in enumerate(self.items("scenes")):
-            where = pointer("scenes", i)
+            where = f"/scenes/{i}"
             self.indices(self.array(scene, "nodes", where, of=None), f"{where}/nodes", "nodes")
 
     def animations(self) -> None:
         for i, animation in enumerate(self.items("animations")):
-            where = pointer("animations", i)
+            where = f"/animations/{i}"
             samplers = self.array(animation, "samplers", where)
             for j, sampler in enumerate(samplers):
                 at = f"{where}/samplers/{j}"
@@ -301,7 +302,7 @@ class _Check:
 
     def images_and_textures(self) -> None:
         for i, image in enumerate(self.items("images")):
-            where = pointer("images", i)
+            where = f"/images/{i}"
             self.index(image, "bufferView", where, "bufferViews")
             uri = self.string(image, "uri", where)
             if uri is not None and uri.startswith("data:"):
@@ -311,10 +312,10 @@ class _Check:
             elif uri is not None:
                 confined_file(self.path, self.path.parent, uri, f"{where}/uri")
         for i, texture in enumerate(self.items("textures")):
-            self.index(texture, "sampler", pointer("textures", i), "samplers")
-            self.index(texture, "source", pointer("textures", i), "images")
+            self.index(texture, "sampler", f"/textures/{i}", "samplers")
+            self.index(texture, "source", f"/textures/{i}", "images")
         for i, material in enumerate(self.items("materials")):
-            where = pointer("materials", i)
+            where = f"/materials/{i}"
             pbr = self.obj(material, "pbrMetallicRoughness", where) or {}
             slots = [(pbr, key, f"{where}/pbrMetallicRoughness") for key in TEXTURE_SLOTS]
             slots += [(material, key, where) for key in ("normalTexture", "occlusionTexture")]
