@@ -204,6 +204,11 @@ STRUCTURE = [
     ("/extras", json.loads("[" * 150 + "]" * 150), ""),  # accepted: below the depth limit
     ("/asset/version", "1.0", "/asset/version: '1.0': only glTF 2.x"),
     ("/scene", 3, "/scene: 3 is not a valid index into /scenes"),
+    ("/skins/0/joints/1", 1, "/skins/0/joints: a node is a joint twice"),
+    ("/accessors/4/componentType", 5122, "/meshes/0/primitives/0/indices: indices are not"),
+    ("/meshes/0/primitives/0/attributes/JOINTS_0", 0, "/attributes/JOINTS_0: JOINTS_0 accessor"),
+    ("/accessors/1/count", 39, "/meshes/0/primitives/0: attributes have different counts"),
+    ("/accessors/3", {"componentType": 5126, "count": 10**30, "type": "VEC4"}, "without data"),
 ]  # fmt: skip
 
 
@@ -294,6 +299,33 @@ def test_animation_structure_is_checked(capsys, synthetic, tmp_path, edit, expec
     source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
     assert_refused(capsys, source, tmp_path / "out.glb", expected)
     assert run(capsys, source, tmp_path / "out.glb", "--keep-invalid")[0] == 0
+
+
+def test_duplicate_targets_still_process(capsys, tmp_path: Path) -> None:
+    """What was carried through safely still is: an animation with duplicate channel
+    targets (a shared real fixture) is left unchanged with a warning, exit 0."""
+    from conftest import REAL_DIR
+
+    source = REAL_DIR / "Mesh2Motion_quad_creature" / "quad-creature-animations.glb"
+    if not source.exists():
+        pytest.skip(f"{source} is not on this machine")
+    code = cli.main([str(source), str(tmp_path / "out.glb")])
+    out = capsys.readouterr().out
+    assert code == 0 and "animates the same target more than once" in out
+
+
+def test_batch_failures_go_through_the_same_map(synthetic, tmp_path, monkeypatch) -> None:
+    """batch.run_one: bad input is a failed file with the reader's line, a bug is marked
+    internal (the batch exits 3)."""
+    from gltf_framecull.shell import batch
+
+    bad = edited(synthetic / "chain.glb", tmp_path / "bad.glb", lambda d: set_path(d, "/scene", 9))
+    result = batch.run_one(bad, tmp_path / "out" / "bad.glb", batch.Options.make())
+    assert not result.internal and "/scene: 9 is not a valid index" in result.error
+    monkeypatch.setattr(batch, "cull", lambda *a: {}["bug"])
+    good = synthetic / "chain.glb"
+    result = batch.run_one(good, tmp_path / "out" / "c.glb", batch.Options.make())
+    assert result.internal and "internal error, please report" in result.error
 
 
 # --- 6. bounded time ----------------------------------------------------------------------

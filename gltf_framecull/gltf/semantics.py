@@ -7,9 +7,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from .layout import element_size
 from .problems import AssetError, pointer
 
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+ZEROS = 1 << 27  # bytes an accessor without a bufferView may stand for (memory stays bounded)
 QUANTIZED = (5120, 5121, 5122, 5123, FLOAT)  # KHR_mesh_quantization
 # semantic prefix → (types, component types); None: any component type
 SEMANTICS: dict[str, tuple[tuple[str, ...], tuple[int, ...] | None]] = {
@@ -62,10 +64,15 @@ def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any],
 def check_semantics(path: Path, doc: dict[str, Any]) -> None:
     """Attribute and skin accessors of the types the mesh and skinning code read."""
     accessors = doc.get("accessors", [])
+    for i, accessor in enumerate(accessors):
+        if "bufferView" not in accessor and accessor["count"] * element_size(accessor) > ZEROS:
+            raise AssetError(path, f"{accessor['count']} elements without data", f"/accessors/{i}")
     for i, mesh in enumerate(doc.get("meshes", [])):
         for j, primitive in enumerate(mesh["primitives"]):
             _check_primitive(path, doc, primitive, pointer("meshes", i, "primitives", j))
     for i, skin in enumerate(doc.get("skins", [])):
+        if len(set(skin["joints"])) != len(skin["joints"]):
+            raise AssetError(path, "a node is a joint twice", pointer("skins", i, "joints"))
         if "inverseBindMatrices" not in skin:
             continue
         matrices = accessors[skin["inverseBindMatrices"]]
