@@ -42,6 +42,7 @@ TOP_LISTS = (
     "meshes", "nodes", "samplers", "scenes", "skins", "textures",
 )  # fmt: skip
 INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
+PATHS = ("translation", "rotation", "scale", "weights", "pointer")  # pointer: KHR_animation_pointer
 INDEX_TYPES = (5121, 5123, 5125)
 TEXTURE_SLOTS = ("baseColorTexture", "metallicRoughnessTexture")
 VECTORS = {"translation": 3, "rotation": 4, "scale": 3, "matrix": 16}
@@ -60,7 +61,7 @@ class _Check:
 
     def __init__(self, path: Path, doc: dict[str, Any]) -> None:
         self.path, self.doc = path, doc
-        self.counts = {name: len(doc.get(name, [])) for name in TOP_LISTS}
+        self.counts: dict[str, int] = {}  # top-level array lengths, once their type is known
 
     def fail(self, where: str, problem: str) -> None:
         raise AssetError(self.path, problem, where)
@@ -146,7 +147,10 @@ class _Check:
         if not isinstance(version, str) or not version.startswith("2."):
             self.fail("/asset/version", f"{version!r}: only glTF 2.x is read")
         for name in TOP_LISTS:
-            self.array(doc, name, "")
+            for i, item in enumerate(self.array(doc, name, "")):
+                self.string(item, "name", f"/{name}/{i}")
+                self.obj(item, "extensions", f"/{name}/{i}")
+        self.counts = {name: len(doc.get(name, [])) for name in TOP_LISTS}
         for name in ("extensionsUsed", "extensionsRequired"):
             self.array(doc, name, "", of=str)
         self.obj(doc, "extensions", "")
@@ -241,7 +245,10 @@ class _Check:
     def meshes(self) -> None:
         for i, mesh in enumerate(self.items("meshes")):
             where = f"/meshes/{i}"
-            for j, primitive in enumerate(self.array(mesh, "primitives", where)):
+            primitives = self.array(mesh, "primitives", where)
+            if not primitives:
+                self.fail(f"{where}/primitives", "a mesh needs at least one primitive")
+            for j, primitive in enumerate(primitives):
                 at = f"{where}/primitives/{j}"
                 if COMPRESSED[0] in (self.obj(primitive, "extensions", at) or {}):
                     self.fail(at, f"{COMPRESSED[0]} is not decoded yet; {DECOMPRESS}")
@@ -266,6 +273,8 @@ class _Check:
                 self.index(node, key, where, target)
             for key, size in VECTORS.items():
                 self.numbers(node, key, where, size)
+            if "rotation" in node and sum(x * x for x in node["rotation"]) < 1e-12:
+                self.fail(f"{where}/rotation", "is the zero quaternion (not a rotation)")
             self.numbers(node, "weights", where, None)
             instancing = (self.obj(node, "extensions", where) or {}).get("EXT_mesh_gpu_instancing")
             attributes = instancing.get("attributes", {}) if isinstance(instancing, dict) else {}
@@ -298,7 +307,7 @@ class _Check:
                 self.index(channel, "sampler", at, len(samplers), required=True)
                 target = self.obj(channel, "target", at, required=True)
                 self.index(target, "node", f"{at}/target", "nodes")
-                self.string(target, "path", f"{at}/target")
+                self.string(target, "path", f"{at}/target", PATHS)
 
     def images_and_textures(self) -> None:
         for i, image in enumerate(self.items("images")):
