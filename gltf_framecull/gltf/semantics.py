@@ -7,6 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .layout import element_size
 from .problems import AssetError, pointer
 
@@ -93,9 +95,36 @@ def _largest(asset: Any, index: int) -> int:
     return int(values.max()) if values.size else -1
 
 
+def _finite(asset: Any, index: int, where: str) -> None:
+    from .accessors import read_accessor
+
+    if not np.isfinite(read_accessor(asset, index)).all():
+        raise AssetError(asset.path, "holds values that are not finite", where)
+
+
+def _check_finite(asset: Any) -> None:
+    """The vertex data the bound is measured on finite: positions (and their morph
+    targets), skin weights, inverse bind matrices."""
+    gltf = asset.gltf
+    for i, mesh in enumerate(gltf.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            at = pointer("meshes", i, "primitives", j)
+            holders = [(primitive["attributes"], f"{at}/attributes")]
+            targets = primitive.get("targets", [])
+            holders += [(t, f"{at}/targets/{k}") for k, t in enumerate(targets)]
+            for holder, base in holders:
+                for name, index in holder.items():
+                    if name == "POSITION" or name.startswith("WEIGHTS_"):
+                        _finite(asset, index, f"{base}/{name}")
+    for i, skin in enumerate(gltf.get("skins", [])):
+        if "inverseBindMatrices" in skin:
+            _finite(asset, skin["inverseBindMatrices"], pointer("skins", i, "inverseBindMatrices"))
+
+
 def check_contents(asset: Any) -> None:
     """What needs the bytes: index values below the primitive's vertex count, joint
-    values below the joint count of every skin the mesh is used with."""
+    values below the joint count of every skin the mesh is used with, finite vertex data."""
+    _check_finite(asset)
     gltf = asset.gltf
     accessors = gltf.get("accessors", [])
     skins = {}
