@@ -356,3 +356,19 @@ def test_selection_terminates_on_tied_ranks() -> None:
 def test_write_glb_helper_round_trips(synthetic: Path, tmp_path: Path) -> None:
     doc, binary = glb_parts(synthetic / "chain.glb")
     assert glb_parts(write_glb(tmp_path / "c.glb", doc, binary))[0] == doc
+
+
+@pytest.mark.parametrize(
+    ("accessor", "values", "expected"),
+    [
+        (0, {4: float("nan")}, "/meshes/0/primitives/0/attributes/POSITION: holds values that"),
+        (5, {0: float("inf")}, "/skins/0/inverseBindMatrices: holds values that are not finite"),
+        (3, {1: float("-inf")}, "/attributes/WEIGHTS_0: holds values that are not finite"),
+        (4, {0: 1e-41}, "/meshes/0/primitives/0/indices: an index is not below 40"),
+    ],
+    ids=["position-nan", "ibm-inf", "weight-inf", "index-range"],
+)
+def test_vertex_data_is_checked(capsys, synthetic, tmp_path, accessor, values, expected) -> None:
+    """The data the bound is measured on (1e-41 as float bits: uint16 indices 7136, 0)."""
+    source = edited_floats(synthetic / "chain.glb", tmp_path / "in.glb", accessor, values)
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
