@@ -118,7 +118,10 @@ def _build_and_measure(run: Run) -> None:
     run.stamp_warning = stamp(run.built.asset, run.settings)
     path = run.built.asset.path.with_suffix(".glb")
     run.glb = serialize(run.built.asset, path)[path]
-    run.readback = parse_asset(path, run.glb)
+    try:
+        run.readback = parse_asset(path, run.glb)
+    except AssetError as exc:  # the tool's own output: a bug, not bad input
+        raise RuntimeError(f"the output fails the strict reader: {exc.problem}") from exc
     run.readback.source_dir = run.built.asset.source_dir
     probes = run.geometry.probes
     run.errors = {
