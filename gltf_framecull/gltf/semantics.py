@@ -57,6 +57,12 @@ def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any],
             counts.add(accessors[index]["count"])
     if len(counts) > 1:
         raise AssetError(path, f"attributes have different counts {sorted(counts)}", at)
+    attributes = primitive["attributes"]
+    for name in attributes:
+        pair = {"JOINTS_": "WEIGHTS_", "WEIGHTS_": "JOINTS_"}.get(name[: name.find("_") + 1])
+        if pair and pair + name.split("_", 1)[1] not in attributes:
+            problem = f"{name} has no {pair + name.split('_', 1)[1]} beside it"
+            raise AssetError(path, problem, f"{at}/attributes")
     if "indices" in primitive:
         indices = accessors[primitive["indices"]]
         if indices["type"] != "SCALAR" or indices["componentType"] not in (UBYTE, USHORT, UINT):
