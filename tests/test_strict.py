@@ -209,6 +209,8 @@ STRUCTURE = [
     ("/nodes/5/children", [0], "/nodes: the node hierarchy has a cycle"),
     ("/meshes/0/primitives/0/attributes", {"POSITION": 0, "JOINTS_0": 2},
      "/meshes/0/primitives/0/attributes: JOINTS_0 has no WEIGHTS_0 beside it"),
+    ("/animations/0/channels/0/target", {"node": 2}, "/channels/0/target: 'path' is missing"),
+    ("/meshes/0/primitives/0/targets", [{"POSITION": 3}], "/targets/0/POSITION: a morph"),
     ("/skins/0/joints/1", 1, "/skins/0/joints: a node is a joint twice"),
     ("/accessors/4/componentType", 5122, "/meshes/0/primitives/0/indices: indices are not"),
     ("/meshes/0/primitives/0/attributes/JOINTS_0", 0, "/attributes/JOINTS_0: JOINTS_0 accessor"),

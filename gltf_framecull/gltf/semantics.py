@@ -54,6 +54,8 @@ def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any],
         for name, index in holder.items():
             if holder is primitive["attributes"]:
                 _check_attribute(path, accessors[index], name, f"{base}/{name}")
+            elif name in ("POSITION", "NORMAL", "TANGENT") and accessors[index]["type"] != "VEC3":
+                raise AssetError(path, f"a morph target {name} is not VEC3", f"{base}/{name}")
             counts.add(accessors[index]["count"])
     if len(counts) > 1:
         raise AssetError(path, f"attributes have different counts {sorted(counts)}", at)

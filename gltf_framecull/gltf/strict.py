@@ -307,6 +307,8 @@ class _Check:
                 self.index(channel, "sampler", at, len(samplers), required=True)
                 target = self.obj(channel, "target", at, required=True)
                 self.index(target, "node", f"{at}/target", "nodes")
+                if "path" not in target:
+                    self.fail(f"{at}/target", "'path' is missing")
                 self.string(target, "path", f"{at}/target", PATHS)
 
     def images_and_textures(self) -> None:
