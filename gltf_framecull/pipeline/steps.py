@@ -28,10 +28,6 @@ from .build import Built, build
 from .passthrough import input_bytes
 
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
-UNSUPPORTED_EXTENSIONS = {
-    "EXT_meshopt_compression": "its compressed bufferViews cannot be read",
-    "KHR_meshopt_compression": "its compressed bufferViews cannot be read",
-}
 
 
 @dataclass
@@ -57,17 +53,10 @@ class Run:
     errors: dict[int, PointError] = field(default_factory=dict)
 
 
-def _check_extensions(asset: Asset) -> None:
-    for name in asset.gltf.get("extensionsUsed", []):
-        if name in UNSUPPORTED_EXTENSIONS:
-            raise AssetError(asset.path, f"{name} is not supported: {UNSUPPORTED_EXTENSIONS[name]}")
-
-
 def prepare(run: Run) -> None:
     """The geometry the bound is measured on: hierarchy, rest pose, model size, probes,
     lever arms (per-channel keys only), and the bound in scene units."""
     original = run.original
-    _check_extensions(original)
     parents = node_parents(original)
     rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
     run.size = model_size(original, rest)
@@ -78,18 +67,33 @@ def prepare(run: Run) -> None:
     run.geometry = Geometry(parents, rest, probes, arms)
 
 
+def _matrix_targets(asset: Asset, index: int) -> None:
+    """Refuse channels that animate a node given by `matrix` (glTF 2.0 §3.5.2 forbids it)."""
+    nodes = asset.gltf.get("nodes", [])
+    for j, channel in enumerate(asset.gltf["animations"][index]["channels"]):
+        node = channel["target"].get("node")
+        if node is not None and "matrix" in nodes[node]:
+            where = f"/animations/{index}/channels/{j}/target"
+            raise AssetError(asset.path, f"animates node {node}, which has a matrix", where)
+
+
 def plan(run: Run) -> None:
-    """A plan per animation that can be processed; a report (and warning) for every one."""
+    """A plan per animation that can be processed; a report (and warning) for every one.
+    An animation the tool cannot decode refuses the file (AssetError), or with
+    `keep_invalid` is left unchanged with a warning."""
     original = run.original
     for index, animation in enumerate(original.gltf.get("animations", [])):
         name = animation.get("name") or f"animation {index}"
         reason = unprocessable(original, animation)
         if not reason:
             try:
+                _matrix_targets(original, index)
                 run.plans.append(
                     plan_animation(original, index, run.options, run.geometry, run.bound)
                 )
             except AssetError as exc:
+                if not run.options.keep_invalid:
+                    raise
                 reason = f"cannot be read ({exc.problem})"
         if reason:
             run.warnings.append(f"animation {name!r} {reason}; left unchanged")
@@ -114,7 +118,10 @@ def _build_and_measure(run: Run) -> None:
     run.stamp_warning = stamp(run.built.asset, run.settings)
     path = run.built.asset.path.with_suffix(".glb")
     run.glb = serialize(run.built.asset, path)[path]
-    run.readback = parse_asset(path, run.glb)
+    try:
+        run.readback = parse_asset(path, run.glb)
+    except AssetError as exc:  # the tool's own output: a bug, not bad input
+        raise RuntimeError(f"the output fails the strict reader: {exc.problem}") from exc
     run.readback.source_dir = run.built.asset.source_dir
     probes = run.geometry.probes
     run.errors = {

@@ -1,0 +1,153 @@
+"""What the tool assumes of a primitive's and a skin's accessors, checked after the
+structure (strict.py): attribute types by semantic, one vertex count per primitive, index
+and joint values in range, enough inverse bind matrices. Refused with a JSON pointer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .layout import element_size
+from .problems import AssetError, pointer
+
+FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+ZEROS = 1 << 27  # bytes an accessor without a bufferView may stand for (memory stays bounded)
+QUANTIZED = (5120, 5121, 5122, 5123, FLOAT)  # KHR_mesh_quantization
+# semantic prefix → (types, component types); None: any component type
+SEMANTICS: dict[str, tuple[tuple[str, ...], tuple[int, ...] | None]] = {
+    "POSITION": (("VEC3",), QUANTIZED),
+    "NORMAL": (("VEC3",), (5120, 5122, FLOAT)),
+    "TANGENT": (("VEC4",), (5120, 5122, FLOAT)),
+    "JOINTS_": (("VEC4",), (UBYTE, USHORT)),
+    "WEIGHTS_": (("VEC4",), (UBYTE, USHORT, FLOAT)),
+    "TEXCOORD_": (("VEC2",), QUANTIZED),
+    "COLOR_": (("VEC3", "VEC4"), (UBYTE, USHORT, FLOAT)),
+}
+
+
+def _semantic(name: str) -> tuple[tuple[str, ...], tuple[int, ...] | None] | None:
+    for prefix, rule in SEMANTICS.items():
+        if name == prefix or (prefix.endswith("_") and name.startswith(prefix)):
+            return rule
+    return None
+
+
+def _check_attribute(path: Path, accessor: dict[str, Any], name: str, where: str) -> None:
+    rule = _semantic(name)
+    if rule is None:
+        return
+    types, kinds = rule
+    if accessor["type"] not in types or (kinds and accessor["componentType"] not in kinds):
+        raise AssetError(
+            path, f"{name} accessor is {accessor['type']} of {accessor['componentType']}", where
+        )
+
+
+def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any], at: str) -> None:
+    accessors = doc.get("accessors", [])
+    counts = set()
+    for holder, base in [(primitive["attributes"], f"{at}/attributes")] + [
+        (t, f"{at}/targets/{k}") for k, t in enumerate(primitive.get("targets", []))
+    ]:
+        for name, index in holder.items():
+            if holder is primitive["attributes"]:
+                _check_attribute(path, accessors[index], name, f"{base}/{name}")
+            elif name in ("POSITION", "NORMAL", "TANGENT") and accessors[index]["type"] != "VEC3":
+                raise AssetError(path, f"a morph target {name} is not VEC3", f"{base}/{name}")
+            counts.add(accessors[index]["count"])
+    if len(counts) > 1:
+        raise AssetError(path, f"attributes have different counts {sorted(counts)}", at)
+    attributes = primitive["attributes"]
+    for name in attributes:
+        pair = {"JOINTS_": "WEIGHTS_", "WEIGHTS_": "JOINTS_"}.get(name[: name.find("_") + 1])
+        if pair and pair + name.split("_", 1)[1] not in attributes:
+            problem = f"{name} has no {pair + name.split('_', 1)[1]} beside it"
+            raise AssetError(path, problem, f"{at}/attributes")
+    if "indices" in primitive:
+        indices = accessors[primitive["indices"]]
+        if indices["type"] != "SCALAR" or indices["componentType"] not in (UBYTE, USHORT, UINT):
+            raise AssetError(path, "indices are not SCALAR unsigned integers", f"{at}/indices")
+
+
+def check_semantics(path: Path, doc: dict[str, Any]) -> None:
+    """Attribute and skin accessors of the types the mesh and skinning code read."""
+    accessors = doc.get("accessors", [])
+    for i, accessor in enumerate(accessors):
+        if "bufferView" not in accessor and accessor["count"] * element_size(accessor) > ZEROS:
+            raise AssetError(path, f"{accessor['count']} elements without data", f"/accessors/{i}")
+    for i, mesh in enumerate(doc.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            _check_primitive(path, doc, primitive, pointer("meshes", i, "primitives", j))
+    for i, skin in enumerate(doc.get("skins", [])):
+        if len(set(skin["joints"])) != len(skin["joints"]):
+            raise AssetError(path, "a node is a joint twice", pointer("skins", i, "joints"))
+        if "inverseBindMatrices" not in skin:
+            continue
+        matrices = accessors[skin["inverseBindMatrices"]]
+        if matrices["type"] != "MAT4" or matrices["componentType"] != FLOAT:
+            raise AssetError(path, "is not MAT4 float", pointer("skins", i, "inverseBindMatrices"))
+        if matrices["count"] < len(skin["joints"]):
+            raise AssetError(
+                path,
+                f"{matrices['count']} matrices for {len(skin['joints'])} joints",
+                pointer("skins", i, "inverseBindMatrices"),
+            )
+
+
+def _largest(asset: Any, index: int) -> int:
+    from .accessors import read_accessor  # the one accessor reader (it imports document)
+
+    values = read_accessor(asset, index, raw=True)
+    return int(values.max()) if values.size else -1
+
+
+def _finite(asset: Any, index: int, where: str) -> None:
+    from .accessors import read_accessor
+
+    if not np.isfinite(read_accessor(asset, index)).all():
+        raise AssetError(asset.path, "holds values that are not finite", where)
+
+
+def _check_finite(asset: Any) -> None:
+    """The vertex data the bound is measured on finite: positions (and their morph
+    targets), skin weights, inverse bind matrices."""
+    gltf = asset.gltf
+    for i, mesh in enumerate(gltf.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            at = pointer("meshes", i, "primitives", j)
+            holders = [(primitive["attributes"], f"{at}/attributes")]
+            targets = primitive.get("targets", [])
+            holders += [(t, f"{at}/targets/{k}") for k, t in enumerate(targets)]
+            for holder, base in holders:
+                for name, index in holder.items():
+                    if name == "POSITION" or name.startswith("WEIGHTS_"):
+                        _finite(asset, index, f"{base}/{name}")
+    for i, skin in enumerate(gltf.get("skins", [])):
+        if "inverseBindMatrices" in skin:
+            _finite(asset, skin["inverseBindMatrices"], pointer("skins", i, "inverseBindMatrices"))
+
+
+def check_contents(asset: Any) -> None:
+    """What needs the bytes: index values below the primitive's vertex count, joint
+    values below the joint count of every skin the mesh is used with, finite vertex data."""
+    _check_finite(asset)
+    gltf = asset.gltf
+    accessors = gltf.get("accessors", [])
+    skins = {}
+    for node in gltf.get("nodes", []):
+        if "mesh" in node and "skin" in node:
+            joints = len(gltf["skins"][node["skin"]]["joints"])
+            skins[node["mesh"]] = min(joints, skins.get(node["mesh"], joints))
+    for i, mesh in enumerate(gltf.get("meshes", [])):
+        for j, primitive in enumerate(mesh["primitives"]):
+            at = pointer("meshes", i, "primitives", j)
+            attributes = primitive["attributes"]
+            vertices = accessors[next(iter(attributes.values()))]["count"] if attributes else 0
+            if "indices" in primitive and _largest(asset, primitive["indices"]) >= vertices:
+                raise AssetError(asset.path, f"an index is not below {vertices}", f"{at}/indices")
+            for name in [n for n in attributes if n.startswith("JOINTS_")] if i in skins else []:
+                if _largest(asset, attributes[name]) >= skins[i]:
+                    problem = f"a joint index is not below the skin's {skins[i]} joints"
+                    raise AssetError(asset.path, problem, f"{at}/attributes/{name}")
