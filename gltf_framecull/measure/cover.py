@@ -30,7 +30,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from ..gltf.scene import depth_levels
 
@@ -43,6 +42,8 @@ def hull_indices(points: np.ndarray) -> np.ndarray:
     extreme point: the maximum of any convex function over the points is at one of them).
     Flat or collinear sets are hulled in their own plane or line; where Qhull cannot
     decide, every point is kept."""
+    from scipy.spatial import ConvexHull, QhullError  # 0.4 s to import: only when measuring
+
     count = points.shape[0]
     if count <= 4:
         return np.arange(count)
