@@ -30,12 +30,10 @@ import run as peers  # noqa: E402  (bench/run.py: process timing, node matching,
 
 from gltf_framecull import read_asset  # noqa: E402
 from gltf_framecull.anim.pose import world_matrices  # noqa: E402
-from gltf_framecull.anim.sample import (  # noqa: E402
+from gltf_framecull.anim.sample import channels, frame_grid, read_samplers  # noqa: E402
+from gltf_framecull.anim.stack import (  # noqa: E402
     LocalTransforms,
-    channels,
-    frame_grid,
     local_transforms,
-    read_samplers,
     rest_transforms,
 )
 from gltf_framecull.gltf.accessors import read_accessor  # noqa: E402

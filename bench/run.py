@@ -38,20 +38,12 @@ import numpy as np
 
 from gltf_framecull import Options, read_asset
 from gltf_framecull.anim.pose import world_matrices
-from gltf_framecull.anim.sample import (
-    LocalTransforms,
-    channels,
-    frame_grid,
-    read_samplers,
-    rest_transforms,
-    sample,
-    transforms_from_values,
-)
+from gltf_framecull.anim.sample import channels, frame_grid, read_samplers, sample
+from gltf_framecull.anim.stack import LocalTransforms, rest_transforms
 from gltf_framecull.gltf.document import Asset
 from gltf_framecull.gltf.prune import animation_bytes
 from gltf_framecull.gltf.scene import node_parents
 from gltf_framecull.measure.metrics import (
-    ROWS_TIMES_PROBES,
     AnimationEvaluator,
     evaluation_times,
     vertex_error,
@@ -86,6 +78,8 @@ TOOL_ORDER = (
     GLTFPACK_DEFAULT,
     GLTFPACK_NOQ,
 )
+
+ROWS_TIMES_PROBES = 1 << 19  # times × probe points posed at once by the mapped measure
 
 
 def tool_command(tool: str, src: Path, dst: Path, max_error: float | None = None) -> list[str]:
@@ -715,44 +709,27 @@ def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator
     return int(plan.kept.sum()), evaluator, bound * plan_state.SELECTION_MARGIN
 
 
-def _evaluator_positions(
-    evaluator: AnimationEvaluator, values: dict[int, np.ndarray]
-) -> np.ndarray:
-    rows = next(iter(values.values())).shape[0] if values else 0
-    local = transforms_from_values(
-        evaluator.asset.gltf, channels(evaluator.animation), values, rows
-    )
-    world = world_matrices(evaluator.asset, local, evaluator.parents)
-    return probe_positions(evaluator.probes, world, local.weights)
-
-
 def _sampled_error(
-    evaluator: AnimationEvaluator,
-    target: np.ndarray,
-    before: np.ndarray,
-    after: np.ndarray,
-    samples: int,
+    evaluator: AnimationEvaluator, before: np.ndarray, after: np.ndarray, samples: int
 ) -> np.ndarray:
     """A lower bound of interval_error(before, after): the error at `samples` evaluation rows
     spread over each span's interior rows (the middle one when samples = 1)."""
     if before.size == 0:
         return np.zeros(0)
-    interior = 2 * (after - before) - 1
+    parts = evaluator.parts
+    interior = parts * (after - before) - 1
     k = np.arange(samples)
     if samples == 1:
         offset = ((interior - 1) // 2)[:, None]
     else:
         offset = (k[None, :] * (interior[:, None] - 1)) // (samples - 1)
-    rows = (2 * before + 1)[:, None] + offset
+    rows = (parts * before + 1)[:, None] + offset
     pairs = np.repeat(np.arange(before.size), offset.shape[1])
     rows = rows.ravel()
     distance = np.empty(rows.size)
-    step = max(1, ROWS_TIMES_PROBES // max(evaluator.probes.count, 1))
-    for start in range(0, rows.size, step):
-        part = slice(start, start + step)
+    for part in evaluator.slices(rows.size):
         values = evaluator.reconstruct(rows[part], before[pairs[part]], after[pairs[part]])
-        got = _evaluator_positions(evaluator, values)
-        distance[part] = np.linalg.norm(got - target[rows[part]], axis=-1).max(axis=1, initial=0.0)
+        distance[part] = evaluator.error_at(rows[part], values)
     return distance.reshape(before.size, -1).max(axis=1)
 
 
@@ -766,20 +743,13 @@ def optimum(evaluator: AnimationEvaluator, bound: float) -> int:
     frames = evaluator.frames.size
     if frames < 3:
         return frames
-    target = np.concatenate(
-        [
-            _evaluator_positions(evaluator, {i: v[rows] for i, v in evaluator.eval_values.items()})
-            for rows in _chunks(np.arange(evaluator.times.size), evaluator.probes)
-        ]
-    )
-    slack = 1e-5 * float(np.abs(target).max(initial=0.0))  # float32 cache in interval_error
     before, after = np.triu_indices(frames, k=2)
     alive = np.arange(before.size)
     for samples in (1, 4, 16):
-        error = _sampled_error(evaluator, target, before[alive], after[alive], samples)
-        alive = alive[error <= bound + slack]
+        error = _sampled_error(evaluator, before[alive], after[alive], samples)
+        alive = alive[error <= bound]
     feasible = np.zeros(before.size, dtype=bool)
-    lengths = 2 * (after[alive] - before[alive]) - 1
+    lengths = evaluator.parts * (after[alive] - before[alive]) - 1
     batch = np.cumsum(lengths) // (1 << 21)
     for group in np.unique(batch):
         chosen = alive[batch == group]

@@ -9,7 +9,7 @@ import numpy as np
 from reference import Reference
 
 from gltf_framecull.anim.pose import pose, world_matrices
-from gltf_framecull.anim.sample import rest_transforms
+from gltf_framecull.anim.stack import rest_transforms
 from gltf_framecull.gltf.document import Asset, read_asset
 from gltf_framecull.gltf.scene import node_parents
 

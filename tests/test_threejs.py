@@ -32,12 +32,11 @@ from gltf_framecull.anim.sample import (
     Sampler,
     channels,
     frame_grid,
-    local_transforms,
     midpoints,
     read_samplers,
-    rest_transforms,
     sample,
 )
+from gltf_framecull.anim.stack import local_transforms, rest_transforms
 from gltf_framecull.gltf.scene import depth_levels, node_parents
 from gltf_framecull.measure.probes import model_size
 

@@ -22,14 +22,8 @@ import numpy as np
 from ..gltf.document import Asset
 from ..gltf.scene import depth_levels
 from .quaternion import quaternion_matrices
-from .sample import (
-    Channel,
-    LocalTransforms,
-    Sampler,
-    channels,
-    local_transforms,
-    read_samplers,
-)
+from .sample import Channel, Sampler, channels, read_samplers
+from .stack import LocalTransforms, local_transforms
 
 
 def trs_matrices(local: LocalTransforms) -> np.ndarray:
@@ -54,11 +48,21 @@ def node_matrices(gltf: dict[str, Any]) -> dict[int, np.ndarray]:
 def world_matrices(asset: Asset, local: LocalTransforms, parents: np.ndarray) -> np.ndarray:
     """World matrices [F, N, 4, 4] of every node: parent world · local, root first."""
     world = trs_matrices(local)
-    for index, matrix in node_matrices(asset.gltf).items():
+    fixed, levels = _hierarchy(asset, parents)
+    for index, matrix in fixed.items():
         world[:, index] = matrix
-    for level in depth_levels(parents)[1:]:
+    for level in levels[1:]:
         world[:, level] = world[:, parents[level]] @ world[:, level]
     return world
+
+
+def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], list]:
+    """The static `matrix` nodes and the depth levels of `parents`, once per asset."""
+    cached = asset.decoded.get("hierarchy")
+    if cached is None or not np.array_equal(cached[0], parents):
+        cached = (parents.copy(), node_matrices(asset.gltf), depth_levels(parents))
+        asset.decoded["hierarchy"] = cached
+    return cached[1], cached[2]
 
 
 def joint_positions(world: np.ndarray, joints: np.ndarray) -> np.ndarray:
@@ -96,7 +100,9 @@ def pose(
 
 def transform_points(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points [..., 3] moved by affine matrices [..., 3, 4] (or [..., 4, 4]): A · p + t."""
-    return np.einsum("...ij,...j->...i", matrices[..., :3, :3], points) + matrices[..., :3, 3]
+    x, y, z = points[..., 0:1], points[..., 1:2], points[..., 2:3]
+    columns = matrices[..., :3, :]
+    return columns[..., 0] * x + columns[..., 1] * y + columns[..., 2] * z + columns[..., 3]
 
 
 def blend_matrices(

@@ -15,11 +15,11 @@ def normalize(q: np.ndarray) -> np.ndarray:
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Spherical linear interpolation [F, 4] along the shortest path (Appendix C).
+    """Spherical linear interpolation [..., 4] along the shortest path (Appendix C).
 
-    q0, q1: [F, 4] quaternions, normalized here (quantized keys are only nearly unit);
-    u: [F] in [0, 1]. Where the angle is close to zero the spec's note applies: slerp turns
-    into linear interpolation (then normalized).
+    q0, q1: [..., 4] quaternions, normalized here (quantized keys are only nearly unit);
+    u: fractions in [0, 1], broadcastable to q0.shape[:-1]. Where the angle is close to zero
+    the spec's note applies: slerp turns into linear interpolation (then normalized).
     """
     q0, q1 = normalize(q0), normalize(q1)
     d = np.sum(q0 * q1, axis=-1)
@@ -30,7 +30,7 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     safe = np.where(small, 1.0, sin_angle)
     w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
     w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
-    return normalize(w0[:, None] * q0 + w1[:, None] * q1)
+    return normalize(w0[..., None] * q0 + w1[..., None] * q1)
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

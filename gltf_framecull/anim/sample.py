@@ -1,14 +1,14 @@
 """Animation samplers evaluated exactly as glTF 2.0 Appendix C says.
 
 The one sampler implementation of the project: the selection, the rewrite and the error
-measurement all evaluate animations through `sample`, and `local_transforms` turns one
-animation into the local T/R/S of every node on a grid of times.
+measurement all evaluate animations through `sample` (anim/stack.py evaluates every sampler
+of an animation at once with it, and turns them into the local T/R/S of every node).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -100,9 +100,12 @@ def read_sampler(asset: Asset, animation: dict[str, Any], index: int, path: str)
 
 def interpolate(path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
     """LINEAR interpolation between key values a, b [F, C] at fractions u [F]: slerp for
-    rotations, lerp otherwise (Appendix C; eq. 3 of the paper at playback)."""
+    rotations (C = 4 · S: S quaternions side by side), lerp otherwise (Appendix C; eq. 3 of
+    the paper at playback)."""
     if path == "rotation":
-        return slerp(a, b, u)
+        rows = a.shape[0]
+        q = slerp(a.reshape(rows, -1, 4), b.reshape(rows, -1, 4), u[:, None])
+        return q.reshape(a.shape)
     return a + (b - a) * u[:, None]
 
 
@@ -118,7 +121,8 @@ def _segments(times: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 
 def sample(sampler: Sampler, t: np.ndarray) -> np.ndarray:
-    """Evaluate a sampler at times t [F] (seconds) → values [F, C].
+    """Evaluate a sampler at times t [F] (seconds) → values [F, C] (for rotations C may be
+    4 · S: S samplers with the same keys side by side, anim/stack.py).
 
     STEP holds the previous key; LINEAR lerps (slerps rotations); CUBICSPLINE is the
     spec's Hermite spline with tangents scaled by the key interval, rotations normalized.
@@ -145,7 +149,9 @@ def sample(sampler: Sampler, t: np.ndarray) -> np.ndarray:
         + (-2 * u3 + 3 * u2) * v1
         + span * (u3 - u2) * a1
     )
-    return normalize(result) if sampler.path == "rotation" else result
+    if sampler.path == "rotation":
+        return normalize(result.reshape(t.size, -1, 4)).reshape(result.shape)
+    return result
 
 
 def channels(animation: dict[str, Any]) -> list[Channel]:
@@ -218,52 +224,3 @@ def evaluation_parts(samplers: Iterable[Sampler]) -> int:
     smoothstep, equal to the straight line at its keys and midpoints)."""
     splines = any(s.interpolation == "CUBICSPLINE" for s in samplers)
     return SPLINE_PARTS if splines else 2
-
-
-@dataclass
-class LocalTransforms:
-    """Local T/R/S of every node over F times: [F, N, 3], [F, N, 4] (x, y, z, w), [F, N, 3],
-    and the animated morph weights by node: {node: [F, M]}."""
-
-    translation: np.ndarray
-    rotation: np.ndarray
-    scale: np.ndarray
-    weights: dict[int, np.ndarray] = field(default_factory=dict)
-
-
-def rest_transforms(gltf: dict[str, Any]) -> LocalTransforms:
-    """The nodes' own T/R/S [1, N, ·] (identity parts where a node uses `matrix`)."""
-    nodes = gltf.get("nodes", [])
-    translation = np.array([n.get("translation", [0, 0, 0]) for n in nodes], float)
-    rotation = np.array([n.get("rotation", [0, 0, 0, 1]) for n in nodes], float)
-    scale = np.array([n.get("scale", [1, 1, 1]) for n in nodes], float)
-    shape = (1, len(nodes))
-    return LocalTransforms(
-        translation.reshape(*shape, 3), rotation.reshape(*shape, 4), scale.reshape(*shape, 3)
-    )
-
-
-def transforms_from_values(
-    gltf: dict[str, Any], chans: list[Channel], values: dict[int, np.ndarray], frames: int
-) -> LocalTransforms:
-    """Local transforms of every node given each sampler's values {sampler: [F, C]}."""
-    rest = rest_transforms(gltf)
-    result = LocalTransforms(
-        np.repeat(rest.translation, frames, axis=0),
-        np.repeat(rest.rotation, frames, axis=0),
-        np.repeat(rest.scale, frames, axis=0),
-    )
-    for channel in chans:
-        if channel.path == "weights":
-            result.weights[channel.node] = values[channel.sampler]
-        else:
-            getattr(result, channel.path)[:, channel.node] = values[channel.sampler]
-    return result
-
-
-def local_transforms(
-    gltf: dict[str, Any], samplers: dict[int, Sampler], chans: list[Channel], t: np.ndarray
-) -> LocalTransforms:
-    """Local T/R/S (and morph weights) of every node at times t [F]."""
-    values = {index: sample(sampler, t) for index, sampler in samplers.items()}
-    return transforms_from_values(gltf, chans, values, t.size)

@@ -1,12 +1,15 @@
 """Errors of a result against the original, measured the way a runtime plays the files.
 
-Both assets are evaluated with the project's one sampler (`animation.sample`), one FK
-(`skeleton.world_matrices`) and one skinning (`probes.probe_positions`): the original's
-animation and the written file's animation with the same index, at every frame of the
-original and at the midpoint between consecutive frames.
+Both assets are evaluated with the project's one sampler (`anim.sample`, every sampler of
+an animation at once through `anim.stack`), one FK (`anim.pose.world_matrices`) and one
+skinning: the original's animation and the written file's animation with the same index, at
+every frame of the original and at the times between frames (`evaluation_times`).
 
-`AnimationEvaluator` also answers the selection's question "what error does removing this
-frame cost?" (`span_error`), vectorized over every candidate's span and every probe point.
+A pose is what the probes see (`Posed`): the matrix of every bone that moves static probe
+points alone (their error comes from the matrix change, measure/bones.py) and the positions
+of the probes that morph or blend. `AnimationEvaluator` also answers the selection's
+question "what error does removing this frame cost?" (`span_error`), vectorized over every
+candidate's span and every probe point.
 """
 
 from __future__ import annotations
@@ -16,25 +19,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..anim.pose import joint_positions, pose, tracked_nodes, world_matrices
+from ..anim.quaternion import slerp
 from ..anim.sample import (
     Sampler,
     channels,
     evaluation_parts,
     frame_grid,
-    interpolate,
     read_samplers,
-    sample,
     subdivide,
-    transforms_from_values,
 )
 from ..anim.select import span_rows
+from ..anim.stack import ChannelStack, Stacked
 from ..gltf.document import Asset
 from ..gltf.scene import node_parents
-from .probes import Probes, probe_positions
+from .bones import BonePoints, largest_errors
+from .probes import Probes, bone_points, position_probes
 
-ROWS_TIMES_PROBES = 1 << 19  # times × probe points evaluated at once (bounds memory)
+ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 JOINT_ROWS_TIMES_NODES = 1 << 18  # times × nodes posed at once by joint_error
-CACHE_BYTES = 1 << 29  # cache the original's probe positions (float32) up to this size
+CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,18 @@ class PointError:
     times: np.ndarray
     per_time: np.ndarray
     maximum: float
+
+
+@dataclass(frozen=True)
+class Posed:
+    """What the probes see at R times: bone matrices [R, B, 3, 4] (bones.BonePoints) and
+    the positions [R, P, 3] of the probes measured as positions (probes.position_probes)."""
+
+    bones: np.ndarray
+    points: np.ndarray
+
+    def take(self, rows: np.ndarray | slice) -> Posed:
+        return Posed(self.bones[rows], self.points[rows])
 
 
 def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
@@ -80,30 +95,45 @@ def joint_error(original: Asset, result: Asset, animation_index: int) -> PointEr
     return PointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
-def _row_slices(rows: int, probes: Probes) -> list[slice]:
-    """Slices of `rows` evaluation times small enough to pose all probes at once."""
-    step = max(1, ROWS_TIMES_PROBES // max(probes.count, 1))
-    return [slice(start, min(start + step, rows)) for start in range(0, rows, step)]
+class Poser:
+    """Poses one animation of one asset for the probes (`Posed`) from stacked sampler
+    values (anim/stack.py)."""
+
+    def __init__(self, asset: Asset, animation: dict, parents: np.ndarray, probes: Probes):
+        self.asset, self.animation, self.parents, self.probes = asset, animation, parents, probes
+        self.samplers = read_samplers(asset, animation)
+        self.stack = ChannelStack.of(asset.gltf, self.samplers, channels(animation))
+        self.bones = bone_points(probes)
+        nodes = len(asset.gltf.get("nodes", []))
+        largest = max((f.shape[0] for f in self.bones.forms), default=0)
+        width = 16 * nodes + 40 * self.bones.size + 6 * position_probes(probes).count + largest
+        self.step = max(1, ROW_FLOATS // max(width, 1))  # rows posed at once
+
+    def slices(self, rows: int) -> list[slice]:
+        """Slices of `rows` evaluation rows small enough to pose at once."""
+        return [slice(start, min(start + self.step, rows)) for start in range(0, rows, self.step)]
+
+    def pose(self, values: Stacked) -> Posed:
+        local = self.stack.local(values)
+        world = world_matrices(self.asset, local, self.parents)
+        points = position_probes(self.probes).positions(world, local.weights)
+        return Posed(self.bones.matrices(world), points)
 
 
-def _probe_positions(
-    asset: Asset,
-    animation: dict,
-    parents: np.ndarray,
-    probes: Probes,
-    values: dict[int, np.ndarray],
-    rows: int,
-) -> np.ndarray:
-    local = transforms_from_values(asset.gltf, channels(animation), values, rows)
-    world = world_matrices(asset, local, parents)
-    return probe_positions(probes, world, local.weights)
+def pose_errors(bones: BonePoints, reference: Posed, posed: Posed) -> np.ndarray:
+    """[R] the largest probe error at each row between two poses of the same probes."""
+    error = largest_errors(bones, reference.bones, posed.bones)
+    if posed.points.shape[1]:
+        moved = np.linalg.norm(posed.points - reference.points, axis=-1).max(axis=1)
+        error = np.maximum(error, moved)
+    return error
 
 
 def vertex_error(
     original: Asset, result: Asset, animation_index: int, probes: Probes
 ) -> PointError:
-    """Largest probe-point distance (skinned vertices, rigid vertices, virtual points)
-    between the two files, at every frame of the original and every midpoint.
+    """Largest probe error (every vertex through its hull points, virtual points) between
+    the two files, at every frame of the original and the times between frames.
 
     Both sides pose the same `probes`, built from the original (its vertices, skin
     influences, inverse bind matrices and morph offsets); the result gives only its nodes
@@ -111,32 +141,21 @@ def vertex_error(
     decimated is measured on the original's geometry, as the selection was."""
     times = evaluation_times(original, animation_index)
     per_time = np.zeros(times.size)
-    sides = []
-    for asset in (original, result):
-        animation = asset.gltf["animations"][animation_index]
-        sides.append((asset, animation, node_parents(asset), read_samplers(asset, animation)))
-    for part in _row_slices(times.size, probes):
+    sides = [
+        Poser(asset, asset.gltf["animations"][animation_index], node_parents(asset), probes)
+        for asset in (original, result)
+    ]
+    for part in sides[0].slices(times.size):
         t = times[part]
-        points = [
-            _probe_positions(
-                asset,
-                animation,
-                parents,
-                probes,
-                {i: sample(s, t) for i, s in samplers.items()},
-                t.size,
-            )
-            for asset, animation, parents, samplers in sides
-        ]
-        distance = np.linalg.norm(points[0] - points[1], axis=-1)
-        per_time[part] = distance.max(axis=1, initial=0.0)
+        reference, posed = (s.pose(s.stack.sample(s.samplers, t)) for s in sides)
+        per_time[part] = pose_errors(sides[0].bones, reference, posed)
     return PointError(times, per_time, float(per_time.max(initial=0.0)))
 
 
-class AnimationEvaluator:
-    """Probe positions of one animation of the original, and of reconstructions from kept
-    frames, at the evaluation times (frames and the times between them: frame i is row
-    parts · i, `evaluation_parts`).
+class AnimationEvaluator(Poser):
+    """Poses of one animation of the original, and of reconstructions from kept frames, at
+    the evaluation times (frames and the times between them: frame i is row parts · i,
+    `evaluation_parts`).
 
     `dense` samplers are the ones rebuilt from the kept frames (LINEAR interpolation between
     kept keys); all others are written losslessly and evaluate as in the original.
@@ -152,53 +171,57 @@ class AnimationEvaluator:
         frames: np.ndarray,
         dense: set[int],
     ) -> None:
-        self.asset, self.parents, self.probes = asset, parents, probes
-        self.animation = asset.gltf["animations"][animation_index]
+        super().__init__(asset, asset.gltf["animations"][animation_index], parents, probes)
         self.samplers, self.frames, self.dense = samplers, frames, dense
         self.parts = evaluation_parts(samplers.values())
         self.times = subdivide(frames, self.parts)
-        self.eval_values = {i: sample(s, self.times) for i, s in samplers.items()}
-        self.frame_values = {i: self.eval_values[i][0 :: self.parts] for i in dense}
-        self._target: np.ndarray | None = None
-        if self.times.size * probes.count * 3 * 4 <= CACHE_BYTES:
-            self._target = np.empty((self.times.size, probes.count, 3), dtype=np.float32)
-            for part in _row_slices(self.times.size, probes):
-                self._target[part] = self._positions(
-                    {i: v[part] for i, v in self.eval_values.items()}
-                )
+        stack = self.stack
+        self.eval_values = stack.sample(samplers, self.times)
+        self._slots = np.array([stack.slot[i] for i in sorted(dense) if i in stack.slot], int)
+        spans = [stack.columns[i] for i in sorted(dense) if i in stack.columns]
+        self._columns = np.array([c for s in spans for c in range(s.start, s.stop)], int)
+        at_frames = self.eval_values.take(slice(0, None, self.parts))
+        self._frame_rotation = at_frames.rotation[:, self._slots]
+        self._frame_other = at_frames.other[:, self._columns]
+        self._target: Posed | None = None
+        rows = self.times.size
+        if rows * (self.bones.size * 12 + position_probes(probes).count * 3) * 8 <= CACHE_BYTES:
+            posed = [self.pose(self.eval_values.take(part)) for part in self.slices(rows)]
+            self._target = Posed(
+                np.concatenate([p.bones for p in posed]), np.concatenate([p.points for p in posed])
+            )
 
-    def _positions(self, values: dict[int, np.ndarray]) -> np.ndarray:
-        rows = next(iter(values.values())).shape[0] if values else 0
-        return _probe_positions(self.asset, self.animation, self.parents, self.probes, values, rows)
-
-    def _original(self, rows: np.ndarray) -> np.ndarray:
+    def original(self, rows: np.ndarray) -> Posed:
+        """The original's pose at evaluation rows [R]."""
         if self._target is not None:
-            return self._target[rows]
-        return self._positions({i: v[rows] for i, v in self.eval_values.items()})
+            return self._target.take(rows)
+        return self.pose(self.eval_values.take(rows))
 
-    def reconstruct(self, rows: np.ndarray, before: np.ndarray, after: np.ndarray) -> dict:
-        """Sampler values at evaluation rows when each row's frame span is (before, after)."""
+    def reconstruct(self, rows: np.ndarray, before: np.ndarray, after: np.ndarray) -> Stacked:
+        """Sampler values at evaluation rows [R] when each row's frame span is (before,
+        after) [R]: the dense samplers interpolated between those frames (eq. 3)."""
         t0, t1 = self.frames[before], self.frames[after]
         u = (self.times[rows] - t0) / (t1 - t0)
-        values = {}
-        for index, sampler in self.samplers.items():
-            if index not in self.dense:
-                values[index] = self.eval_values[index][rows]
-                continue
-            a, b = self.frame_values[index][before], self.frame_values[index][after]
-            values[index] = interpolate(sampler.path, a, b, u)
+        values = self.eval_values.take(rows)
+        if self._slots.size:
+            a, b = self._frame_rotation[before], self._frame_rotation[after]
+            values.rotation[:, self._slots] = slerp(a, b, u[:, None])
+        if self._columns.size:
+            a, b = self._frame_other[before], self._frame_other[after]
+            values.other[:, self._columns] = a + (b - a) * u[:, None]
         return values
 
-    def error_of(self, values: dict[int, np.ndarray], stop_above: float = np.inf) -> float:
-        """Largest probe error over all evaluation times of sampler values {i: [E, C]}; it
+    def error_at(self, rows: np.ndarray, values: Stacked) -> np.ndarray:
+        """[R] the largest probe error at evaluation rows [R] of sampler values there."""
+        return pose_errors(self.bones, self.original(rows), self.pose(values))
+
+    def error_of(self, values: Stacked, stop_above: float = np.inf) -> float:
+        """Largest probe error over all evaluation times of sampler values [E rows]; it
         stops at the first slice of times whose error exceeds `stop_above` and returns it."""
         worst = 0.0
-        for part in _row_slices(self.times.size, self.probes):
+        for part in self.slices(self.times.size):
             rows = np.arange(self.times.size)[part]
-            got = self._positions({i: v[rows] for i, v in values.items()})
-            worst = max(
-                worst, float(np.linalg.norm(got - self._original(rows), axis=-1).max(initial=0.0))
-            )
+            worst = max(worst, float(self.error_at(rows, values.take(part)).max(initial=0.0)))
             if worst > stop_above:
                 break
         return worst
@@ -221,10 +244,7 @@ class AnimationEvaluator:
         the dense samplers are interpolated linearly from those two frames."""
         rows, owner, offsets = span_rows(before, after, self.parts)
         distance = np.empty(rows.size)
-        for part in _row_slices(rows.size, self.probes):
+        for part in self.slices(rows.size):
             values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])
-            got = self._positions(values)
-            distance[part] = np.linalg.norm(got - self._original(rows[part]), axis=-1).max(
-                axis=1, initial=0.0
-            )
+            distance[part] = self.error_at(rows[part], values)
         return np.maximum.reduceat(distance, offsets)

@@ -9,14 +9,8 @@ import numpy as np
 
 from ..anim.pose import skin_joints, world_matrices
 from ..anim.quaternion import normalize
-from ..anim.sample import (
-    LocalTransforms,
-    channels,
-    frame_grid,
-    local_transforms,
-    read_samplers,
-    rest_transforms,
-)
+from ..anim.sample import channels, frame_grid, read_samplers
+from ..anim.stack import LocalTransforms, local_transforms, rest_transforms
 from ..gltf.document import Asset
 from ..measure.probes import skin_data
 

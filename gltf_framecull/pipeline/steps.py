@@ -10,7 +10,8 @@ import time
 from dataclasses import dataclass, field
 
 from ..anim.pose import world_matrices
-from ..anim.sample import frame_grid, rest_transforms
+from ..anim.sample import frame_grid
+from ..anim.stack import rest_transforms
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
 from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..anim.quaternion import sign_continuous
 from ..anim.rewrite import NewSampler
-from ..anim.sample import Sampler, channels, sample
+from ..anim.sample import Sampler, channels
 from ..gltf.accessors import COMPONENT_DTYPES
 from ..gltf.document import Asset
 from ..measure.metrics import AnimationEvaluator
@@ -105,11 +105,10 @@ class ShareSearch:
         )
         if bytes_first and self.beat_bytes is not None and sampler_bytes(new) >= self.beat_bytes:
             return new, np.nan
-        rebuilt = {
-            i: sample(Sampler(n.times, n.values, n.interpolation, n.path), self.evaluator.times)
-            for i, n in new.items()
-        }
-        return new, self.evaluator.error_of(rebuilt, stop_above=self.target)
+        evaluator = self.evaluator
+        rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
+        values = evaluator.stack.sample(rebuilt, evaluator.times)
+        return new, evaluator.error_of(values, stop_above=self.target)
 
 
 def per_channel_samplers(

@@ -12,7 +12,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..anim.pose import world_matrices
-from ..anim.sample import channels, local_transforms, read_samplers, rest_transforms
+from ..anim.sample import channels, read_samplers
+from ..anim.stack import local_transforms, rest_transforms
 from ..gltf.document import Asset
 from ..gltf.primitives import read_triangles
 from ..gltf.scene import node_parents

@@ -1,0 +1,177 @@
+"""Every sampler of an animation evaluated at once, and the local T/R/S they give each node.
+
+`ChannelStack` lays out one animation's samplers side by side: the rotations as
+[R, S_r, 4] quaternions, every other sampler's components as columns of one [R, C] array
+(translations, scales, morph weights). Samplers with the same key times and interpolation
+are evaluated together, in one call of the one sampler (`sample.sample`), and `local`
+scatters the stacks into every node's transform with one indexed assignment per path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .sample import Channel, Sampler, sample
+
+
+@dataclass
+class LocalTransforms:
+    """Local T/R/S of every node over F times: [F, N, 3], [F, N, 4] (x, y, z, w), [F, N, 3],
+    and the animated morph weights by node: {node: [F, M]}."""
+
+    translation: np.ndarray
+    rotation: np.ndarray
+    scale: np.ndarray
+    weights: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+def rest_transforms(gltf: dict[str, Any]) -> LocalTransforms:
+    """The nodes' own T/R/S [1, N, ·] (identity parts where a node uses `matrix`)."""
+    nodes = gltf.get("nodes", [])
+    translation = np.array([n.get("translation", [0, 0, 0]) for n in nodes], float)
+    rotation = np.array([n.get("rotation", [0, 0, 0, 1]) for n in nodes], float)
+    scale = np.array([n.get("scale", [1, 1, 1]) for n in nodes], float)
+    shape = (1, len(nodes))
+    return LocalTransforms(
+        translation.reshape(*shape, 3), rotation.reshape(*shape, 4), scale.reshape(*shape, 3)
+    )
+
+
+@dataclass(frozen=True)
+class Stacked:
+    """Sampler values at R times, laid out by a `ChannelStack`: rotation [R, S_r, 4],
+    other [R, C]."""
+
+    rotation: np.ndarray
+    other: np.ndarray
+
+    @property
+    def rows(self) -> int:
+        return self.other.shape[0]
+
+    def take(self, rows: np.ndarray | slice) -> Stacked:
+        """The values at some of the rows."""
+        return Stacked(self.rotation[rows], self.other[rows])
+
+
+class ChannelStack:
+    """The layout of one animation's samplers {index: path, width} and channels."""
+
+    def __init__(
+        self,
+        gltf: dict[str, Any],
+        chans: list[Channel],
+        paths: Mapping[int, str],
+        widths: Mapping[int, int],
+    ) -> None:
+        self.rotations = sorted(i for i, p in paths.items() if p == "rotation")
+        self.others = sorted(i for i, p in paths.items() if p != "rotation")
+        self.slot = {index: k for k, index in enumerate(self.rotations)}
+        self.columns: dict[int, slice] = {}
+        start = 0
+        for index in self.others:
+            self.columns[index] = slice(start, start + widths[index])
+            start += widths[index]
+        self.width = start
+        self.rest = rest_transforms(gltf)
+        last = {(c.node, c.path): c for c in chans}  # a later channel overrides, as in a loop
+        self._targets = {path: self._targets_of(path, last) for path in ("translation", "scale")}
+        turned = [c for c in last.values() if c.path == "rotation"]
+        self._turned = (
+            np.array([c.node for c in turned], np.int64),
+            np.array([self.slot[c.sampler] for c in turned], np.int64),
+        )
+        self._weighted = {
+            c.node: self.columns[c.sampler] for c in last.values() if c.path == "weights"
+        }
+
+    @classmethod
+    def of(cls, gltf: dict[str, Any], samplers: Mapping[int, Sampler], chans: list[Channel]):
+        """The layout of decoded samplers."""
+        paths = {i: s.path for i, s in samplers.items()}
+        return cls(gltf, chans, paths, {i: s.key_values.shape[-1] for i, s in samplers.items()})
+
+    def _targets_of(self, path: str, last: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Nodes [S] driven on `path` and the columns [S, 3] of `other` holding their values."""
+        found = [c for c in last.values() if c.path == path]
+        nodes = np.array([c.node for c in found], np.int64)
+        columns = np.array([self.columns[c.sampler].start for c in found], np.int64)
+        return nodes, (columns[:, None] + np.arange(3)).reshape(-1, 3)
+
+    def pack(self, values: Mapping[int, np.ndarray], rows: int) -> Stacked:
+        """Per-sampler values {index: [R, C]} laid out side by side."""
+        rotation = np.empty((rows, len(self.rotations), 4))
+        other = np.empty((rows, self.width))
+        for index, k in self.slot.items():
+            rotation[:, k] = values[index]
+        for index, columns in self.columns.items():
+            other[:, columns] = values[index]
+        return Stacked(rotation, other)
+
+    def unpack(self, stacked: Stacked) -> dict[int, np.ndarray]:
+        """The values of each sampler {index: [R, C]} (views into `stacked`)."""
+        values = {index: stacked.rotation[:, k] for index, k in self.slot.items()}
+        values.update({index: stacked.other[:, c] for index, c in self.columns.items()})
+        return values
+
+    def sample(self, samplers: Mapping[int, Sampler], t: np.ndarray) -> Stacked:
+        """Every sampler at times t [R] (s): samplers with the same key times and
+        interpolation evaluated in one call of `sample`."""
+        groups: dict[tuple, list[int]] = {}
+        for index, sampler in samplers.items():
+            key = (sampler.interpolation, sampler.path == "rotation", sampler.times.tobytes())
+            groups.setdefault(key, []).append(index)
+        values: dict[int, np.ndarray] = {}
+        for members in groups.values():
+            first = samplers[members[0]]
+            if len(members) == 1:
+                values[members[0]] = sample(first, t)
+                continue
+            joined = Sampler(
+                first.times,
+                np.concatenate([samplers[i].values for i in members], axis=-1),
+                first.interpolation,
+                first.path,
+            )
+            result = sample(joined, t)
+            ends = np.cumsum([samplers[i].key_values.shape[-1] for i in members])
+            values.update(zip(members, np.split(result, ends[:-1], axis=1), strict=True))
+        return self.pack(values, np.asarray(t).size)
+
+    def local(self, stacked: Stacked) -> LocalTransforms:
+        """Local T/R/S of every node [R, N, ·] and the animated morph weights {node: [R, M]}."""
+        rows = stacked.rows
+        result = LocalTransforms(
+            np.repeat(self.rest.translation, rows, axis=0),
+            np.repeat(self.rest.rotation, rows, axis=0),
+            np.repeat(self.rest.scale, rows, axis=0),
+        )
+        for path, (nodes, columns) in self._targets.items():
+            if nodes.size:
+                getattr(result, path)[:, nodes] = stacked.other[:, columns]
+        nodes, slots = self._turned
+        if nodes.size:
+            result.rotation[:, nodes] = stacked.rotation[:, slots]
+        result.weights = {node: stacked.other[:, c] for node, c in self._weighted.items()}
+        return result
+
+
+def transforms_from_values(
+    gltf: dict[str, Any], chans: list[Channel], values: dict[int, np.ndarray], frames: int
+) -> LocalTransforms:
+    """Local transforms of every node given each sampler's values {sampler: [F, C]}."""
+    paths = {c.sampler: c.path for c in chans}
+    stack = ChannelStack(gltf, chans, paths, {i: values[i].shape[1] for i in paths})
+    return stack.local(stack.pack(values, frames))
+
+
+def local_transforms(
+    gltf: dict[str, Any], samplers: Mapping[int, Sampler], chans: list[Channel], t: np.ndarray
+) -> LocalTransforms:
+    """Local T/R/S (and morph weights) of every node at times t [F]."""
+    stack = ChannelStack.of(gltf, samplers, chans)
+    return stack.local(stack.sample(samplers, t))

@@ -1,0 +1,103 @@
+"""The error of the probe points that one matrix moves alone, from that matrix's change.
+
+Every static probe point (a hull point of one joint's vertices, a hull point of a rigid
+mesh, a virtual point; measure/cover.py) moves with one matrix: the joint matrix
+J_b = world(joint) · inverseBind of a skin joint, or the world matrix of a node, times the
+weight sum S of the vertices it stands for. Between the original (J_b) and another pose
+(J'_b) such a point p moves by
+
+    e(p) = S · |D_b p̃|,   D_b = J'_b − J_b  (the top 3 × 4 rows),  p̃ = (p, 1),
+
+and |D_b p̃|² = p̃ᵀ (D_bᵀ D_b) p̃ is a quadratic form: ten monomials of p (`monomials`)
+against ten coefficients of D_bᵀ D_b (`form_coefficients`). So the largest error of a
+bone's n_b points at R times is one [n_b, 10] × [10, R] product, and no skinned position is
+computed. The points are centred on their bone's centroid c_b first (the translation column
+of D_b becomes D_b c̃_b), so the form's terms are of the size of the error, not of the
+model's offset from its origin: the product is exact to float64 rounding of the error itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BonePoints:
+    """Static probe points grouped by the one matrix that moves each.
+
+    nodes [B]: the node whose world matrix a bone follows; binds [B, 4, 4]: its inverse bind
+    matrix (identity for a rigid node); centroids [B, 3]; forms: per bone [n_b, 10] the
+    monomials of its points (centred) times S²; count: the points in all."""
+
+    nodes: np.ndarray
+    binds: np.ndarray
+    centroids: np.ndarray
+    forms: list[np.ndarray]
+    count: int
+
+    @property
+    def size(self) -> int:
+        return self.nodes.size
+
+    def matrices(self, world: np.ndarray) -> np.ndarray:
+        """The bones' matrices [R, B, 3, 4] at world node matrices [R, N, 4, 4]."""
+        return (world[:, self.nodes] @ self.binds)[..., :3, :]
+
+
+def monomials(points: np.ndarray) -> np.ndarray:
+    """[P, 10] the monomials (x², y², z², xy, xz, yz, x, y, z, 1) of points [P, 3]."""
+    x, y, z = points.T
+    ones = np.ones_like(x)
+    return np.stack([x * x, y * y, z * z, x * y, x * z, y * z, x, y, z, ones], axis=1)
+
+
+def group_points(
+    bones: np.ndarray, points: np.ndarray, scales: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Points [P, 3] on bone ids [P] (any integers) with weight sums S [P] → the distinct
+    bones [B], each bone's centroid [B, 3] and its forms [n_b, 10] (monomials × S²)."""
+    order = np.argsort(bones, kind="stable")
+    bones, points, scales = bones[order], points[order], scales[order]
+    distinct, starts = np.unique(bones, return_index=True)
+    ends = np.append(starts[1:], bones.size)
+    centroids = np.array(
+        [points[a:b].mean(axis=0) for a, b in zip(starts, ends, strict=True)]
+    ).reshape(-1, 3)
+    forms = [
+        monomials(points[a:b] - centroids[k]) * (scales[a:b, None] ** 2)
+        for k, (a, b) in enumerate(zip(starts, ends, strict=True))
+    ]
+    return distinct, centroids, forms
+
+
+def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+    """[R, B, 10] the coefficients of |D q̃|² in the monomials of q = p − c, for matrix
+    changes D [R, B, 3, 4] and centroids c [B, 3]; in the order of `monomials`."""
+    linear = change[..., :3]
+    offset = change[..., 3] + np.einsum("rbij,bj->rbi", linear, centroids)
+    gram = np.swapaxes(linear, -1, -2) @ linear  # [R, B, 3, 3]
+    cross = np.einsum("rbki,rbk->rbi", linear, offset)  # [R, B, 3]
+    return np.concatenate(
+        [
+            gram[..., [0, 1, 2], [0, 1, 2]],
+            2.0 * gram[..., [0, 0, 1], [1, 2, 2]],
+            2.0 * cross,
+            np.sum(offset * offset, axis=-1, keepdims=True),
+        ],
+        axis=-1,
+    )
+
+
+def largest_errors(bones: BonePoints, reference: np.ndarray, posed: np.ndarray) -> np.ndarray:
+    """[R] the largest S · |D_b p̃| over every point of every bone, between bone matrices
+    `reference` and `posed` [R, B, 3, 4] (scene units)."""
+    rows = reference.shape[0]
+    if bones.size == 0:
+        return np.zeros(rows)
+    coefficients = form_coefficients(posed - reference, bones.centroids)  # [R, B, 10]
+    worst = np.empty((bones.size, rows))
+    for bone, form in enumerate(bones.forms):
+        worst[bone] = (form @ coefficients[:, bone].T).max(axis=0)
+    return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
