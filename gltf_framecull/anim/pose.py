@@ -30,7 +30,8 @@ def trs_matrices(local: LocalTransforms) -> np.ndarray:
     """Local matrices T · R · S [F, N, 4, 4] from translation, rotation and scale."""
     frames, count = local.rotation.shape[:2]
     matrices = np.zeros((frames, count, 4, 4))
-    matrices[..., :3, :3] = quaternion_matrices(local.rotation) * local.scale[..., None, :]
+    quaternion_matrices(local.rotation, out=matrices)
+    matrices[..., :3, :3] *= local.scale[..., None, :]
     matrices[..., :3, 3] = local.translation
     matrices[..., 3, 3] = 1.0
     return matrices

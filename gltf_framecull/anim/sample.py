@@ -55,7 +55,7 @@ def _check_times(asset: Asset, times: np.ndarray, where: str) -> None:
     """Key times finite, ≥ 0 and strictly increasing (glTF 2.0 §3.11), or AssetError."""
     if times.size == 0 or not np.isfinite(times).all():
         raise AssetError(asset.path, "key times are empty or not finite", where)
-    if times[0] < 0 or np.any(np.diff(times) <= 0):
+    if times[0] < 0 or (times.size > 1 and not (times[1:] > times[:-1]).all()):
         raise AssetError(asset.path, "key times are negative or not strictly increasing", where)
 
 
@@ -73,11 +73,14 @@ def _animation_pointer(asset: Asset, animation: dict[str, Any]) -> str:
     return f"/animations/{found[0] if found else '?'}"
 
 
-def read_sampler(asset: Asset, animation: dict[str, Any], index: int, path: str) -> Sampler:
+def read_sampler(
+    asset: Asset, animation: dict[str, Any], index: int, path: str, at: str | None = None
+) -> Sampler:
     """Decode sampler `index` of `animation` for a channel of `path`; refuses (AssetError
-    with a pointer) keys the tool cannot decode."""
+    with a pointer) keys the tool cannot decode. at: the sampler's JSON pointer (found when
+    not given)."""
     spec = animation["samplers"][index]
-    at = f"{_animation_pointer(asset, animation)}/samplers/{index}"
+    at = at or f"{_animation_pointer(asset, animation)}/samplers/{index}"
     interpolation = spec.get("interpolation", "LINEAR")
     if interpolation not in ("STEP", "LINEAR", "CUBICSPLINE"):
         raise AssetError(asset.path, f"interpolation {interpolation!r} is not glTF 2.0", at)
@@ -176,15 +179,19 @@ def read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]
 
 def _read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]:
     decoded: dict[int, Sampler] = {}
+    pointer = _animation_pointer(asset, animation)
     for channel in channels(animation):
         if channel.sampler not in decoded:
-            decoded[channel.sampler] = read_sampler(asset, animation, channel.sampler, channel.path)
+            at = f"{pointer}/samplers/{channel.sampler}"
+            decoded[channel.sampler] = read_sampler(
+                asset, animation, channel.sampler, channel.path, at
+            )
         first = decoded[channel.sampler].path
         if first != channel.path and {first, channel.path} - {"translation", "scale"}:
             raise AssetError(
                 asset.path,
                 f"sampler {channel.sampler} drives both {first} and {channel.path}",
-                _animation_pointer(asset, animation) + "/channels",
+                pointer + "/channels",
             )
     return decoded
 

@@ -74,16 +74,23 @@ def subtree(gltf: dict[str, Any], roots: set[int]) -> set[int]:
     return found
 
 
+def animation_targets(animation: dict[str, Any]) -> set[tuple[int, str]]:
+    """(node, path) of every channel of one animation that targets a node."""
+    return {
+        (c["target"]["node"], c["target"].get("path"))
+        for c in animation.get("channels", [])
+        if "node" in c.get("target", {})
+    }
+
+
 def animated_targets(gltf: dict[str, Any], skip: int | None = None) -> set[tuple[int, str]]:
     """(node, path) of every animation channel that targets a node, over every animation
     but number `skip`."""
-    return {
-        (c["target"]["node"], c["target"].get("path"))
-        for i, a in enumerate(gltf.get("animations", []))
-        if i != skip
-        for c in a.get("channels", [])
-        if "node" in c.get("target", {})
-    }
+    found: set[tuple[int, str]] = set()
+    for i, animation in enumerate(gltf.get("animations", [])):
+        if i != skip:
+            found |= animation_targets(animation)
+    return found
 
 
 def animated_nodes(gltf: dict[str, Any], path: str | None = None) -> set[int]:

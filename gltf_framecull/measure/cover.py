@@ -34,6 +34,10 @@ import numpy as np
 from ..gltf.scene import depth_levels
 
 VIRTUAL_DISTANCE_REL = 0.02  # a camera's or light's axes: of the model's rest diagonal
+# Hulls from this many points of one skin (vertex-joint pairs) or one rigid mesh: below it,
+# measuring every point costs less than importing Qhull (0.4 s) and hulling (see
+# docs/method.md); the bound is the same either way, hulls only drop interior points.
+HULL_FROM_POINTS = 20_000
 FLAT_REL = 1e-9  # a point set thinner than this × its extent is flat (hull in its plane)
 
 
@@ -63,12 +67,24 @@ def hull_indices(points: np.ndarray) -> np.ndarray:
     return np.sort(hull.vertices)
 
 
+def distinct_points(points: np.ndarray) -> np.ndarray:
+    """Indices [U] of the first of each distinct point of points [V, 3] (seams, welds)."""
+    return np.sort(np.unique(points, axis=0, return_index=True)[1])
+
+
+def extreme_points(points: np.ndarray, hull: bool) -> np.ndarray:
+    """Indices of points [V, 3] that include every vertex of their convex hull: the hull
+    vertices (`hull_indices`) or, when hulls do not pay, every distinct point."""
+    return hull_indices(points) if hull else distinct_points(points)
+
+
 def joint_hull_sets(
     joints: np.ndarray, weights: np.ndarray, positions: np.ndarray, joint_count: int
 ) -> list[tuple[int, np.ndarray, float]]:
-    """Per joint k of a skin that some vertex weighs (w > 0): (k, hull vertices [H, 3] of
-    the vertices it influences, S_k the largest weight sum among them). joints, weights:
-    [V, K] influences; positions [V, 3] in mesh space."""
+    """Per joint k of a skin that some vertex weighs (w > 0): (k, points [H, 3] among the
+    vertices it influences that include all their hull vertices (`extreme_points`), S_k the
+    largest weight sum among them). joints, weights: [V, K] influences; positions [V, 3] in
+    mesh space."""
     sums = weights.sum(axis=1)
     used = weights > 0
     rows = np.repeat(np.arange(joints.shape[0]), joints.shape[1])[used.ravel()]
@@ -78,11 +94,11 @@ def joint_hull_sets(
     order = np.argsort(owners, kind="stable")
     rows, owners = rows[order], owners[order]
     starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
-    found = []
+    found, hulled = [], owners.size >= HULL_FROM_POINTS
     for start, end in zip(starts, [*starts[1:], owners.size], strict=True):
         members = np.unique(rows[start:end])
-        hull = members[hull_indices(positions[members])]
-        found.append((int(owners[start]), positions[hull], float(sums[members].max())))
+        kept = members[extreme_points(positions[members], hulled)]
+        found.append((int(owners[start]), positions[kept], float(sums[members].max())))
     return found
 
 

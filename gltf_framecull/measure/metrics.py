@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..anim.pose import joint_positions, pose, tracked_nodes, world_matrices
+from ..anim.pose import joint_positions, tracked_nodes, world_matrices
 from ..anim.quaternion import slerp
 from ..anim.sample import (
     Sampler,
@@ -36,7 +36,6 @@ from .bones import BonePoints, largest_errors
 from .probes import Probes, bone_points, position_probes
 
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
-JOINT_ROWS_TIMES_NODES = 1 << 18  # times × nodes posed at once by joint_error
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
 
 
@@ -51,18 +50,21 @@ class PointError:
     times: np.ndarray
     per_time: np.ndarray
     maximum: float
+    joint_maximum: float = 0.0  # the largest distance of the tracked joints (vertex_error)
 
 
 @dataclass(frozen=True)
 class Posed:
     """What the probes see at R times: bone matrices [R, B, 3, 4] (bones.BonePoints) and
-    the positions [R, P, 3] of the probes measured as positions (probes.position_probes)."""
+    the positions [R, P, 3] of the probes measured as positions (probes.position_probes);
+    joints: [R, J, 3] the world positions of the tracked nodes (`anim.pose.tracked_nodes`)."""
 
     bones: np.ndarray
     points: np.ndarray
+    joints: np.ndarray
 
     def take(self, rows: np.ndarray | slice) -> Posed:
-        return Posed(self.bones[rows], self.points[rows])
+        return Posed(self.bones[rows], self.points[rows], self.joints[rows])
 
 
 def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
@@ -74,27 +76,6 @@ def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
     return subdivide(frames, evaluation_parts(samplers))
 
 
-def joint_error(original: Asset, result: Asset, animation_index: int) -> PointError:
-    """Largest world-position distance of the tracked joints between the two files."""
-    times = evaluation_times(original, animation_index)
-    nodes = tracked_nodes(original.gltf, channels(original.gltf["animations"][animation_index]))
-    per_time = np.zeros(times.size)
-    sides = [
-        (asset, asset.gltf["animations"][animation_index], node_parents(asset))
-        for asset in (original, result)
-    ]
-    step = max(1, JOINT_ROWS_TIMES_NODES // max(len(original.gltf.get("nodes", [])), 1))
-    for start in range(0, times.size, step):
-        t = times[start : start + step]
-        positions = [
-            joint_positions(pose(asset, animation, t, parents), nodes)
-            for asset, animation, parents in sides
-        ]
-        distance = np.linalg.norm(positions[0] - positions[1], axis=-1)
-        per_time[start : start + step] = distance.max(axis=1, initial=0.0)
-    return PointError(times, per_time, float(per_time.max(initial=0.0)))
-
-
 class Poser:
     """Poses one animation of one asset for the probes (`Posed`) from stacked sampler
     values (anim/stack.py)."""
@@ -104,6 +85,7 @@ class Poser:
         self.samplers = read_samplers(asset, animation)
         self.stack = ChannelStack.of(asset.gltf, self.samplers, channels(animation))
         self.bones = bone_points(probes)
+        self.tracked = tracked_nodes(asset.gltf, channels(animation))
         nodes = len(asset.gltf.get("nodes", []))
         largest = max((f.shape[0] for f in self.bones.forms), default=0)
         width = 16 * nodes + 40 * self.bones.size + 6 * position_probes(probes).count + largest
@@ -117,7 +99,7 @@ class Poser:
         local = self.stack.local(values)
         world = world_matrices(self.asset, local, self.parents)
         points = position_probes(self.probes).positions(world, local.weights)
-        return Posed(self.bones.matrices(world), points)
+        return Posed(self.bones.matrices(world), points, joint_positions(world, self.tracked))
 
 
 def pose_errors(bones: BonePoints, reference: Posed, posed: Posed) -> np.ndarray:
@@ -133,7 +115,8 @@ def vertex_error(
     original: Asset, result: Asset, animation_index: int, probes: Probes
 ) -> PointError:
     """Largest probe error (every vertex through its hull points, virtual points) between
-    the two files, at every frame of the original and the times between frames.
+    the two files, at every frame of the original and the times between frames, and the
+    largest distance of the tracked joints (the original's skin joints and animated nodes).
 
     Both sides pose the same `probes`, built from the original (its vertices, skin
     influences, inverse bind matrices and morph offsets); the result gives only its nodes
@@ -145,11 +128,16 @@ def vertex_error(
         Poser(asset, asset.gltf["animations"][animation_index], node_parents(asset), probes)
         for asset in (original, result)
     ]
+    sides[1].tracked = sides[0].tracked  # the original's joints, on both sides
+    joints = 0.0
     for part in sides[0].slices(times.size):
         t = times[part]
         reference, posed = (s.pose(s.stack.sample(s.samplers, t)) for s in sides)
         per_time[part] = pose_errors(sides[0].bones, reference, posed)
-    return PointError(times, per_time, float(per_time.max(initial=0.0)))
+        if reference.joints.shape[1]:
+            moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
+            joints = max(joints, float(moved.max()))
+    return PointError(times, per_time, float(per_time.max(initial=0.0)), joints)
 
 
 class AnimationEvaluator(Poser):
@@ -187,9 +175,8 @@ class AnimationEvaluator(Poser):
         rows = self.times.size
         if rows * (self.bones.size * 12 + position_probes(probes).count * 3) * 8 <= CACHE_BYTES:
             posed = [self.pose(self.eval_values.take(part)) for part in self.slices(rows)]
-            self._target = Posed(
-                np.concatenate([p.bones for p in posed]), np.concatenate([p.points for p in posed])
-            )
+            fields = Posed.__dataclass_fields__
+            self._target = Posed(*(np.concatenate([getattr(p, k) for p in posed]) for k in fields))
 
     def original(self, rows: np.ndarray) -> Posed:
         """The original's pose at evaluation rows [R]."""

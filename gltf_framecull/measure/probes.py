@@ -25,7 +25,14 @@ from ..gltf.document import Asset
 from ..gltf.primitives import read_influences
 from ..gltf.scene import animated_nodes, node_parents, subtree
 from .bones import BonePoints, group_points
-from .cover import below_mask, hull_indices, joint_hull_sets, reach_below, virtual_offsets
+from .cover import (
+    HULL_FROM_POINTS,
+    below_mask,
+    extreme_points,
+    joint_hull_sets,
+    reach_below,
+    virtual_offsets,
+)
 
 
 @dataclass(frozen=True)
@@ -183,7 +190,7 @@ def _covering_points(probes: Probes) -> list[MeshPoints]:
     by_skin: dict[int, list[MeshPoints]] = {}
     for mesh in probes.static_meshes():
         if mesh.skin is None:
-            hull = hull_indices(mesh.positions)
+            hull = extreme_points(mesh.positions, mesh.positions.shape[0] >= HULL_FROM_POINTS)
             found.append(replace(mesh, positions=mesh.positions[hull], morph_deltas=None))
         else:
             by_skin.setdefault(mesh.skin, []).append(mesh)

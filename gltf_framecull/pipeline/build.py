@@ -4,6 +4,7 @@ primitives written, then everything no longer referenced pruned into one buffer.
 from __future__ import annotations
 
 import json
+from collections import Counter
 from dataclasses import dataclass
 
 from ..anim.rewrite import (
@@ -15,7 +16,7 @@ from ..anim.rewrite import (
 )
 from ..gltf.document import Asset
 from ..gltf.prune import repack
-from ..gltf.scene import animated_targets
+from ..gltf.scene import animation_targets
 from ..mesh import Decimation
 from ..plan.state import AnimationPlan, new_samplers
 
@@ -41,9 +42,14 @@ def build(
     doc = json.loads(json.dumps(original.gltf))  # a copy without Python recursion
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
+    animations = doc.get("animations", [])
+    drivers = Counter(t for a in animations for t in animation_targets(a))  # animations per target
     for plan in plans:
         new = plan.per_channel.copy() if plan.per_channel else new_samplers(original, plan, bounded)
-        new = drop_rest_channels(doc, plan.index, new, animated_targets(doc, skip=plan.index))
+        own = animation_targets(animations[plan.index])
+        elsewhere = {target for target in own if drivers[target] > 1}
+        new = drop_rest_channels(doc, plan.index, new, elsewhere)
+        drivers.subtract(own - animation_targets(animations[plan.index]))  # dropped here
         keep_clip_span(new, float(plan.frames[0]), float(plan.frames[-1]))
         write_samplers(doc, plan.index, new, writer)
         written[plan.index] = new

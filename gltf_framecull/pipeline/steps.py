@@ -17,7 +17,7 @@ from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
 from ..gltf.record import NO_RECORD, stamp
 from ..gltf.scene import node_parents
-from ..measure.metrics import PointError, joint_error, vertex_error
+from ..measure.metrics import PointError, vertex_error
 from ..measure.probes import build_probes, model_size
 from ..mesh import Decimation, animated_poses, decimate_asset
 from ..options import Options
@@ -171,7 +171,7 @@ def _report_animations(run: Run) -> None:
     for plan_ in run.plans:
         report = run.reports[plan_.index]
         _fill_animation_report(report, plan_, run.built.written[plan_.index])
-        report.max_joint_error = joint_error(run.original, run.readback, plan_.index).maximum
+        report.max_joint_error = run.errors[plan_.index].joint_maximum
         report.max_vertex_error = run.errors[plan_.index].maximum
         report.max_vertex_error_rel = report.max_vertex_error / run.size
         if run.bound is not None and report.max_vertex_error > run.bound:

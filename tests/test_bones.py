@@ -1,0 +1,60 @@
+"""The error of single-matrix probe points from the matrix change (measure/bones.py), checked
+against moving every point by both matrices and measuring the distance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gltf_framecull.measure import cover
+from gltf_framecull.measure.bones import BonePoints, group_points, largest_errors
+
+
+def _direct(
+    bones: np.ndarray, points: np.ndarray, scales: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    """[R] max over points of S · |(B_b − A_b) p̃|, each point moved by its bone's matrices."""
+    homogeneous = np.c_[points, np.ones(len(points))]
+    moved = np.einsum("rpij,pj->rpi", b[:, bones] - a[:, bones], homogeneous)
+    return (scales * np.linalg.norm(moved, axis=-1)).max(axis=1)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e3])
+def test_largest_errors_match_moving_every_point(offset: float) -> None:
+    """Random bones, points (also 1000 units from the origin, where the quadratic form would
+    cancel without centring) and matrices: the same maxima to float64 rounding."""
+    rng = np.random.default_rng(7)
+    count, bone_count, rows = 300, 5, 9
+    bones = rng.integers(0, bone_count, count)
+    points = rng.normal(size=(count, 3)) + offset
+    scales = rng.uniform(0.5, 1.0, count)
+    a = rng.normal(size=(rows, bone_count, 3, 4))
+    b = a + rng.normal(scale=1e-4, size=a.shape)
+    distinct, centroids, forms = group_points(bones, points, scales)
+    identity = np.tile(np.eye(4), (distinct.size, 1, 1))
+    grouped = BonePoints(distinct, identity, centroids, forms, count)
+    got = largest_errors(grouped, a[:, distinct], b[:, distinct])
+    expected = _direct(bones, points, scales, a, b)
+    np.testing.assert_allclose(got, expected, rtol=1e-7)
+
+
+def test_hulls_and_distinct_points_give_the_same_bound(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Hulling a joint's vertices drops only points inside the hull: the largest error over
+    the kept points is the same with and without hulls (and duplicates are dropped)."""
+    rng = np.random.default_rng(3)
+    vertices, joint_count = 500, 4
+    positions = np.concatenate([rng.normal(size=(vertices - 50, 3)), np.zeros((50, 3))])
+    joints = rng.integers(0, joint_count, (vertices, 2))
+    weights = rng.dirichlet(np.ones(2), size=vertices)
+    plain = cover.joint_hull_sets(joints, weights, positions, joint_count)
+    monkeypatch.setattr(cover, "HULL_FROM_POINTS", 0)
+    hulled = cover.joint_hull_sets(joints, weights, positions, joint_count)
+    assert [k for k, _, _ in plain] == [k for k, _, _ in hulled]
+    for (_, every, s), (_, hull, t) in zip(plain, hulled, strict=True):
+        assert s == t and len(hull) < len(every) <= vertices - 49
+        change = rng.normal(size=(3, 4))
+        reach = [
+            np.linalg.norm(change @ np.c_[p, np.ones(len(p))].T, axis=0).max()
+            for p in (every, hull)
+        ]
+        assert reach[1] == pytest.approx(reach[0], rel=1e-12)
