@@ -30,7 +30,7 @@ def test_largest_errors_match_moving_every_point(offset: float) -> None:
     scales = rng.uniform(0.5, 1.0, count)
     a = rng.normal(size=(rows, bone_count, 3, 4))
     b = a + rng.normal(scale=1e-4, size=a.shape)
-    distinct, centroids, forms = group_points(bones, points, scales)
+    distinct, centroids, forms, _ = group_points(bones, points, scales)
     identity = np.tile(np.eye(4), (distinct.size, 1, 1))
     grouped = BonePoints(distinct, identity, centroids, forms, count)
     got = largest_errors(grouped, a[:, distinct], b[:, distinct])
@@ -58,3 +58,26 @@ def test_hulls_and_distinct_points_give_the_same_bound(monkeypatch: pytest.Monke
             for p in (every, hull)
         ]
         assert reach[1] == pytest.approx(reach[0], rel=1e-12)
+
+
+def test_with_a_limit_the_pass_or_fail_answer_is_exact() -> None:
+    """With a limit, rows above it report their exact error, rows within it a value between
+    the exact error and the limit (the box corners' bound): the same pass/fail answers."""
+    rng = np.random.default_rng(11)
+    count, bone_count, rows = 400, 6, 200
+    bones = rng.integers(0, bone_count, count)
+    points = rng.normal(size=(count, 3)) * [3.0, 1.0, 0.2]
+    scales = np.ones(count)
+    a = rng.normal(size=(rows, bone_count, 3, 4))
+    b = a + rng.normal(scale=1e-3, size=a.shape) * rng.uniform(0, 1, (rows, 1, 1, 1))
+    distinct, centroids, forms, corners = group_points(bones, points, scales)
+    identity = np.tile(np.eye(4), (distinct.size, 1, 1))
+    grouped = BonePoints(distinct, identity, centroids, forms, count, corners)
+    exact = _direct(bones, points, scales, a, b)
+    limit = float(np.median(exact))
+    got = largest_errors(grouped, a[:, distinct], b[:, distinct], limit)
+    above = exact > limit
+    assert above.any() and (~above).any()
+    np.testing.assert_allclose(got[above], exact[above], rtol=1e-7)
+    assert np.all(got[~above] <= limit) and np.all(got[~above] >= exact[~above] * (1 - 1e-9))
+    assert np.any(got[~above] > exact[~above] * 1.01)  # the corners' bound was used

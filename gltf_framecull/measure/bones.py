@@ -14,6 +14,12 @@ bone's n_b points at R times is one [n_b, 10] × [10, R] product, and no skinned
 computed. The points are centred on their bone's centroid c_b first (the translation column
 of D_b becomes D_b c̃_b), so the form's terms are of the size of the error, not of the
 model's offset from its origin: the product is exact to float64 rounding of the error itself.
+
+When only "is the error within a limit?" is asked (the selection), each bone is first
+checked on the 8 corners of its points' oriented box (`box_corners`): the box holds every
+point and |D p̃| is convex, so the largest corner value bounds every point's; a bone whose
+corners are within the limit needs no more, only the others are evaluated point by point.
+The answer is the same as point by point; only values at or below the limit may be larger.
 """
 
 from __future__ import annotations
@@ -29,13 +35,15 @@ class BonePoints:
 
     nodes [B]: the node whose world matrix a bone follows; binds [B, 4, 4]: its inverse bind
     matrix (identity for a rigid node); centroids [B, 3]; forms: per bone [n_b, 10] the
-    monomials of its points (centred) times S²; count: the points in all."""
+    monomials of its points (centred) times S²; count: the points in all; corners: [B, 8, 10]
+    the monomials of each bone's box corners (centred) times its largest S²."""
 
     nodes: np.ndarray
     binds: np.ndarray
     centroids: np.ndarray
     forms: list[np.ndarray]
     count: int
+    corners: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -53,11 +61,23 @@ def monomials(points: np.ndarray) -> np.ndarray:
     return np.stack([x * x, y * y, z * z, x * y, x * z, y * z, x, y, z, ones], axis=1)
 
 
+def box_corners(points: np.ndarray) -> np.ndarray:
+    """[8, 3] the corners of a box that holds points [P, 3]: along their principal axes."""
+    centred = points - points.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    axes = np.vstack([axes, np.zeros((3 - axes.shape[0], 3))]) if axes.shape[0] < 3 else axes
+    along = centred @ axes.T  # [P, 3]
+    low, high = along.min(axis=0), along.max(axis=0)
+    pick = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], dtype=bool)
+    return points.mean(axis=0) + np.where(pick, high, low) @ axes
+
+
 def group_points(
     bones: np.ndarray, points: np.ndarray, scales: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], np.ndarray]:
     """Points [P, 3] on bone ids [P] (any integers) with weight sums S [P] → the distinct
-    bones [B], each bone's centroid [B, 3] and its forms [n_b, 10] (monomials × S²)."""
+    bones [B], each bone's centroid [B, 3], its forms [n_b, 10] (monomials × S²) and its box
+    corners' forms [B, 8, 10] (× the bone's largest S²)."""
     order = np.argsort(bones, kind="stable")
     bones, points, scales = bones[order], points[order], scales[order]
     distinct, starts = np.unique(bones, return_index=True)
@@ -69,7 +89,13 @@ def group_points(
         monomials(points[a:b] - centroids[k]) * (scales[a:b, None] ** 2)
         for k, (a, b) in enumerate(zip(starts, ends, strict=True))
     ]
-    return distinct, centroids, forms
+    corners = np.array(
+        [
+            monomials(box_corners(points[a:b]) - centroids[k]) * scales[a:b].max() ** 2
+            for k, (a, b) in enumerate(zip(starts, ends, strict=True))
+        ]
+    ).reshape(-1, 8, 10)
+    return distinct, centroids, forms, corners
 
 
 def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
@@ -90,14 +116,26 @@ def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
     )
 
 
-def largest_errors(bones: BonePoints, reference: np.ndarray, posed: np.ndarray) -> np.ndarray:
+def largest_errors(
+    bones: BonePoints, reference: np.ndarray, posed: np.ndarray, limit: float | None = None
+) -> np.ndarray:
     """[R] the largest S · |D_b p̃| over every point of every bone, between bone matrices
-    `reference` and `posed` [R, B, 3, 4] (scene units)."""
+    `reference` and `posed` [R, B, 3, 4] (scene units). With `limit`, a row whose every
+    bone's box corners are within it may report their bound instead (≤ limit)."""
     rows = reference.shape[0]
     if bones.size == 0:
         return np.zeros(rows)
     coefficients = form_coefficients(posed - reference, bones.centroids)  # [R, B, 10]
     worst = np.empty((bones.size, rows))
+    need = np.ones((bones.size, rows), dtype=bool)
+    if limit is not None and bones.corners is not None:
+        by_bone = np.swapaxes(coefficients, 0, 1)  # [B, R, 10]
+        worst = (by_bone @ np.swapaxes(bones.corners, 1, 2)).max(axis=2)  # [B, R]
+        need = worst > limit * limit
     for bone, form in enumerate(bones.forms):
-        worst[bone] = (form @ coefficients[:, bone].T).max(axis=0)
+        rows_needed = np.flatnonzero(need[bone])
+        if rows_needed.size == rows:
+            worst[bone] = (form @ coefficients[:, bone].T).max(axis=0)
+        elif rows_needed.size:
+            worst[bone, rows_needed] = (form @ coefficients[rows_needed, bone].T).max(axis=0)
     return np.sqrt(np.maximum(worst.max(axis=0), 0.0))

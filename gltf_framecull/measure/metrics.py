@@ -102,9 +102,12 @@ class Poser:
         return Posed(self.bones.matrices(world), points, joint_positions(world, self.tracked))
 
 
-def pose_errors(bones: BonePoints, reference: Posed, posed: Posed) -> np.ndarray:
-    """[R] the largest probe error at each row between two poses of the same probes."""
-    error = largest_errors(bones, reference.bones, posed.bones)
+def pose_errors(
+    bones: BonePoints, reference: Posed, posed: Posed, limit: float | None = None
+) -> np.ndarray:
+    """[R] the largest probe error at each row between two poses of the same probes (with
+    `limit`: rows within it may report a bound ≤ limit, bones.largest_errors)."""
+    error = largest_errors(bones, reference.bones, posed.bones, limit)
     if posed.points.shape[1]:
         moved = np.linalg.norm(posed.points - reference.points, axis=-1).max(axis=1)
         error = np.maximum(error, moved)
@@ -161,6 +164,7 @@ class AnimationEvaluator(Poser):
     ) -> None:
         super().__init__(asset, asset.gltf["animations"][animation_index], parents, probes)
         self.samplers, self.frames, self.dense = samplers, frames, dense
+        self.limit: float | None = None  # the bound span_error answers pass or fail against
         self.parts = evaluation_parts(samplers.values())
         self.times = subdivide(frames, self.parts)
         stack = self.stack
@@ -198,9 +202,12 @@ class AnimationEvaluator(Poser):
             values.other[:, self._columns] = a + (b - a) * u[:, None]
         return values
 
-    def error_at(self, rows: np.ndarray, values: Stacked) -> np.ndarray:
-        """[R] the largest probe error at evaluation rows [R] of sampler values there."""
-        return pose_errors(self.bones, self.original(rows), self.pose(values))
+    def error_at(
+        self, rows: np.ndarray, values: Stacked, limit: float | None = None
+    ) -> np.ndarray:
+        """[R] the largest probe error at evaluation rows [R] of sampler values there (with
+        `limit`: exact above it, a bound ≤ limit at or below it)."""
+        return pose_errors(self.bones, self.original(rows), self.pose(values), limit)
 
     def error_of(self, values: Stacked, stop_above: float = np.inf) -> float:
         """Largest probe error over all evaluation times of sampler values [E rows]; it
@@ -223,15 +230,19 @@ class AnimationEvaluator(Poser):
 
     def span_error(self, frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """For each candidate frame, the largest probe error over the evaluation times
-        strictly between its neighbours `before` and `after` once it is removed."""
-        return self.interval_error(before, after)
+        strictly between its neighbours `before` and `after` once it is removed; exact where
+        it exceeds `self.limit` (the selection's bound), a bound ≤ it elsewhere."""
+        return self.interval_error(before, after, self.limit)
 
-    def interval_error(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    def interval_error(
+        self, before: np.ndarray, after: np.ndarray, limit: float | None = None
+    ) -> np.ndarray:
         """For each pair of kept frames, the largest probe error strictly between them when
-        the dense samplers are interpolated linearly from those two frames."""
+        the dense samplers are interpolated linearly from those two frames (with `limit`:
+        exact above it, a bound ≤ limit at or below it)."""
         rows, owner, offsets = span_rows(before, after, self.parts)
         distance = np.empty(rows.size)
         for part in self.slices(rows.size):
             values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])
-            distance[part] = self.error_at(rows[part], values)
+            distance[part] = self.error_at(rows[part], values, limit)
         return np.maximum.reduceat(distance, offsets)

@@ -364,7 +364,7 @@ def bone_points(probes: Probes) -> BonePoints:
         empty = BonePoints(np.zeros(0, np.int64), np.zeros((0, 4, 4)), np.zeros((0, 3)), [], 0)
         probes._bones = empty
         return empty
-    distinct, centroids, forms = group_points(
+    distinct, centroids, forms, corners = group_points(
         np.concatenate(ids).astype(np.int64), np.concatenate(points), np.concatenate(scales)
     )
     nodes, binds = np.empty(distinct.size, np.int64), np.tile(np.eye(4), (distinct.size, 1, 1))
@@ -375,7 +375,8 @@ def bone_points(probes: Probes) -> BonePoints:
         skin = max(s for s in skins if offsets[s] <= bone)
         nodes[k] = probes.skin_joints[skin][bone - offsets[skin]]
         binds[k] = probes.inverse_binds[skin][bone - offsets[skin]]
-    probes._bones = BonePoints(nodes, binds, centroids, forms, sum(f.shape[0] for f in forms))
+    count = sum(f.shape[0] for f in forms)
+    probes._bones = BonePoints(nodes, binds, centroids, forms, count, corners)
     return probes._bones
 
 

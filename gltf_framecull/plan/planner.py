@@ -90,7 +90,8 @@ def _plan_within_bound(
     plan.dense = dense
     rank = removal_rank(plan.sums, plan.deviations)
     if options.keys != "per-channel":
-        plan.kept = select_within_bound(rank, evaluator.span_error, bound * SELECTION_MARGIN)
+        evaluator.limit = bound * SELECTION_MARGIN
+        plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
     if options.keys != "shared":
         beat = None
         if options.keys != "per-channel":
