@@ -10,7 +10,9 @@ import numpy as np
 
 def normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternions [..., 4]; zero-length input stays zero."""
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    norm = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]
+    if norm.all():
+        return q / norm
     return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
 
 
@@ -22,7 +24,7 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     the spec's note applies: slerp turns into linear interpolation (then normalized).
     """
     q0, q1 = normalize(q0), normalize(q1)
-    d = np.sum(q0 * q1, axis=-1)
+    d = np.einsum("...i,...i->...", q0, q1)
     sign = np.where(d < 0.0, -1.0, 1.0)
     angle = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
     sin_angle = np.sin(angle)
