@@ -132,6 +132,12 @@ class Options:
         "bounding-box diagonal, at rest or (skinned) in the most bent animation frames "
         "(alone: decimate as far as that allows)",
     )
+    no_quantize: bool = _option(
+        False,
+        kind="switch",
+        help="error-bounded mode: keep rotation keys as floats (by default they are stored as "
+        "normalized 16-bit integers wherever the bound still holds, in core glTF)",
+    )
     force: bool = _option(
         False,
         kind="switch",

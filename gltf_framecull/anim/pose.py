@@ -26,11 +26,12 @@ from .sample import Channel, Sampler, channels, read_samplers
 from .stack import LocalTransforms, local_transforms
 
 
-def trs_matrices(local: LocalTransforms) -> np.ndarray:
-    """Local matrices T · R · S [F, N, 4, 4] from translation, rotation and scale."""
+def trs_matrices(local: LocalTransforms, renormalize: bool = True) -> np.ndarray:
+    """Local matrices T · R · S [F, N, 4, 4] from translation, rotation and scale (with
+    renormalize=False the quaternions are used as they are, as three.js does)."""
     frames, count = local.rotation.shape[:2]
     matrices = np.zeros((frames, count, 4, 4))
-    quaternion_matrices(local.rotation, out=matrices)
+    quaternion_matrices(local.rotation, out=matrices, renormalize=renormalize)
     matrices[..., :3, :3] *= local.scale[..., None, :]
     matrices[..., :3, 3] = local.translation
     matrices[..., 3, 3] = 1.0
@@ -46,9 +47,12 @@ def node_matrices(gltf: dict[str, Any]) -> dict[int, np.ndarray]:
     }
 
 
-def world_matrices(asset: Asset, local: LocalTransforms, parents: np.ndarray) -> np.ndarray:
-    """World matrices [F, N, 4, 4] of every node: parent world · local, root first."""
-    world = trs_matrices(local)
+def world_matrices(
+    asset: Asset, local: LocalTransforms, parents: np.ndarray, renormalize: bool = True
+) -> np.ndarray:
+    """World matrices [F, N, 4, 4] of every node: parent world · local, root first
+    (renormalize: see `trs_matrices`)."""
+    world = trs_matrices(local, renormalize)
     fixed, levels = _hierarchy(asset, parents)
     for index, matrix in fixed.items():
         world[:, index] = matrix

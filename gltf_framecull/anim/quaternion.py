@@ -16,13 +16,16 @@ def normalize(q: np.ndarray) -> np.ndarray:
     return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, renormalize: bool = True) -> np.ndarray:
     """Spherical linear interpolation [..., 4] along the shortest path (Appendix C).
 
     q0, q1: [..., 4] quaternions, normalized here (quantized keys are only nearly unit);
     u: fractions in [0, 1], broadcastable to q0.shape[:-1]. Where the angle is close to zero
     the spec's note applies: slerp turns into linear interpolation (then normalized).
+    renormalize=False: as three.js plays them (`slerp_as_threejs`).
     """
+    if not renormalize:
+        return slerp_as_threejs(q0, q1, u)
     q0, q1 = normalize(q0), normalize(q1)
     d = np.einsum("...i,...i->...", q0, q1)
     sign = np.where(d < 0.0, -1.0, 1.0)
@@ -35,6 +38,25 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     return normalize(w0[..., None] * q0 + w1[..., None] * q1)
 
 
+def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """three.js's `Quaternion.slerpFlat` [..., 4]: the keys as stored, not normalized; the
+    angle from their raw dot product; below 0.9995 a slerp that keeps their length, above
+    it a normalized lerp; equal keys are returned as they are."""
+    d = np.einsum("...i,...i->...", q0, q1)
+    q1 = np.where((d < 0)[..., None], -q1, q1)
+    d = np.abs(d)
+    u = np.broadcast_to(u, d.shape)
+    wide = d < 0.9995
+    angle = np.arccos(np.where(wide, d, 0.5))
+    w0 = np.where(wide, np.sin((1.0 - u) * angle) / np.sin(angle), 1.0 - u)
+    w1 = np.where(wide, np.sin(u * angle) / np.sin(angle), u)
+    mixed = w0[..., None] * q0 + w1[..., None] * q1
+    lerped = mixed / np.sqrt(np.einsum("...i,...i->...", mixed, mixed))[..., None]
+    result = np.where(wide[..., None], mixed, lerped)
+    same = np.all(q0 == q1, axis=-1)  # three.js compares the original q1, before the flip
+    return np.where(same[..., None], q0, result)
+
+
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Rotation angle [...] in radians, in [0, π], between quaternions a, b [..., 4] (not
     necessarily unit; q and -q are the same rotation)."""
@@ -43,10 +65,14 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
 
 
-def quaternion_matrices(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Rotation matrices [..., 3, 3] of quaternions [..., 4] (x, y, z, w; normalized here),
+def quaternion_matrices(
+    q: np.ndarray, out: np.ndarray | None = None, renormalize: bool = True
+) -> np.ndarray:
+    """Rotation matrices [..., 3, 3] of quaternions [..., 4] (x, y, z, w; normalized here,
+    or with renormalize=False used as they are, as three.js's `Matrix4.compose` does),
     written into `out` ([..., ≥3, ≥3], its top-left 3 × 3) when given."""
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    if renormalize:
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = np.moveaxis(q, -1, 0)
     if out is None:
         out = np.empty((*q.shape[:-1], 3, 3))

@@ -101,13 +101,16 @@ def read_sampler(
     return sampler
 
 
-def interpolate(path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+def interpolate(
+    path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray, renormalize: bool = True
+) -> np.ndarray:
     """LINEAR interpolation between key values a, b [F, C] at fractions u [F]: slerp for
-    rotations (C = 4 · S: S quaternions side by side), lerp otherwise (Appendix C; eq. 3 of
-    the paper at playback)."""
+    rotations (C = 4 · S: S quaternions side by side; renormalize=False as three.js does,
+    quaternion.slerp_as_threejs), lerp otherwise (Appendix C; eq. 3 of the paper at
+    playback)."""
     if path == "rotation":
         rows = a.shape[0]
-        q = slerp(a.reshape(rows, -1, 4), b.reshape(rows, -1, 4), u[:, None])
+        q = slerp(a.reshape(rows, -1, 4), b.reshape(rows, -1, 4), u[:, None], renormalize)
         return q.reshape(a.shape)
     return a + (b - a) * u[:, None]
 
@@ -123,13 +126,14 @@ def _segments(times: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return k, u
 
 
-def sample(sampler: Sampler, t: np.ndarray) -> np.ndarray:
+def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndarray:
     """Evaluate a sampler at times t [F] (seconds) → values [F, C] (for rotations C may be
     4 · S: S samplers with the same keys side by side, anim/stack.py).
 
     STEP holds the previous key; LINEAR lerps (slerps rotations); CUBICSPLINE is the
     spec's Hermite spline with tangents scaled by the key interval, rotations normalized.
-    Before the first key and after the last, the first / last value.
+    Before the first key and after the last, the first / last value. renormalize=False:
+    LINEAR rotations as three.js plays them (`interpolate`).
     """
     t = np.asarray(t, dtype=np.float64)
     values = sampler.key_values
@@ -140,7 +144,7 @@ def sample(sampler: Sampler, t: np.ndarray) -> np.ndarray:
         return values[k]
     k, u = _segments(sampler.times, t)
     if sampler.interpolation == "LINEAR":
-        return interpolate(sampler.path, values[k], values[k + 1], u)
+        return interpolate(sampler.path, values[k], values[k + 1], u, renormalize)
     span = (sampler.times[k + 1] - sampler.times[k])[:, None]
     u = u[:, None]
     u2, u3 = u * u, u * u * u

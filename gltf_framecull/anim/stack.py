@@ -118,9 +118,11 @@ class ChannelStack:
         values.update({index: stacked.other[:, c] for index, c in self.columns.items()})
         return values
 
-    def sample(self, samplers: Mapping[int, Sampler], t: np.ndarray) -> Stacked:
+    def sample(
+        self, samplers: Mapping[int, Sampler], t: np.ndarray, renormalize: bool = True
+    ) -> Stacked:
         """Every sampler at times t [R] (s): samplers with the same key times and
-        interpolation evaluated in one call of `sample`."""
+        interpolation evaluated in one call of `sample` (renormalize: see `sample`)."""
         groups: dict[tuple, list[int]] = {}
         for index, sampler in samplers.items():
             key = (sampler.interpolation, sampler.path == "rotation", sampler.times.tobytes())
@@ -129,7 +131,7 @@ class ChannelStack:
         for members in groups.values():
             first = samplers[members[0]]
             if len(members) == 1:
-                values[members[0]] = sample(first, t)
+                values[members[0]] = sample(first, t, renormalize)
                 continue
             joined = Sampler(
                 first.times,
@@ -137,7 +139,7 @@ class ChannelStack:
                 first.interpolation,
                 first.path,
             )
-            result = sample(joined, t)
+            result = sample(joined, t, renormalize)
             ends = np.cumsum([samplers[i].key_values.shape[-1] for i in members])
             values.update(zip(members, np.split(result, ends[:-1], axis=1), strict=True))
         return self.pack(values, np.asarray(t).size)

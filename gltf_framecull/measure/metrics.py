@@ -14,11 +14,12 @@ candidate's span and every probe point.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..anim.pose import joint_positions, tracked_nodes, world_matrices
+from ..anim.quantize import quantized as quantized_values
 from ..anim.quaternion import slerp
 from ..anim.sample import (
     Sampler,
@@ -95,9 +96,11 @@ class Poser:
         """Slices of `rows` evaluation rows small enough to pose at once."""
         return [slice(start, min(start + self.step, rows)) for start in range(0, rows, self.step)]
 
-    def pose(self, values: Stacked) -> Posed:
+    def pose(self, values: Stacked, renormalize: bool = True) -> Posed:
+        """What the probes see at sampler values [R rows] (renormalize=False: rotations as
+        three.js composes them, anim/pose.trs_matrices)."""
         local = self.stack.local(values)
-        world = world_matrices(self.asset, local, self.parents)
+        world = world_matrices(self.asset, local, self.parents, renormalize)
         points = position_probes(self.probes).positions(world, local.weights)
         return Posed(self.bones.matrices(world), points, joint_positions(world, self.tracked))
 
@@ -120,6 +123,8 @@ def vertex_error(
     """Largest probe error (every vertex through its hull points, virtual points) between
     the two files, at every frame of the original and the times between frames, and the
     largest distance of the tracked joints (the original's skin joints and animated nodes).
+    Where rotation keys are not unit (quantized), both files are also posed as three.js
+    plays them, which does not renormalize, and the larger error is kept.
 
     Both sides pose the same `probes`, built from the original (its vertices, skin
     influences, inverse bind matrices and morph offsets); the result gives only its nodes
@@ -132,15 +137,35 @@ def vertex_error(
         for asset in (original, result)
     ]
     sides[1].tracked = sides[0].tracked  # the original's joints, on both sides
+    modes = [True] + ([False] if any(_unit_keys_differ(s.samplers) for s in sides) else [])
     joints = 0.0
     for part in sides[0].slices(times.size):
         t = times[part]
-        reference, posed = (s.pose(s.stack.sample(s.samplers, t)) for s in sides)
-        per_time[part] = pose_errors(sides[0].bones, reference, posed)
-        if reference.joints.shape[1]:
-            moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
-            joints = max(joints, float(moved.max()))
+        for renormalize in modes:
+            reference, posed = (
+                s.pose(s.stack.sample(s.samplers, t, renormalize), renormalize) for s in sides
+            )
+            per_time[part] = np.maximum(
+                per_time[part], pose_errors(sides[0].bones, reference, posed)
+            )
+            if reference.joints.shape[1]:
+                moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
+                joints = max(joints, float(moved.max()))
     return PointError(times, per_time, float(per_time.max(initial=0.0)), joints)
+
+
+UNIT_TOLERANCE = 1e-6  # rotation keys longer or shorter than this play differently in three.js
+
+
+def _unit_keys_differ(samplers: dict[int, Sampler]) -> bool:
+    """Some rotation key is not unit to UNIT_TOLERANCE (quantized keys): runtimes that
+    renormalize and three.js, which does not, then show different poses."""
+    for sampler in samplers.values():
+        if sampler.path == "rotation":
+            lengths = np.sqrt(np.einsum("ki,ki->k", sampler.key_values, sampler.key_values))
+            if np.abs(lengths - 1.0).max() > UNIT_TOLERANCE:
+                return True
+    return False
 
 
 class AnimationEvaluator(Poser):
@@ -150,6 +175,8 @@ class AnimationEvaluator(Poser):
 
     `dense` samplers are the ones rebuilt from the kept frames (LINEAR interpolation between
     kept keys); all others are written losslessly and evaluate as in the original.
+    `quantized` rotation samplers are written as normalized SHORT (anim/quantize.py): their
+    kept values, and the keys of those written losslessly, are seen as they decode.
     """
 
     def __init__(
@@ -161,6 +188,7 @@ class AnimationEvaluator(Poser):
         samplers: dict[int, Sampler],
         frames: np.ndarray,
         dense: set[int],
+        quantized: frozenset[int] = frozenset(),
     ) -> None:
         super().__init__(asset, asset.gltf["animations"][animation_index], parents, probes)
         self.samplers, self.frames, self.dense = samplers, frames, dense
@@ -172,8 +200,18 @@ class AnimationEvaluator(Poser):
         self._slots = np.array([stack.slot[i] for i in sorted(dense) if i in stack.slot], int)
         spans = [stack.columns[i] for i in sorted(dense) if i in stack.columns]
         self._columns = np.array([c for s in spans for c in range(s.start, s.stop)], int)
+        self.quantized = quantized
+        stored = {
+            i: replace(s, values=quantized_values(s.values)) if i in quantized else s
+            for i, s in samplers.items()
+        }
+        self.base_values = stack.sample(stored, self.times) if quantized else self.eval_values
         at_frames = self.eval_values.take(slice(0, None, self.parts))
         self._frame_rotation = at_frames.rotation[:, self._slots]
+        turning = [i for i in sorted(dense) if i in stack.slot]  # in the order of _slots
+        rounded = [k for k, i in enumerate(turning) if i in quantized]
+        if rounded:
+            self._frame_rotation[:, rounded] = quantized_values(self._frame_rotation[:, rounded])
         self._frame_other = at_frames.other[:, self._columns]
         self._target: Posed | None = None
         rows = self.times.size
@@ -193,7 +231,7 @@ class AnimationEvaluator(Poser):
         after) [R]: the dense samplers interpolated between those frames (eq. 3)."""
         t0, t1 = self.frames[before], self.frames[after]
         u = (self.times[rows] - t0) / (t1 - t0)
-        values = self.eval_values.take(rows)
+        values = self.base_values.take(rows)
         if self._slots.size:
             a, b = self._frame_rotation[before], self._frame_rotation[after]
             values.rotation[:, self._slots] = slerp(a, b, u[:, None])

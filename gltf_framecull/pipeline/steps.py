@@ -142,13 +142,15 @@ def measure_and_repair(run: Run) -> None:
         restore = {
             p.index: frames_to_restore(p, errors[p.index].per_time, bound) for p in run.plans
         }
-        over = [p for p in run.plans if p.per_channel and errors[p.index].maximum > bound]
+        over = [p for p in run.plans if errors[p.index].maximum > bound]
         if not any(r.size for r in restore.values()) and not over:
             break
-        for p in run.plans:
-            if p.per_channel and errors[p.index].maximum > bound:
+        for p in over:
+            if p.per_channel:
                 p.per_channel = None  # fall back to the verified shared frames
-            elif not p.per_channel:
+            elif p.quantized and (not restore[p.index].size or attempt == MAX_REPAIRS - 1):
+                p.quantized = frozenset()  # at its kept frames, or last: float rotations
+            else:
                 p.kept[restore[p.index]] = True
 
 

@@ -25,7 +25,7 @@ from ..gltf.document import Asset
 from ..measure.metrics import AnimationEvaluator
 from ..options import Options
 from .share import per_channel_samplers, sampler_bytes
-from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers
+from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers, quantizable
 
 
 def frame_scores(
@@ -73,24 +73,39 @@ def plan_animation(
     return plan
 
 
+def _evaluator(asset: Asset, plan: AnimationPlan, geometry: Geometry) -> AnimationEvaluator:
+    """The error oracle of a plan's dense and quantized samplers."""
+    return AnimationEvaluator(
+        asset, plan.index, geometry.parents, geometry.probes, plan.samplers, plan.frames,
+        plan.dense, plan.quantized,
+    )
+
+
 def _plan_within_bound(
     asset: Asset, plan: AnimationPlan, options: Options, geometry: Geometry, bound: float
 ) -> None:
     """Fill `plan` (all frames kept) in the error-bounded mode: its dense samplers, its
     kept frames and, unless `keys` is "shared", its own keys per sampler when they win."""
-    samplers, frames, index = plan.samplers, plan.frames, plan.index
-    dense = {i for i, s in samplers.items() if is_dense(s, frames.size)}
-    probes, parents = geometry.probes, geometry.parents
-    evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
-    splines = {i for i in dense if samplers[i].interpolation == "CUBICSPLINE"}
-    if splines and evaluator.all_frames_error() > bound * SELECTION_MARGIN:
-        # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE.
-        dense -= splines
-        evaluator = AnimationEvaluator(asset, index, parents, probes, samplers, frames, dense)
-    plan.dense = dense
+    samplers, frames = plan.samplers, plan.frames
+    limit = bound * SELECTION_MARGIN
+    plan.dense = {i for i, s in samplers.items() if is_dense(s, frames.size)}
+    if not options.no_quantize:
+        plan.quantized = quantizable(asset, plan)
+    evaluator = _evaluator(asset, plan, geometry)
+    splines = {i for i in plan.dense if samplers[i].interpolation == "CUBICSPLINE"}
+    if (splines or plan.quantized) and evaluator.all_frames_error() > limit:
+        # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE;
+        # or the bound is too tight for 16-bit rotations: keep floats.
+        if splines:
+            plan.dense -= splines
+            plan.quantized -= splines
+        evaluator = _evaluator(asset, plan, geometry)
+        if plan.quantized and evaluator.all_frames_error() > limit:
+            plan.quantized = frozenset()
+            evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     if options.keys != "per-channel":
-        evaluator.limit = bound * SELECTION_MARGIN
+        evaluator.limit = limit
         plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
     if options.keys != "shared":
         beat = None

@@ -21,7 +21,7 @@ from ..gltf.accessors import COMPONENT_DTYPES
 from ..gltf.document import Asset
 from ..measure.metrics import AnimationEvaluator
 from . import perchannel
-from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers
+from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers, stored_as
 
 SHARE_START, SHARE_STEP, SHARE_ATTEMPTS = 4.0, 4.0, 5
 
@@ -103,6 +103,7 @@ class ShareSearch:
         new = _attempt_samplers(
             self.asset, self.plan, self.geometry, self.rank, self.target * factor, self.lossless
         )
+        new = stored_as(new, self.plan.quantized)
         if bytes_first and self.beat_bytes is not None and sampler_bytes(new) >= self.beat_bytes:
             return new, np.nan
         evaluator = self.evaluator

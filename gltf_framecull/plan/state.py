@@ -6,12 +6,14 @@ frames, which a runtime interpolates back).
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from ..anim.rewrite import NewSampler, rewrite_sampler
+from ..anim.quantize import SHORT
+from ..anim.quantize import quantized as quantized_values
+from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler
 from ..anim.sample import Sampler
 from ..anim.select import Selection
 from ..gltf.accessors import FLOAT
@@ -32,6 +34,7 @@ class AnimationPlan:
     dense: set[int]
     selection: Selection | None = None
     per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
+    quantized: frozenset[int] = frozenset()  # rotation samplers written as normalized SHORT
     sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
     deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
 
@@ -86,7 +89,39 @@ def new_samplers(
             bool(output.get("normalized", False)),
             lossless=lossless_all or (bounded and sampler_index not in plan.dense),
         )
-    return new
+    return stored_as(new, plan.quantized)
+
+
+def quantizable(asset: Asset, plan: AnimationPlan) -> frozenset[int]:
+    """The rotation samplers that can be written as normalized SHORT: stored as float, not
+    constant (a constant keeps its exact value, maybe the rest value), and written as LINEAR
+    or STEP keys (CUBICSPLINE tangents are not unit quaternions)."""
+    animation = asset.gltf["animations"][plan.index]
+    found = set()
+    for index, sampler in plan.samplers.items():
+        output = asset.gltf["accessors"][animation["samplers"][index]["output"]]
+        if (
+            sampler.path == "rotation"
+            and output.get("componentType", FLOAT) == FLOAT
+            and not is_constant(sampler)
+            and (sampler.interpolation != "CUBICSPLINE" or index in plan.dense)
+        ):
+            found.add(index)
+    return frozenset(found)
+
+
+def stored_as(new: dict[int, NewSampler], quantized: frozenset[int]) -> dict[int, NewSampler]:
+    """The samplers with those in `quantized` as normalized SHORT, their values as they
+    decode (the writer encodes them back to the same codes)."""
+    result = dict(new)
+    for index in quantized & new.keys():
+        sampler = new[index]
+        if not sampler.constant and sampler.interpolation != "CUBICSPLINE":
+            result[index] = replace(
+                sampler, values=quantized_values(sampler.values), component_type=SHORT,
+                normalized=True,
+            )
+    return result
 
 
 def frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> np.ndarray:
