@@ -20,6 +20,7 @@ import numpy as np
 
 from ..anim.pose import joint_positions, tracked_nodes, world_matrices
 from ..anim.quantize import quantized as quantized_values
+from ..anim.quantize import stored_values
 from ..anim.quaternion import slerp
 from ..anim.sample import (
     Sampler,
@@ -175,8 +176,9 @@ class AnimationEvaluator(Poser):
 
     `dense` samplers are the ones rebuilt from the kept frames (LINEAR interpolation between
     kept keys); all others are written losslessly and evaluate as in the original.
-    `quantized` rotation samplers are written as normalized SHORT (anim/quantize.py): their
-    kept values, and the keys of those written losslessly, are seen as they decode.
+    `quantized` samplers {index: component type} are written as normalized integers
+    (anim/quantize.py): their kept values, and the keys of those written losslessly, are
+    seen as they decode.
     """
 
     def __init__(
@@ -188,7 +190,7 @@ class AnimationEvaluator(Poser):
         samplers: dict[int, Sampler],
         frames: np.ndarray,
         dense: set[int],
-        quantized: frozenset[int] = frozenset(),
+        quantized: dict[int, int] | None = None,
     ) -> None:
         super().__init__(asset, asset.gltf["animations"][animation_index], parents, probes)
         self.samplers, self.frames, self.dense = samplers, frames, dense
@@ -200,9 +202,12 @@ class AnimationEvaluator(Poser):
         self._slots = np.array([stack.slot[i] for i in sorted(dense) if i in stack.slot], int)
         spans = [stack.columns[i] for i in sorted(dense) if i in stack.columns]
         self._columns = np.array([c for s in spans for c in range(s.start, s.stop)], int)
+        quantized = quantized or {}
         self.quantized = quantized
         stored = {
-            i: replace(s, values=quantized_values(s.values)) if i in quantized else s
+            i: replace(s, values=stored_values(s.path, s.values, quantized[i]))
+            if i in quantized and s.interpolation != "CUBICSPLINE"
+            else s
             for i, s in samplers.items()
         }
         self.base_values = stack.sample(stored, self.times) if quantized else self.eval_values
@@ -213,6 +218,14 @@ class AnimationEvaluator(Poser):
         if rounded:
             self._frame_rotation[:, rounded] = quantized_values(self._frame_rotation[:, rounded])
         self._frame_other = at_frames.other[:, self._columns]
+        start = 0
+        for index in sorted(dense):
+            if index in stack.columns:
+                width = stack.columns[index].stop - stack.columns[index].start
+                if index in quantized:
+                    block = self._frame_other[:, start : start + width]
+                    block[...] = stored_values("weights", block, quantized[index])
+                start += width
         self._target: Posed | None = None
         rows = self.times.size
         if rows * (self.bones.size * 12 + position_probes(probes).count * 3) * 8 <= CACHE_BYTES:

@@ -149,7 +149,7 @@ def measure_and_repair(run: Run) -> None:
             if p.per_channel:
                 p.per_channel = None  # fall back to the verified shared frames
             elif p.quantized and (not restore[p.index].size or attempt == MAX_REPAIRS - 1):
-                p.quantized = frozenset()  # at its kept frames, or last: float rotations
+                p.quantized = {}  # over at its kept frames, or at the last repair: floats
             else:
                 p.kept[restore[p.index]] = True
 

@@ -98,10 +98,10 @@ def _plan_within_bound(
         # or the bound is too tight for 16-bit rotations: keep floats.
         if splines:
             plan.dense -= splines
-            plan.quantized -= splines
+            plan.quantized = {i: k for i, k in plan.quantized.items() if i not in splines}
         evaluator = _evaluator(asset, plan, geometry)
         if plan.quantized and evaluator.all_frames_error() > limit:
-            plan.quantized = frozenset()
+            plan.quantized = {}
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     if options.keys != "per-channel":

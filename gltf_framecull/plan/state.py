@@ -6,13 +6,12 @@ frames, which a runtime interpolates back).
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..anim.quantize import SHORT
-from ..anim.quantize import quantized as quantized_values
+from ..anim.quantize import SHORT, stored_values, weight_component
 from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler
 from ..anim.sample import Sampler
 from ..anim.select import Selection
@@ -34,7 +33,7 @@ class AnimationPlan:
     dense: set[int]
     selection: Selection | None = None
     per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
-    quantized: frozenset[int] = frozenset()  # rotation samplers written as normalized SHORT
+    quantized: dict[int, int] = field(default_factory=dict)  # sampler → normalized type
     sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
     deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
 
@@ -92,35 +91,37 @@ def new_samplers(
     return stored_as(new, plan.quantized)
 
 
-def quantizable(asset: Asset, plan: AnimationPlan) -> frozenset[int]:
-    """The rotation samplers that can be written as normalized SHORT: stored as float, not
-    constant (a constant keeps its exact value, maybe the rest value), and written as LINEAR
-    or STEP keys (CUBICSPLINE tangents are not unit quaternions)."""
+def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
+    """The samplers that can be written as normalized 16-bit integers, with the component
+    type: rotations (SHORT) and morph weights in [0, 1] or [−1, 1] (UNSIGNED_SHORT, SHORT)
+    stored as float, not constant (a constant keeps its exact value, maybe the rest value),
+    and written as LINEAR or STEP keys (CUBICSPLINE tangents are not values)."""
     animation = asset.gltf["animations"][plan.index]
-    found = set()
+    found = {}
     for index, sampler in plan.samplers.items():
         output = asset.gltf["accessors"][animation["samplers"][index]["output"]]
         if (
-            sampler.path == "rotation"
-            and output.get("componentType", FLOAT) == FLOAT
-            and not is_constant(sampler)
-            and (sampler.interpolation != "CUBICSPLINE" or index in plan.dense)
+            output.get("componentType", FLOAT) != FLOAT
+            or is_constant(sampler)
+            or (sampler.interpolation == "CUBICSPLINE" and index not in plan.dense)
         ):
-            found.add(index)
-    return frozenset(found)
+            continue
+        if sampler.path == "rotation":
+            found[index] = SHORT
+        elif sampler.path == "weights" and (kind := weight_component(sampler.key_values)):
+            found[index] = kind
+    return found
 
 
-def stored_as(new: dict[int, NewSampler], quantized: frozenset[int]) -> dict[int, NewSampler]:
-    """The samplers with those in `quantized` as normalized SHORT, their values as they
-    decode (the writer encodes them back to the same codes)."""
+def stored_as(new: dict[int, NewSampler], quantized: dict[int, int]) -> dict[int, NewSampler]:
+    """The samplers with those in `quantized` as normalized integers of their component
+    type, their values as they decode (the writer encodes them back to the same codes)."""
     result = dict(new)
-    for index in quantized & new.keys():
-        sampler = new[index]
+    for index in quantized.keys() & new.keys():
+        sampler, kind = new[index], quantized[index]
         if not sampler.constant and sampler.interpolation != "CUBICSPLINE":
-            result[index] = replace(
-                sampler, values=quantized_values(sampler.values), component_type=SHORT,
-                normalized=True,
-            )
+            values = stored_values(sampler.path, sampler.values, kind)
+            result[index] = replace(sampler, values=values, component_type=kind, normalized=True)
     return result
 
 
