@@ -138,14 +138,16 @@ def vertex_error(
         for asset in (original, result)
     ]
     sides[1].tracked = sides[0].tracked  # the original's joints, on both sides
-    modes = [True] + ([False] if any(_unit_keys_differ(s.samplers) for s in sides) else [])
+    differ = [_unit_keys_differ(s.samplers) for s in sides]
+    modes = [True] + ([False] if any(differ) else [])
     joints = 0.0
     for part in sides[0].slices(times.size):
         t = times[part]
+        reference = None
         for renormalize in modes:
-            reference, posed = (
-                s.pose(s.stack.sample(s.samplers, t, renormalize), renormalize) for s in sides
-            )
+            if reference is None or differ[0]:  # unit keys pose the same both ways
+                reference = _pose_at(sides[0], t, renormalize)
+            posed = _pose_at(sides[1], t, renormalize)
             per_time[part] = np.maximum(
                 per_time[part], pose_errors(sides[0].bones, reference, posed)
             )
@@ -153,6 +155,11 @@ def vertex_error(
                 moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
                 joints = max(joints, float(moved.max()))
     return PointError(times, per_time, float(per_time.max(initial=0.0)), joints)
+
+
+def _pose_at(poser: Poser, t: np.ndarray, renormalize: bool) -> Posed:
+    """The pose of `poser`'s animation at times t [R] (s)."""
+    return poser.pose(poser.stack.sample(poser.samplers, t, renormalize), renormalize)
 
 
 UNIT_TOLERANCE = 1e-6  # rotation keys longer or shorter than this play differently in three.js
