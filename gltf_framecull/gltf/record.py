@@ -2,7 +2,7 @@
 
 Every output carries `asset.extras["gltf-framecull"] = {"version", "settings", "animations"}`:
 - `settings`: every option of `Options` that shapes the output (role OUTPUT) and is not
-  None, with the mode filled in with its default and a preset expanded (`cull()` and
+  None (nor a switch left off), with the mode filled in with its default and a preset expanded (`cull()` and
   `cull(max_error_rel=0.001)` both record `{"max_error_rel": 0.001, "keys": "auto"}`; the
   preset's name is not recorded, its values are). An option missing from a record had its
   default there;
@@ -81,7 +81,7 @@ def stamp(asset: Asset, settings: dict[str, Any]) -> str:
         return "asset.extras is not an object: no record written, the file will be processed again"
     extras[RECORD_KEY] = {
         "version": __version__,
-        "settings": {k: v for k, v in settings.items() if v is not None},
+        "settings": {k: v for k, v in settings.items() if v is not None and v is not False},
         "animations": animation_digest(asset),
     }
     return ""
