@@ -199,8 +199,8 @@ STRUCTURE = [
                              "values": {"bufferView": 4, "byteOffset": 428}},
      "/accessors/0/sparse/values: data ends at byte 440"),
     ("/extensionsRequired", ["EXT_unknown_thing"], "/extensionsRequired/0: EXT_unknown_thing"),
-    ("/extensionsUsed", ["KHR_draco_mesh_compression"], "is not decoded yet"),
-    ("/extensionsUsed", ["EXT_meshopt_compression"], "EXT_meshopt_compression is not decoded"),
+    ("/extensionsRequired", ["KHR_draco_mesh_compression"], ""),  # decoded (test_compressed.py)
+    ("/extensionsRequired", ["EXT_meshopt_compression"], ""),
     ("/extras", json.loads("[" * 150 + "]" * 150), ""),  # accepted: below the depth limit
     ("/asset/version", "1.0", "/asset/version: '1.0': only glTF 2.x"),
     ("/scene", 3, "/scene: 3 is not a valid index into /scenes"),

@@ -2,7 +2,9 @@
 
 The one accessor decoder of the project: every stage reads accessor data through
 `read_accessor`, which handles every component type, `normalized` integers, `byteStride`,
-matrix column padding, sparse accessors and accessors without a bufferView (zeros).
+matrix column padding, sparse accessors, accessors without a bufferView (zeros), and
+compressed data: meshopt bufferViews (meshopt.py) and Draco primitives (draco.py) are read
+decoded.
 The one accessor writer is `AccessorWriter` (new animation samplers and new mesh geometry).
 """
 
@@ -14,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from . import draco
 from .document import Asset, AssetError
 from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, column_layout, element_size
+from .meshopt import view_data
 
 __all__ = ["COMPONENT_DTYPES", "TYPE_COMPONENTS", "element_size"]
 
@@ -30,11 +34,15 @@ NORMALIZED_DIVISOR: dict[int, float] = {5120: 127.0, 5121: 255.0, 5122: 32767.0,
 
 
 def _buffer_view_bytes(asset: Asset, view_index: int) -> tuple[bytes, int, int, int | None]:
-    """(buffer bytes, view offset, view length, byteStride) of a bufferView."""
+    """(buffer bytes, view offset, view length, byteStride) of a bufferView; a compressed
+    one's decoded bytes."""
     views = asset.gltf.get("bufferViews", [])
     if not 0 <= view_index < len(views):
         raise AssetError(asset.path, f"bufferView {view_index} does not exist")
     view = views[view_index]
+    decoded = view_data(asset, view_index)
+    if decoded is not None:
+        return decoded, 0, len(decoded), view.get("byteStride")
     buffer_index = view.get("buffer", -1)
     if not 0 <= buffer_index < len(asset.buffers):
         raise AssetError(asset.path, f"bufferView {view_index} names missing buffer")
@@ -111,13 +119,16 @@ def _decode(asset: Asset, index: int, raw: bool) -> np.ndarray:
         count = int(accessor["count"])
     except KeyError as exc:
         raise AssetError(asset.path, f"accessor {index} has a bad or missing {exc}") from exc
-    if "bufferView" in accessor:
+    stored = draco.decoded_values(asset, index)  # its bufferView, if any, is a fallback
+    if stored is not None:
+        values = stored.copy()
+    elif "bufferView" in accessor:
         values = _read_elements(
             asset, accessor["bufferView"], accessor.get("byteOffset", 0), count, accessor
         )
     else:
         values = np.zeros((count, components), dtype)
-    sparse = accessor.get("sparse")
+    sparse = accessor.get("sparse") if stored is None else None
     if sparse:
         values = values.copy()
         n = int(sparse["count"])

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import draco, meshopt
 from .framing import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, parse_glb, parse_json
 from .problems import AssetError, pointer
 from .semantics import check_contents, check_semantics
@@ -65,11 +66,15 @@ def resolve_uri(path: Path, base_dir: Path, uri: str) -> Path:
     return base_dir / relative_file(path, uri, "")
 
 
-def _buffer_bytes(path: Path, index: int, buffer: dict[str, Any], binary: bytes | None) -> bytes:
+def _buffer_bytes(path: Path, doc: dict[str, Any], index: int, binary: bytes | None) -> bytes:
     """The bytes of buffer `index` (checked by strict.check_document): the GLB chunk, a
-    data URI or a file confined to the asset's folder."""
+    data URI or a file confined to the asset's folder; none (b"") for a meshopt fallback
+    buffer without data, which only compressed bufferViews use (meshopt.fallback_only)."""
+    buffer = doc["buffers"][index]
     where, uri, length = pointer("buffers", index), buffer.get("uri"), buffer["byteLength"]
     if uri is None:
+        if (index != 0 or binary is None) and meshopt.fallback_only(doc, index):
+            return b""
         if index != 0 or binary is None:
             raise AssetError(path, "buffer has no uri and no GLB binary chunk", where)
         content = binary
@@ -90,7 +95,8 @@ def read_asset(path: str | os.PathLike[str]) -> Asset:
 
 def parse_asset(path: Path, data: bytes) -> Asset:
     """Parse the bytes of a .glb or .gltf file named `path` (used to resolve URIs): the
-    framing, the whole document's structure (strict.py), then the buffers."""
+    framing, the whole document's structure (strict.py), the buffers, then the compressed
+    data (meshopt.py, draco.py) and what needs the bytes (semantics.py)."""
     if data[:4] == GLB_MAGIC:
         doc, binary = parse_glb(path, data)
         pretty = False
@@ -99,11 +105,13 @@ def parse_asset(path: Path, data: bytes) -> Asset:
         pretty = re.search(rb'^\s*[{\[]\s*\n\s+"', data[:256]) is not None
     check_document(path, doc)
     check_semantics(path, doc)
-    buffers = [_buffer_bytes(path, i, b, binary) for i, b in enumerate(doc.get("buffers", []))]
+    buffers = [_buffer_bytes(path, doc, i, binary) for i in range(len(doc.get("buffers", [])))]
     embedded = bool(buffers) and all(
         not isinstance(b.get("uri"), str) or b["uri"].startswith("data:") for b in doc["buffers"]
     )
     asset = Asset(path, doc, buffers, path.parent, pretty_json=pretty, embedded_buffers=embedded)
+    meshopt.decode_all(asset)
+    draco.decode_all(asset)
     check_contents(asset)
     return asset
 
@@ -174,7 +182,8 @@ def write_asset(
     """Write `asset` to `path`: GLB for `.glb`, JSON + buffers for `.gltf`. Returns the
     bytes written (the file and its buffer file; copied images not counted).
 
-    The asset must have at most one buffer (the rewrite stage merges buffers). For `.gltf`
+    The asset must have at most one buffer with data (the rewrite stage merges buffers);
+    the others are meshopt fallback buffers without data (prune.py). For `.gltf`
     the buffer is embedded as a data URI when the input's buffers were embedded, otherwise
     written next to the file as `<stem>.bin`, or at the relative `buffer_uri` when given.
     External images are copied next to the output when it goes to another folder. Nothing
@@ -199,7 +208,7 @@ def serialize(
     for key in [k for k, v in doc.items() if v == []]:
         del doc[key]  # an empty top-level array is not valid glTF (what pruning left)
     binary = asset.buffers[0] if asset.buffers else None
-    if len(asset.buffers) > 1:
+    if any(asset.buffers[1:]):  # empty: a meshopt fallback buffer without data
         raise ValueError("write_asset expects the buffers to be merged into one")
     files: dict[Path, bytes] = {}
     if path.suffix.lower() == ".glb":

@@ -8,6 +8,14 @@ References are looked up in the core schema and in the extensions known to hold 
 bufferView indices (KHR_draco_mesh_compression, EXT_mesh_gpu_instancing). An extension we
 do not know may hold indices we cannot see: if any such extension object in the document
 holds an integer, nothing is removed or renumbered and the new data is only appended.
+
+Compressed data is copied as it came: a Draco bitstream is an ordinary bufferView; a
+meshopt bufferView's compressed bytes go into the one buffer too (its extension's `buffer`
+and `byteOffset` renumbered), and its decoded layout either stays in that buffer, when the
+input had uncompressed fallback data, or is laid out in a fallback buffer without data
+(`fallback: true`, no uri), as gltfpack writes it. A compression extension that nothing
+uses any more (every Draco primitive decimated, every compressed bufferView pruned) leaves
+`extensionsUsed` and `extensionsRequired`.
 """
 
 from __future__ import annotations
@@ -15,11 +23,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
+from . import draco, meshopt
 from .accessors import data_bytes
-from .strict import KEEPABLE_EXTENSIONS
+from .strict import COMPRESSED, KEEPABLE_EXTENSIONS
 
-# the strict reader refuses a Draco file (not decoded yet); its references are known here
-EXTENSIONS_WITHOUT_HIDDEN_REFERENCES = KEEPABLE_EXTENSIONS | {"KHR_draco_mesh_compression"}
+# Draco's attribute ids are not indices; meshopt's buffer index is renumbered here
+EXTENSIONS_WITHOUT_HIDDEN_REFERENCES = KEEPABLE_EXTENSIONS | set(COMPRESSED)
 
 Slot = tuple[dict[str, Any], str]
 
@@ -122,24 +131,69 @@ def repack(doc: dict[str, Any], buffers: list[bytes]) -> tuple[bytes, list[str]]
     else:
         doc["accessors"] = _compact(doc.get("accessors", []), list(accessor_slots(doc)))
         doc["bufferViews"] = _compact(doc.get("bufferViews", []), list(buffer_view_slots(doc)))
-    merged = bytearray()
+    merged, fallbacks = bytearray(), {}  # fallbacks: name → [buffer index, length]
     for view in doc.get("bufferViews", []):
-        offset = view.get("byteOffset", 0)
-        content = buffers[view["buffer"]][offset : offset + view["byteLength"]]
-        merged += b"\0" * ((offset % 4 - len(merged)) % 4)
-        view["buffer"] = 0
-        view["byteOffset"] = len(merged)
-        merged += content
-        if view["byteOffset"] == 0:
-            del view["byteOffset"]
+        found = meshopt.extension(view)
+        if found is not None:
+            _place(merged, found[1], 0, buffers[found[1]["buffer"]])
+            if not buffers[view["buffer"]]:  # its decoded layout goes in a fallback buffer
+                layout = fallbacks.setdefault(found[0], [1 + len(fallbacks), 0])
+                layout[1] = _reserve(view, *layout)
+                continue
+        _place(merged, view, 0, buffers[view["buffer"]])
     merged += b"\0" * (-len(merged) % 4)
+    doc["buffers"] = [_first_buffer(doc, len(merged))] if merged else []
+    for name, (_, length) in fallbacks.items():
+        doc["buffers"].append({"byteLength": length, "extensions": {name: {"fallback": True}}})
+    if not doc["buffers"]:
+        doc.pop("buffers", None)
+    _drop_unused_compression(doc)
+    return bytes(merged), warnings
+
+
+def _place(out: bytearray, holder: dict[str, Any], buffer: int, source: bytes) -> None:
+    """Append the bytes `holder` (a bufferView or a meshopt extension object) names in
+    `source` to `out`, at the same offset modulo 4, and point `holder` there in `buffer`."""
+    offset, length = holder.get("byteOffset", 0), holder["byteLength"]
+    out += b"\0" * ((offset % 4 - len(out)) % 4)
+    holder["buffer"], holder["byteOffset"] = buffer, len(out)
+    out += source[offset : offset + length]
+    if holder["byteOffset"] == 0:
+        del holder["byteOffset"]
+
+
+def _reserve(view: dict[str, Any], buffer: int, end: int) -> int:
+    """Lay `view` out at `end` of fallback buffer `buffer` (same offset modulo 4); returns
+    the new end."""
+    start = end + (view.get("byteOffset", 0) % 4 - end) % 4
+    view["buffer"], view["byteOffset"] = buffer, start
+    if start == 0:
+        del view["byteOffset"]
+    return start + view["byteLength"]
+
+
+def _first_buffer(doc: dict[str, Any], length: int) -> dict[str, Any]:
+    """The merged buffer's object: the first buffer's, without uri or fallback tag."""
     first = dict(doc["buffers"][0]) if doc.get("buffers") else {}
     first.pop("uri", None)
-    first["byteLength"] = len(merged)
-    doc["buffers"] = [first] if merged else []
-    if not merged:
-        doc.pop("buffers", None)
-    return bytes(merged), warnings
+    first["byteLength"] = length
+    extensions = {k: v for k, v in first.get("extensions", {}).items() if k not in meshopt.NAMES}
+    first.pop("extensions", None)
+    if extensions:
+        first["extensions"] = extensions
+    return first
+
+
+def _drop_unused_compression(doc: dict[str, Any]) -> None:
+    """Compression extensions no primitive or bufferView uses any more leave the lists."""
+    used = {meshopt.extension(v)[0] for v in doc.get("bufferViews", []) if meshopt.extension(v)}
+    if draco.compressed_primitives(doc):
+        used.add(draco.NAME)
+    for key in ("extensionsUsed", "extensionsRequired"):
+        if key in doc:
+            doc[key] = [n for n in doc[key] if n not in COMPRESSED or n in used]
+            if not doc[key]:
+                del doc[key]
 
 
 def animation_bytes(doc: dict[str, Any]) -> int:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .draco import owned_accessors
 from .layout import element_size
 from .problems import AssetError, pointer
 
@@ -74,8 +75,11 @@ def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any],
 def check_semantics(path: Path, doc: dict[str, Any]) -> None:
     """Attribute and skin accessors of the types the mesh and skinning code read."""
     accessors = doc.get("accessors", [])
+    compressed = owned_accessors(doc)  # their data is Draco's (draco.py), not zeros
     for i, accessor in enumerate(accessors):
-        if "bufferView" not in accessor and accessor["count"] * element_size(accessor) > ZEROS:
+        if "bufferView" in accessor or i in compressed:
+            continue
+        if accessor["count"] * element_size(accessor) > ZEROS:
             raise AssetError(path, f"{accessor['count']} elements without data", f"/accessors/{i}")
     for i, mesh in enumerate(doc.get("meshes", [])):
         for j, primitive in enumerate(mesh["primitives"]):

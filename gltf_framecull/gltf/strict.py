@@ -4,9 +4,9 @@ since the tool reads accessors and rewrites indices across all of it.
 JSON types of every property the tool reads, every index an integer in range (not a bool,
 a float, a negative number or null), the accessor / bufferView / buffer layout (offsets,
 alignment, strides, lengths, sparse storage), `extensionsRequired` the tool can keep, and
-no compressed data it cannot decode yet. A problem is an `AssetError` with the JSON pointer
-(`/accessors/12/byteOffset: -4 is negative`). `check_contents` checks what needs the bytes:
-index and joint values in range.
+the extension objects of compressed data (meshopt.py, draco.py). A problem is an
+`AssetError` with the JSON pointer (`/accessors/12/byteOffset: -4 is negative`).
+`check_contents` checks what needs the bytes: index and joint values in range.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from . import draco, meshopt
 from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, element_size
 from .problems import AssetError
 from .source import IMAGE_TYPES, confined_file
@@ -35,8 +36,7 @@ KEEPABLE_EXTENSIONS = frozenset(
         "KHR_node_visibility",
     }
 )
-DECOMPRESS = "decompress the file first (e.g. gltf-transform copy)"
-COMPRESSED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
+COMPRESSED = (draco.NAME, *meshopt.NAMES)  # decoded (draco.py, meshopt.py), written as they came
 TOP_LISTS = (
     "accessors", "animations", "buffers", "bufferViews", "cameras", "images", "materials",
     "meshes", "nodes", "samplers", "scenes", "skins", "textures",
@@ -155,12 +155,9 @@ class _Check:
             self.array(doc, name, "", of=str)
         self.obj(doc, "extensions", "")
         self.index(doc, "scene", "", "scenes")
-        used = set(doc.get("extensionsUsed", [])) | set(doc.get("extensionsRequired", []))
-        for name in COMPRESSED:
-            if name in used:
-                self.fail("/extensionsUsed", f"{name} is not decoded yet; {DECOMPRESS}")
         for i, name in enumerate(doc.get("extensionsRequired", [])):
-            if name not in KEEPABLE_EXTENSIONS and not name.startswith("KHR_materials_"):
+            keepable = name in KEEPABLE_EXTENSIONS or name in COMPRESSED
+            if not keepable and not name.startswith("KHR_materials_"):
                 self.fail(f"/extensionsRequired/{i}", f"{name} is required but not supported")
 
     def buffers(self) -> None:
@@ -250,8 +247,7 @@ class _Check:
                 self.fail(f"{where}/primitives", "a mesh needs at least one primitive")
             for j, primitive in enumerate(primitives):
                 at = f"{where}/primitives/{j}"
-                if COMPRESSED[0] in (self.obj(primitive, "extensions", at) or {}):
-                    self.fail(at, f"{COMPRESSED[0]} is not decoded yet; {DECOMPRESS}")
+                self.obj(primitive, "extensions", at)
                 attributes = self.obj(primitive, "attributes", at, required=True)
                 for name in attributes:
                     self.index(attributes, name, f"{at}/attributes", "accessors")
@@ -347,3 +343,5 @@ def check_document(path: Path, doc: dict[str, Any]) -> None:
     check.nodes()
     check.animations()
     check.images_and_textures()
+    meshopt.check_views(check)
+    draco.check_primitives(check)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..gltf.accessors import ELEMENT_ARRAY_BUFFER, AccessorWriter
 from ..gltf.document import Asset, AssetError
+from ..gltf.draco import NAME as DRACO
 from ..gltf.primitives import TRIANGLES, primitive_triangles
 from ..results import PrimitiveReport, PrimitiveStatus
 from .poses import mesh_skins, skin_matrices
@@ -24,7 +25,9 @@ if TYPE_CHECKING:
     from .simplify import Simplified
 
 MIN_TRIANGLES = 8  # smaller primitives (a card, a quad) pass through: halved, they lose shape
-KNOWN_PRIMITIVE_EXTENSIONS = frozenset({"KHR_materials_variants"})  # no geometry inside
+# no geometry inside, or geometry the accessor reader decodes (a decimated Draco primitive
+# is written uncompressed: `Decimation.apply`)
+KNOWN_PRIMITIVE_EXTENSIONS = frozenset({"KHR_materials_variants", DRACO})
 
 
 @dataclass
@@ -39,7 +42,10 @@ class Decimation:
     def apply(self, doc: dict[str, Any], buffer_index: int) -> bytes:
         """Point the simplified primitives of `doc` at new accessors whose data goes in a new
         buffer `buffer_index` (returned; the caller adds the buffer), each accessor in its own
-        bufferView. The old accessors stay until the repack prunes what is no longer used."""
+        bufferView. The old accessors stay until the repack prunes what is no longer used.
+        A Draco primitive is written uncompressed, without its extension: its data was
+        decoded to be simplified, and re-encoding it would add Draco's quantization error
+        to a mesh change that was measured without it."""
         writer = AccessorWriter(doc, buffer_index, view_per_accessor=True)
         written: dict[int, tuple[dict[str, int], int, list[dict[str, int]]]] = {}
         for (mesh, index), new in self.primitives.items():
@@ -55,6 +61,9 @@ class Decimation:
             primitive["indices"] = indices
             if targets:
                 primitive["targets"] = [dict(t) for t in targets]
+            extensions = primitive.get("extensions", {})
+            if extensions.pop(DRACO, None) is not None and not extensions:
+                del primitive["extensions"]
         return writer.finish()
 
 
