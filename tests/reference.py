@@ -4,6 +4,8 @@ It shares no code with gltf_framecull: the GLB container and accessors are decod
 from the raw bytes, LINEAR translation/scale/weights use numpy.interp, LINEAR rotations use
 scipy's Slerp (shortest arc, as glTF says), CUBICSPLINE is the spec's Hermite formula written
 out per component, and world transforms are composed node by node with scipy rotations.
+Compressed data is handed to the codecs' own libraries here, as a loader would: a meshopt
+bufferView to meshoptimizer's decoder, a Draco primitive's attributes to Draco's.
 """
 
 from __future__ import annotations
@@ -63,6 +65,40 @@ class Reference:
         doc, self.binary = load_document(self.path)
         self.gltf = _namespace(doc)
         self.buffers = [self._buffer(b) for b in self.gltf.buffers or []]
+        self.draco = {}  # accessor index → (Draco bufferView, attribute id)
+        for mesh in self.gltf.meshes or []:
+            for prim in mesh.primitives:
+                ext = prim.extensions and prim.extensions.KHR_draco_mesh_compression
+                for name, uid in vars(ext.attributes).items() if ext else ():
+                    self.draco[getattr(prim.attributes, name)] = (ext.bufferView, uid)
+
+    def _view(self, index: int) -> tuple[bytes, int]:
+        """(bytes, start) of a bufferView's data; a meshopt one decoded by meshoptimizer."""
+        view = self.gltf.bufferViews[index]
+        names = ("EXT_meshopt_compression", "KHR_meshopt_compression")
+        found = [getattr(view.extensions, n) for n in names] if view.extensions else []
+        ext = next((e for e in found if e is not None), None)
+        if ext is None:
+            return self.buffers[view.buffer], view.byteOffset or 0
+        import meshopt
+
+        start = ext.byteOffset or 0
+        data = self.buffers[ext.buffer][start : start + ext.byteLength]
+        rows = meshopt.decode_gltf_buffer(
+            data, ext.count, ext.byteStride, ext.mode, ext.filter or "NONE"
+        )
+        return rows.tobytes(), 0
+
+    def _draco(self, index: int) -> np.ndarray:
+        """An attribute of a Draco primitive [count, width], decoded by Draco."""
+        import DracoPy
+
+        view, uid = self.draco[index]
+        data, start = self._view(view)
+        length = self.gltf.bufferViews[view].byteLength
+        mesh = DracoPy.decode(bytes(data[start : start + length]))
+        values = mesh.get_attribute_by_unique_id(uid)["data"]
+        return np.asarray(values, float).reshape(self.gltf.accessors[index].count, -1)
 
     def _buffer(self, buffer) -> bytes:
         uri = buffer.uri
@@ -74,10 +110,10 @@ class Reference:
 
     def _elements(self, view_index: int, offset: int, count: int, ctype: int, width: int):
         view = self.gltf.bufferViews[view_index]
-        data = self.buffers[view.buffer]
+        data, start = self._view(view_index)
         dtype = np.dtype(DTYPES[ctype])
         stride = view.byteStride or dtype.itemsize * width
-        start = (view.byteOffset or 0) + offset
+        start += offset
         element = dtype.itemsize * width
         if count == 0:
             return np.zeros((0, width))
@@ -89,13 +125,15 @@ class Reference:
         """Decoded float values [count, width] (normalized integers mapped per the spec)."""
         acc = self.gltf.accessors[index]
         width = WIDTH[acc.type]
-        if acc.bufferView is None:
+        if index in self.draco:
+            values = self._draco(index)
+        elif acc.bufferView is None:
             values = np.zeros((acc.count, width))
         else:
             values = self._elements(
                 acc.bufferView, acc.byteOffset or 0, acc.count, acc.componentType, width
             )
-        if acc.sparse is not None:
+        if acc.sparse is not None and index not in self.draco:
             sp = acc.sparse
             idx = self._elements(
                 sp.indices.bufferView,

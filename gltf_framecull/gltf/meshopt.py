@@ -111,11 +111,11 @@ def _check_view(check: Any, index: int, view: dict[str, Any], name: str) -> int:
     check.string(body, "mode", at, MODES)
     check.string(body, "filter", at, FILTERS[name])
     target = check.items("buffers")[buffer]
+    if is_fallback(target):
+        check.fail(f"{at}/buffer", f"buffer {buffer} is a fallback buffer, with no data")
     if offset + length > target["byteLength"]:
         check.fail(at, f"bytes {offset}..{offset + length} run past buffer {buffer}'s "
                    f"byteLength {target['byteLength']}")  # fmt: skip
-    if is_fallback(target):
-        check.fail(f"{at}/buffer", f"buffer {buffer} is a fallback buffer, with no data")
     if name == EXT and view.get("byteStride", body["byteStride"]) != body["byteStride"]:
         check.fail(f"{at}/byteStride", "is not the bufferView's byteStride")
     _check_rules(check, view, body, at)

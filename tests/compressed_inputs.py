@@ -1,0 +1,112 @@
+"""Compressed inputs for the tests: made by the tools people use (gltfpack -c, gltf-transform
+draco: tests/js/node_modules), or encoded here with meshoptimizer's own encoder (the meshopt
+binding), and what of them must survive a run byte for byte."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import meshopt
+import numpy as np
+import pytest
+from conftest import JS_DIR
+from strict_cases import glb_parts, write_glb
+
+EXT, KHR = "EXT_meshopt_compression", "KHR_meshopt_compression"
+DRACO = "KHR_draco_mesh_compression"
+TOOLS = {
+    "meshopt": ("gltfpack", "-i", "{src}", "-o", "{out}", "-c", "-noq"),
+    "packed": ("gltfpack", "-i", "{src}", "-o", "{out}", "-noq"),  # the same, uncompressed
+    "draco": ("gltf-transform", "draco", "{src}", "{out}"),
+}
+
+
+def made_with(kind: str, source: Path, out: Path) -> Path:
+    """`source` made into `out` by the tool of `kind` (TOOLS)."""
+    tool, *args = TOOLS[kind]
+    binary = JS_DIR / "node_modules" / ".bin" / tool
+    if not binary.exists():
+        pytest.fail(f"{tool} is not installed: run `make test` (tests/js/package.json)")
+    argv = [str(binary), *(a.format(src=source, out=out) for a in args)]
+    done = subprocess.run(argv, capture_output=True, text=True)
+    assert done.returncode == 0 and out.exists(), done.stderr[-2000:]
+    return out
+
+
+def _views_of_indices(doc: dict[str, Any]) -> set[int]:
+    """bufferViews that hold primitive indices."""
+    accessors = doc.get("accessors", [])
+    return {
+        accessors[p["indices"]]["bufferView"]
+        for mesh in doc.get("meshes", [])
+        for p in mesh["primitives"]
+        if "indices" in p and "bufferView" in accessors[p["indices"]]
+    }
+
+
+def meshopt_encoded(source: Path, out: Path, name: str = EXT, version: int = 0) -> Path:
+    """The GLB `source` with every bufferView it can hold compressed by meshoptimizer,
+    losslessly (no filter): index data in INDICES mode, other data whose length is a
+    multiple of 4 in ATTRIBUTES mode (the view's byteStride, or 4); the decoded layout in a
+    fallback buffer without data, as gltfpack writes it."""
+    doc, binary = glb_parts(source)
+    data, indices = bytearray(binary), _views_of_indices(doc)
+    for index, view in enumerate(doc["bufferViews"]):
+        start, length = view.get("byteOffset", 0), view["byteLength"]
+        chunk = np.frombuffer(binary, np.uint8, length, start)
+        if index in indices:
+            kind = next(a for a in doc["accessors"] if a.get("bufferView") == index)
+            size = 2 if kind["componentType"] == 5123 else 4
+            values = chunk.view(np.uint16 if size == 2 else np.uint32)
+            encoded, mode = meshopt.encode_index_sequence(values), "INDICES"
+        elif length % 4 == 0:
+            size = view.get("byteStride", 4)
+            encoded = meshopt.encode_vertex_buffer_level(chunk.reshape(-1, size), 2, version)
+            mode = "ATTRIBUTES"
+        else:
+            continue
+        data += b"\0" * (-len(data) % 4)
+        ext = {"buffer": 0, "byteOffset": len(data), "byteLength": len(encoded)}
+        ext |= {"byteStride": size, "mode": mode, "count": length // size}
+        data += encoded
+        view["buffer"] = 1
+        view.setdefault("extensions", {})[name] = ext
+    fallback = {"byteLength": len(binary), "extensions": {name: {"fallback": True}}}
+    doc["buffers"] = [{"byteLength": len(data)}, fallback]
+    for key in ("extensionsUsed", "extensionsRequired"):
+        doc[key] = [*doc.get(key, []), name]
+    return write_glb(out, doc, bytes(data))
+
+
+def compressed_bytes(path: Path) -> dict[str, list[bytes]]:
+    """The compressed data of a GLB: each meshopt bufferView's bytes that meshes use
+    ('meshopt'), each Draco primitive's bitstream with its attribute ids ('draco')."""
+    doc, binary = glb_parts(path)
+    mesh_accessors = {
+        index
+        for mesh in doc.get("meshes", [])
+        for p in mesh["primitives"]
+        for holder in [p["attributes"], *p.get("targets", []), {"i": p.get("indices")}]
+        for index in holder.values()
+        if index is not None
+    }
+    mesh_views = {doc["accessors"][i].get("bufferView") for i in mesh_accessors}
+    found: dict[str, list[bytes]] = {"meshopt": [], "draco": []}
+    for index, view in enumerate(doc["bufferViews"]):
+        ext = view.get("extensions", {}).get(EXT) or view.get("extensions", {}).get(KHR)
+        if ext and index in mesh_views:
+            start = ext.get("byteOffset", 0)
+            where = ("buffer", "byteOffset")  # renumbered by the repack
+            layout = repr(sorted((k, v) for k, v in ext.items() if k not in where))
+            found["meshopt"].append(layout.encode() + binary[start : start + ext["byteLength"]])
+    for mesh in doc.get("meshes", []):
+        for p in mesh["primitives"]:
+            draco = p.get("extensions", {}).get(DRACO)
+            if draco:
+                view = doc["bufferViews"][draco["bufferView"]]
+                start = view.get("byteOffset", 0)
+                ids = repr(sorted(draco["attributes"].items())).encode()
+                found["draco"].append(ids + binary[start : start + view["byteLength"]])
+    return found
