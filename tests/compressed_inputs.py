@@ -4,6 +4,8 @@ binding), and what of them must survive a run byte for byte."""
 
 from __future__ import annotations
 
+import base64
+import json
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -16,6 +18,7 @@ from strict_cases import glb_parts, write_glb
 
 EXT, KHR = "EXT_meshopt_compression", "KHR_meshopt_compression"
 DRACO = "KHR_draco_mesh_compression"
+DATA_URI = "data:application/octet-stream;base64,"
 TOOLS = {
     "meshopt": ("gltfpack", "-i", "{src}", "-o", "{out}", "-c", "-noq"),
     "packed": ("gltfpack", "-i", "{src}", "-o", "{out}", "-noq"),  # the same, uncompressed
@@ -46,11 +49,14 @@ def _views_of_indices(doc: dict[str, Any]) -> set[int]:
     }
 
 
-def meshopt_encoded(source: Path, out: Path, name: str = EXT, version: int = 0) -> Path:
+def meshopt_encoded(
+    source: Path, out: Path, name: str = EXT, version: int = 0, fallback: bool = False
+) -> Path:
     """The GLB `source` with every bufferView it can hold compressed by meshoptimizer,
     losslessly (no filter): index data in INDICES mode, other data whose length is a
     multiple of 4 in ATTRIBUTES mode (the view's byteStride, or 4); the decoded layout in a
-    fallback buffer without data, as gltfpack writes it."""
+    fallback buffer without data, as gltfpack writes it, or with `fallback` in a .gltf
+    whose fallback buffer holds the uncompressed data (both buffers as data URIs)."""
     doc, binary = glb_parts(source)
     data, indices = bytearray(binary), _views_of_indices(doc)
     for index, view in enumerate(doc["bufferViews"]):
@@ -73,11 +79,16 @@ def meshopt_encoded(source: Path, out: Path, name: str = EXT, version: int = 0) 
         data += encoded
         view["buffer"] = 1
         view.setdefault("extensions", {})[name] = ext
-    fallback = {"byteLength": len(binary), "extensions": {name: {"fallback": True}}}
-    doc["buffers"] = [{"byteLength": len(data)}, fallback]
-    for key in ("extensionsUsed", "extensionsRequired"):
+    tagged = {"byteLength": len(binary), "extensions": {name: {"fallback": True}}}
+    doc["buffers"] = [{"byteLength": len(data)}, tagged]
+    for key in ("extensionsUsed", "extensionsRequired")[: 1 if fallback else 2]:
         doc[key] = [*doc.get(key, []), name]
-    return write_glb(out, doc, bytes(data))
+    if not fallback:
+        return write_glb(out, doc, bytes(data))
+    for buffer, content in zip(doc["buffers"], (bytes(data), binary), strict=True):
+        buffer["uri"] = DATA_URI + base64.b64encode(content).decode()
+    out.write_text(json.dumps(doc))
+    return out
 
 
 def compressed_bytes(path: Path) -> dict[str, list[bytes]]:
@@ -110,3 +121,67 @@ def compressed_bytes(path: Path) -> dict[str, list[bytes]]:
                 ids = repr(sorted(draco["attributes"].items())).encode()
                 found["draco"].append(ids + binary[start : start + view["byteLength"]])
     return found
+
+
+# Real assets culled in the default (bounded) mode, each in a second; the four largest
+# (Knight, Adventurer, InfiniteSkinnedTentacle, RobotExpressive: 3 to 20 s each) with
+# --keep 0.5, which searches no frames (the suite's time: docs/contributing.md).
+BOUNDED = {
+    "CesiumMan.glb", "Fox.glb", "RiggedSimple.glb", "SimpleSkin.gltf",
+    "gltf_simple_skin_step.gltf", "gltf_spider_animated.gltf", "bird-animations.glb",
+    "quad-creature-animations.glb",
+}  # fmt: skip
+
+
+def model_size(path: Path) -> float:
+    """The model size the tool takes (its rest bounding-box diagonal) of a file."""
+    from gltf_framecull.anim.pose import world_matrices
+    from gltf_framecull.anim.sample import rest_transforms
+    from gltf_framecull.gltf.document import read_asset
+    from gltf_framecull.gltf.scene import node_parents
+    from gltf_framecull.measure.probes import model_size as size
+
+    asset = read_asset(path)
+    rest = world_matrices(asset, rest_transforms(asset.gltf), node_parents(asset))[0]
+    return size(asset, rest)
+
+
+def maker(tmp_path_factory: pytest.TempPathFactory):
+    """`made(kind, source)`: `source` made into a `kind` input (TOOLS), each once."""
+    folder, cache = tmp_path_factory.mktemp("compressed"), {}
+
+    def make(kind: str, source: Path) -> Path:
+        if (kind, source) not in cache:
+            out = folder / f"{source.stem}.{kind}.glb"
+            cache[kind, source] = made_with(kind, source, out)
+        return cache[kind, source]
+
+    return make
+
+
+def check_compressed_asset(kind: str, source: Path, out: Path, made) -> None:
+    """A real asset made into a `kind` input: read, measured with the model size of the
+    uncompressed file (the original; for gltfpack, its own output without -c), culled
+    (within the bound, by the reference's own decoding, where BOUNDED), its compressed mesh
+    data written back byte for byte, and no validator error the input did not have."""
+    from conftest import assert_valid_output
+    from reference import vertex_error
+
+    from gltf_framecull import cull
+
+    compressed = made(kind, source)
+    plain = made("packed", source) if kind == "meshopt" else source
+    bounded = source.name in BOUNDED
+    report = cull(compressed, out, **({} if bounded else {"keep": 0.5}))
+    # meshopt (-noq): lossless; Draco quantizes positions to 14 bits of the largest extent
+    tolerance = 1e-9 if kind == "meshopt" else 1e-3
+    assert report.model_size == pytest.approx(model_size(plain), rel=tolerance)
+    culled = [a for a in report.animations if a.status == "culled"]
+    assert culled and sum(a.keys_after for a in culled) <= sum(a.keys_before for a in culled)
+    if bounded:
+        assert report.max_vertex_error <= report.error_bound
+        worst = max(culled, key=lambda a: a.max_vertex_error)
+        assert vertex_error(compressed, out, worst.index) <= report.error_bound
+    before, after = compressed_bytes(compressed)[kind], compressed_bytes(out)[kind]
+    assert before and sorted(after) == sorted(before)
+    assert_valid_output(compressed, out)

@@ -50,6 +50,26 @@ def test_a_meshopt_file_is_culled_as_its_uncompressed_self(
     assert vertex_error(packed, tmp_path / "out.glb", worst.index) <= report.error_bound
 
 
+def test_uncompressed_fallback_data_is_kept_beside_the_compressed(
+    synthetic: Path, tmp_path: Path
+) -> None:
+    """A fallback buffer with data (the extension used, not required): written into the
+    one buffer beside the compressed bytes, each view's fallback what its data decodes to."""
+    source = meshopt_encoded(synthetic / "chain.glb", tmp_path / "in.gltf", fallback=True)
+    report = cull(source, tmp_path / "out.glb")
+    assert report.model_size == cull(synthetic / "chain.glb", tmp_path / "p.glb").model_size
+    doc, binary = glb_parts(tmp_path / "out.glb")
+    assert len(doc["buffers"]) == 1 and "extensionsRequired" not in doc
+    views = [v for v in doc["bufferViews"] if EXT in v.get("extensions", {})]
+    assert views
+    for view in views:
+        ext, start = view["extensions"][EXT], view.get("byteOffset", 0)
+        packed = binary[ext.get("byteOffset", 0) : ext.get("byteOffset", 0) + ext["byteLength"]]
+        rows = meshopt.decode_gltf_buffer(packed, ext["count"], ext["byteStride"], ext["mode"])
+        assert rows.tobytes() == binary[start : start + view["byteLength"]]
+    assert_valid_output(source, tmp_path / "out.glb")
+
+
 def _with_views(source: Path, out: Path, name: str, entries: list[tuple]) -> Path:
     """`source` (GLB) with one compressed bufferView and accessor per entry (rows of bytes
     [n, stride] as the filter left them, mode, filter, accessor properties), their decoded
