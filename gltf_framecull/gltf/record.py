@@ -2,7 +2,8 @@
 
 Every output carries `asset.extras["gltf-framecull"] = {"version", "settings", "animations"}`:
 - `settings`: every option of `Options` that shapes the output (role OUTPUT) and is not
-  None (nor a switch left off), with the mode filled in with its default and a preset expanded (`cull()` and
+  None (nor a switch left off), with the mode filled in with its default and a preset
+  expanded (`cull()` and
   `cull(max_error_rel=0.001)` both record `{"max_error_rel": 0.001, "keys": "auto"}`; the
   preset's name is not recorded, its values are). An option missing from a record had its
   default there;
