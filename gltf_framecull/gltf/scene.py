@@ -91,15 +91,6 @@ def animated_nodes(gltf: dict[str, Any], path: str | None = None) -> set[int]:
     return {node for node, p in animated_targets(gltf) if path is None or p == path}
 
 
-def descendant_mask(nodes: list[dict[str, Any]], count: int) -> np.ndarray:
-    """[count, count] bool: descendants[n, d] is True when d is n or below n."""
-    descendants = np.eye(count, dtype=bool)  # descendants[n, d]: d is n or below n
-    for index in reversed(breadth_first(nodes)):
-        for child in nodes[index].get("children", []):
-            descendants[index] |= descendants[child]
-    return descendants
-
-
 def chain_maxima(nodes: list[dict[str, Any]], own: np.ndarray) -> np.ndarray:
     """[N]: for each node n, the largest sum of `own` [N] (int) over the nodes of any
     root-to-leaf chain through n (at least 1)."""

@@ -63,7 +63,7 @@ def prepare(run: Run) -> None:
     probes = build_probes(original, rest, run.size)
     run.bound = run.options.bound(run.size)
     per_channel = run.bound is not None and run.options.keys != "shared"
-    arms = perchannel.lever_arms(original.gltf, probes, rest) if per_channel else None
+    arms = perchannel.lever_arms(probes, rest, parents) if per_channel else None
     run.geometry = Geometry(parents, rest, probes, arms)
 
 

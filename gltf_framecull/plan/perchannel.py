@@ -6,7 +6,8 @@ own curve, against its own share of the error bound, converted from probe displa
 channel's units by the geometry the channel moves (its lever arm), as ACL does:
 
 - a rotation error of angle δ at node n moves a probe at distance r from n by at most r·δ,
-  so r_n is the largest rest-pose distance from n to any probe point n moves;
+  so r_n is the largest rest-pose distance from n to any probe point n moves (bounded from
+  above along the hierarchy, `lever_arms`);
 - a translation error δt moves everything below by |δt| times the parent's world scale;
 - a relative scale error δs/s moves it by r_n · max |δs / s|;
 - a morph weight error δw moves a vertex by Σ |δw_m| · max |delta_m| (world-scaled).
@@ -26,22 +27,83 @@ import numpy as np
 from ..anim.quaternion import angle_between
 from ..anim.sample import Channel, Sampler, interpolate, midpoints, sample
 from ..anim.select import select_within_bound, span_rows
-from ..gltf.scene import chain_maxima, descendant_mask
-from ..measure.probes import Probes, probe_anchors, probe_positions
+from ..gltf.scene import chain_maxima, depth_levels
+from ..measure.probes import Probes, probe_positions
 
 SPAN_ROWS = 1 << 18  # evaluation rows rebuilt at once (bounds memory)
 
 
-def lever_arms(gltf: dict[str, Any], probes: Probes, rest_world: np.ndarray) -> np.ndarray:
-    """r_n [N]: the largest rest-pose distance from node n to a probe point n moves."""
+def probe_anchor_pairs(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
+    """(probe index [A], node [A]): every node whose transform moves a probe directly (its
+    joints of weight > 0, its mesh node, its virtual point's node), probes numbered in the
+    order of `probe_positions`. The pairs of `probe_anchors`' [P, N] matrix, in O(A)."""
+    rows, nodes, start = [], [], 0
+    statics, morphed = probes.static_meshes(), probes.morphed_meshes()
+    for mesh in statics:
+        start = _mesh_pairs(probes, mesh, start, rows, nodes)
+    for node in probes.virtual_nodes.tolist():
+        rows.append(np.arange(start, start + 4))
+        nodes.append(np.full(4, node, dtype=np.int64))
+        start += 4
+    for mesh in morphed:
+        start = _mesh_pairs(probes, mesh, start, rows, nodes)
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(rows).astype(np.int64), np.concatenate(nodes).astype(np.int64)
+
+
+def _mesh_pairs(probes: Probes, mesh: Any, start: int, rows: list, nodes: list) -> int:
+    """Append the (probe, node) pairs of one mesh's points, numbered from `start`."""
+    size = mesh.positions.shape[0]
+    if mesh.skin is None:
+        rows.append(np.arange(start, start + size))
+        nodes.append(np.full(size, mesh.node, dtype=np.int64))
+    else:
+        used = mesh.weights > 0
+        points = np.broadcast_to(np.arange(start, start + size)[:, None], used.shape)
+        rows.append(points[used])
+        nodes.append(probes.skin_joints[mesh.skin][mesh.joints[used]])
+    return start + size
+
+
+def lever_arms(probes: Probes, rest_world: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """R(n) [N]: an upper bound of the largest rest-pose distance from node n's origin o_n to
+    a probe point that n moves (one anchored at n or at a node below n), in O(N + P) with
+    no [P, N] or [N, N] matrix: the smaller of two bounds, each taken in one pass from the
+    deepest level of the hierarchy up (as measure/cover.reach_below does):
+
+    - along the chain: C(n) = max(|p − o_n| over the probes p anchored at n, and over the
+      children c of n with a probe at or below them, |o_c − o_n| + C(c));
+    - the box: the distance from o_n to the farthest corner of the axis-aligned box of the
+      probes at or below n.
+
+    It is conservative: for a probe p anchored at d below n, |p − o_n| ≤ |p − o_d| plus the
+    rest lengths of the edges from d up to n (the triangle inequality), and p lies in the
+    box, so R(n) is at least the exact largest distance (larger where the chain bends or
+    the probes do not fill their box). A larger arm only gives a channel a smaller share of
+    the bound, and every per-channel result is re-measured on the skinned probes anyway
+    (metrics), so the bound still holds; the output may keep a few more keys.
+    """
+    origins = rest_world[:, :3, 3]
     count = rest_world.shape[0]
-    points = probe_positions(probes, rest_world[None], {})[0]
-    anchors = probe_anchors(probes, count)
-    nodes = gltf.get("nodes", [])
-    descendants = descendant_mask(nodes, count)  # descendants[n, d]: d is n or below n
-    moved = (anchors.astype(np.float32) @ descendants.T.astype(np.float32)) > 0  # [P, N]
-    distance = np.linalg.norm(points[:, None, :] - rest_world[None, :, :3, 3], axis=-1)
-    return np.where(moved, distance, 0.0).max(axis=0, initial=0.0)
+    arms = np.full(count, -np.inf)  # −∞: no probe at or below the node
+    low, high = np.full((count, 3), np.inf), np.full((count, 3), -np.inf)
+    if probes.count:
+        points = probe_positions(probes, rest_world[None], {})[0]
+        probe, node = probe_anchor_pairs(probes)
+        np.maximum.at(arms, node, np.linalg.norm(points[probe] - origins[node], axis=-1))
+        np.minimum.at(low, node, points[probe])
+        np.maximum.at(high, node, points[probe])
+    for level in reversed(depth_levels(parents)):
+        children = level[parents[level] >= 0]
+        if children.size:
+            up = parents[children]
+            step = np.linalg.norm(origins[children] - origins[up], axis=-1) + arms[children]
+            np.maximum.at(arms, up, step)
+            np.minimum.at(low, up, low[children])
+            np.maximum.at(high, up, high[children])
+    corner = np.linalg.norm(np.maximum(np.abs(low - origins), np.abs(high - origins)), axis=-1)
+    return np.maximum(np.minimum(arms, corner), 0.0)
 
 
 def chain_depths(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
