@@ -211,7 +211,7 @@ STRUCTURE = [
      "/meshes/0/primitives/0/attributes: JOINTS_0 has no WEIGHTS_0 beside it"),
     ("/animations/0/channels/0/target", {"node": 2}, "/channels/0/target: 'path' is missing"),
     ("/meshes/0/primitives/0/targets", [{"POSITION": 3}], "/targets/0/POSITION: a morph"),
-    ("/skins/0/joints/1", 1, "/skins/0/joints: a node is a joint twice"),
+    ("/skins/0/joints/1", 1, "/skins/0/joints/1: node 1 is joint 0 already"),
     ("/accessors/4/componentType", 5122, "/meshes/0/primitives/0/indices: indices are not"),
     ("/meshes/0/primitives/0/attributes/JOINTS_0", 0, "/attributes/JOINTS_0: JOINTS_0 accessor"),
     ("/accessors/1/count", 39, "/meshes/0/primitives/0: attributes have different counts"),

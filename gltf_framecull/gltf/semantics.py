@@ -14,6 +14,10 @@ from .problems import AssetError, pointer
 
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 ZEROS = 1 << 27  # bytes an accessor without a bufferView may stand for (memory stays bounded)
+LAST_ROW_TOLERANCE = 1e-6  # an inverse bind matrix's last row against (0, 0, 0, 1), unitless
+# An inverse bind matrix whose 3×3 part has σ_min < SINGULAR_REL · σ_max is singular: float32
+# holds about 7 digits, so below that it is singular within its own rounding.
+SINGULAR_REL = 1e-6
 QUANTIZED = (5120, 5121, 5122, 5123, FLOAT)  # KHR_mesh_quantization
 # semantic prefix → (types, component types); None: any component type
 SEMANTICS: dict[str, tuple[tuple[str, ...], tuple[int, ...] | None]] = {
@@ -81,8 +85,11 @@ def check_semantics(path: Path, doc: dict[str, Any]) -> None:
         for j, primitive in enumerate(mesh["primitives"]):
             _check_primitive(path, doc, primitive, pointer("meshes", i, "primitives", j))
     for i, skin in enumerate(doc.get("skins", [])):
-        if len(set(skin["joints"])) != len(skin["joints"]):
-            raise AssetError(path, "a node is a joint twice", pointer("skins", i, "joints"))
+        first: dict[int, int] = {}
+        for k, node in enumerate(skin["joints"]):
+            if first.setdefault(node, k) != k:
+                problem = f"node {node} is joint {first[node]} already"
+                raise AssetError(path, problem, pointer("skins", i, "joints", k))
         if "inverseBindMatrices" not in skin:
             continue
         matrices = accessors[skin["inverseBindMatrices"]]
@@ -126,7 +133,34 @@ def _check_finite(asset: Any) -> None:
                         _finite(asset, index, f"{base}/{name}")
     for i, skin in enumerate(gltf.get("skins", [])):
         if "inverseBindMatrices" in skin:
-            _finite(asset, skin["inverseBindMatrices"], pointer("skins", i, "inverseBindMatrices"))
+            where = pointer("skins", i, "inverseBindMatrices")
+            _finite(asset, skin["inverseBindMatrices"], where)
+            _check_inverse_binds(asset, skin, where)
+
+
+def _check_inverse_binds(asset: Any, skin: dict[str, Any], where: str) -> None:
+    """The inverse bind matrix of every joint affine (last row 0, 0, 0, 1 within
+    LAST_ROW_TOLERANCE) and invertible: its 3×3 part's smallest singular value at least
+    SINGULAR_REL × its largest (a condition number, so any uniform scale is fine)."""
+    from .accessors import read_accessor
+
+    count = len(skin["joints"])
+    columns = read_accessor(asset, skin["inverseBindMatrices"])[:count].reshape(count, 4, 4)
+    rows = np.transpose(columns, (0, 2, 1))  # column-major → rows
+    off = np.abs(rows[:, 3] - (0.0, 0.0, 0.0, 1.0)).max(axis=1) > LAST_ROW_TOLERANCE
+    if off.any():
+        k = int(np.argmax(off))
+        row = ", ".join(f"{v:.9g}" for v in rows[k, 3])
+        problem = f"matrix {k} has the last row ({row}), not (0, 0, 0, 1)"
+        raise AssetError(asset.path, problem, where)
+    try:
+        singular = np.linalg.svd(rows[:, :3, :3], compute_uv=False)  # [J, 3], descending
+    except np.linalg.LinAlgError:  # no convergence: no matrix to trust
+        singular = np.zeros((count, 3))
+    with np.errstate(all="ignore"):
+        bad = ~(singular[:, 2] >= SINGULAR_REL * singular[:, 0]) | (singular[:, 0] <= 0)
+    if bad.any():
+        raise AssetError(asset.path, f"matrix {int(np.argmax(bad))} is singular", where)
 
 
 def check_contents(asset: Any) -> None:
