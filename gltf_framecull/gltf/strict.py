@@ -273,8 +273,12 @@ class _Check:
                 self.index(node, key, where, target)
             for key, size in VECTORS.items():
                 self.numbers(node, key, where, size)
-            if "rotation" in node and sum(x * x for x in node["rotation"]) < 1e-12:
-                self.fail(f"{where}/rotation", "is the zero quaternion (not a rotation)")
+            if "rotation" in node:
+                length = sum(x * x for x in node["rotation"])  # inf when the squares overflow
+                if length < 1e-12:
+                    self.fail(f"{where}/rotation", "is the zero quaternion (not a rotation)")
+                if length == float("inf"):
+                    self.fail(f"{where}/rotation", "values too large to measure")
             self.numbers(node, "weights", where, None)
             instancing = (self.obj(node, "extensions", where) or {}).get("EXT_mesh_gpu_instancing")
             attributes = instancing.get("attributes", {}) if isinstance(instancing, dict) else {}

@@ -6,8 +6,10 @@ Each step reads and fills one `Run`; each is short enough to read beside the pip
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid, rest_transforms
@@ -25,6 +27,7 @@ from ..plan.planner import plan_animation
 from ..plan.state import AnimationPlan, Geometry, frames_to_restore, unprocessable
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
+from .magnitude import check_measurable
 from .passthrough import input_bytes
 
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
@@ -58,9 +61,11 @@ def prepare(run: Run) -> None:
     lever arms (per-channel keys only), and the bound in scene units."""
     original = run.original
     parents = node_parents(original)
+    check_measurable(original, parents)
     rest = world_matrices(original, rest_transforms(original.gltf), parents)[0]
     run.size = model_size(original, rest)
     probes = build_probes(original, rest, run.size)
+    check_measurable(original, parents, probes)
     run.bound = run.options.bound(run.size)
     per_channel = run.bound is not None and run.options.keys != "shared"
     arms = perchannel.lever_arms(probes, rest, parents) if per_channel else None
@@ -88,6 +93,7 @@ def plan(run: Run) -> None:
         if not reason:
             try:
                 _matrix_targets(original, index)
+                check_measurable(original, run.geometry.parents, run.geometry.probes, index)
                 run.plans.append(
                     plan_animation(original, index, run.options, run.geometry, run.bound)
                 )
@@ -189,7 +195,7 @@ def summarize(run: Run) -> Report:
     run.warnings += [run.stamp_warning] if run.stamp_warning else []
     _report_animations(run)
     culled = [r for r in run.reports if r.status == AnimationStatus.CULLED]
-    return Report(
+    report = Report(
         input=str(original.path),
         output=None,
         file_bytes_before=input_bytes(original) if original.path.exists() else 0,
@@ -213,3 +219,20 @@ def summarize(run: Run) -> Report:
         triangles_after=triangle_count(readback.gltf),
         primitives=run.decimation.reports if run.decimation else [],
     )
+    return _finite(report)
+
+
+def _finite(report: Report) -> Report:
+    """The report, every number in it finite: values too large to measure are refused
+    before (magnitude.py), so a NaN or an infinity here is a bug (RuntimeError), never a
+    result printed with exit 0."""
+    stack: list[tuple[str, Any]] = [("", report.to_dict())]
+    while stack:
+        where, value = stack.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            raise RuntimeError(f"the report's {where.lstrip('/')} is {value}")
+        if isinstance(value, dict):
+            stack += [(f"{where}/{k}", v) for k, v in value.items()]
+        elif isinstance(value, list):
+            stack += [(f"{where}/{i}", v) for i, v in enumerate(value)]
+    return report
