@@ -132,6 +132,7 @@ class FileResult:
     report: dict[str, Any] | None = None
     seconds: float = 0.0
     internal: bool = False  # failed by a bug of the tool (exit 3), not by bad input
+    trace: str = ""  # internal: the traceback, as text (made in the worker; `--debug`)
 
     @property
     def ok(self) -> bool:
@@ -141,4 +142,4 @@ class FileResult:
         """The per-file object of the CLI's `--json`: the report's keys, or the error."""
         if self.report is not None:
             return {**self.report, "status": self.status}
-        return {k: v for k, v in asdict(self).items() if k != "report"}
+        return {k: v for k, v in asdict(self).items() if k not in ("report", "trace")}

@@ -30,7 +30,7 @@ from ..gltf.record import why_process
 from ..options import Options
 from ..pipeline import cull
 from ..results import FileResult, FileStatus
-from .errors import EXIT_INTERNAL, classify
+from .errors import EXIT_INTERNAL, classify, debug_trace
 
 SUFFIXES = (".glb", ".gltf")
 PROCESSED, ALREADY, FAILED = FileStatus.PROCESSED, FileStatus.ALREADY, FileStatus.FAILED
@@ -78,18 +78,23 @@ def collect(
 
 
 def _failure(
-    source: Path, target: Path, problem: str, started: float, internal: bool = False
+    source: Path, target: Path, problem: str, started: float, trace: str | None = None
 ) -> FileResult:
+    """A failed file; `trace`: the traceback of an internal error (None: bad input)."""
     seconds = time.perf_counter() - started
     return FileResult(
-        str(source), str(target), FAILED, error=problem, seconds=seconds, internal=internal
-    )
+        str(source), str(target), FAILED, error=problem, seconds=seconds,
+        internal=trace is not None, trace=trace or "",
+    )  # fmt: skip
 
 
 def _failed(exc: Exception, source: Path, target: Path | None, started: float) -> FileResult:
-    """The FileResult of a file whose run raised `exc` (errors.py says how it reads)."""
+    """The FileResult of a file whose run raised `exc` (errors.py says how it reads). A
+    bug's traceback is kept as text, made where it happened (a worker process, a Dask
+    worker), for `--debug` to print in this one."""
     code, problem = classify(exc, source, target)
-    return _failure(source, target or source, problem, started, code == EXIT_INTERNAL)
+    trace = debug_trace(exc) if code == EXIT_INTERNAL else None
+    return _failure(source, target or source, problem, started, trace)
 
 
 def run_one(source: Path, target: Path, options: Options) -> FileResult:

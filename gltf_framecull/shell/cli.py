@@ -20,7 +20,15 @@ from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_
 from ..pipeline import cull
 from ..results import Report, RunStatus
 from . import config
-from .errors import EXIT_BAD_INPUT, EXIT_OK, classify, debug_trace, error_line
+from .errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    classify,
+    debug_trace,
+    error_line,
+    internal_error,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -221,7 +229,9 @@ def _many(parser: argparse.ArgumentParser, args: argparse.Namespace, options: Op
             parser.error(f"{flag(name)} applies to one file (IN OUT)")
     extra = {"config": args.config}
     if args.check:
-        return console.run_check(args.paths, options, as_json=args.json, extra=extra)
+        return console.run_check(
+            args.paths, options, as_json=args.json, extra=extra, debug=args.debug
+        )
     if args.out_dir is not None and not args.paths:
         parser.error("--out-dir DIR needs the files or folders to process: PATH...")
     return console.run_batch(
@@ -232,6 +242,7 @@ def _many(parser: argparse.ArgumentParser, args: argparse.Namespace, options: Op
         dask=args.dask,
         as_json=args.json,
         extra=extra,
+        debug=args.debug,
     )
 
 
@@ -282,7 +293,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_intermixed_args(argv)
     options = _options(parser, args)
-    if args.in_place or args.check or args.out_dir is not None:
-        return _many(parser, args, options)
-    _check_single(parser, args)
-    return _single(args, options)
+    try:
+        if args.in_place or args.check or args.out_dir is not None:
+            return _many(parser, args, options)
+        _check_single(parser, args)
+        return _single(args, options)
+    except Exception as exc:  # a bug outside any one file's run (each file has its own)
+        print(error_line(internal_error(exc, None)), file=sys.stderr)
+        if args.debug:
+            print(debug_trace(exc), file=sys.stderr, end="")
+        return EXIT_INTERNAL

@@ -156,15 +156,25 @@ def _print_table(results: list[FileResult], seconds: float) -> None:
     console.print(_total_line(results, seconds))
 
 
+def failure_text(result: FileResult, debug: bool) -> str:
+    """What stderr gets for a failed file: its one line, and with `debug` the traceback
+    of an internal error (made where it happened, maybe in a worker process)."""
+    text = f"gltf-framecull: error: {result.error}"
+    return f"{text}\n{result.trace.rstrip()}" if debug and result.trace else text
+
+
 @contextlib.contextmanager
-def _progress(total: int, plain: bool) -> Iterator[Callable[[FileResult], None]]:
+def _progress(
+    total: int, plain: bool, debug: bool = False
+) -> Iterator[Callable[[FileResult], None]]:
     """on_result for each finished file: a progress bar on a terminal (stderr), else one
-    plain line per file on stdout (none when `plain` is False)."""
+    plain line per file on stdout (none when `plain` is False). A failure is printed on
+    stderr as it comes (`failure_text`)."""
     if not sys.stderr.isatty():
 
         def line(result: FileResult) -> None:
             if result.status == FAILED:
-                print(f"gltf-framecull: error: {result.error}", file=sys.stderr, flush=True)
+                print(failure_text(result, debug), file=sys.stderr, flush=True)
             if plain:
                 print(file_line(result), flush=True)
 
@@ -193,7 +203,7 @@ def _progress(total: int, plain: bool) -> Iterator[Callable[[FileResult], None]]
 
         def advance(result: FileResult) -> None:
             if result.status == FAILED:
-                message = f"gltf-framecull: error: {result.error}"
+                message = failure_text(result, debug)
                 progress.console.print(message, markup=False, highlight=False)
             progress.update(task, advance=1, last=Path(result.input).name)
 
@@ -226,8 +236,10 @@ def run_batch(
     dask: str | None = None,
     as_json: bool = False,
     extra: dict[str, Any] | None = None,
+    debug: bool = False,
 ) -> int:
-    """`--out-dir DIR PATH...` or `--in-place FILE...` (out_dir None): the exit code."""
+    """`--out-dir DIR PATH...` or `--in-place FILE...` (out_dir None): the exit code.
+    debug: print the traceback of an internal error after its line."""
     started = time.perf_counter()
     try:
         total = len(batch.collect(paths, out_dir))
@@ -243,7 +255,7 @@ def run_batch(
             except (OSError, RuntimeError, ValueError) as exc:
                 print(f"gltf-framecull: error: --dask {dask}: {exc}", file=sys.stderr)
                 return EXIT_BAD_INPUT
-        on_result = stack.enter_context(_progress(total, plain=not as_json))
+        on_result = stack.enter_context(_progress(total, plain=not as_json, debug=debug))
         results = batch.cull_many(
             paths,
             out_dir,
@@ -257,10 +269,15 @@ def run_batch(
 
 
 def run_check(
-    paths: list[Path], options: Options, *, as_json: bool = False, extra: dict | None = None
+    paths: list[Path],
+    options: Options,
+    *,
+    as_json: bool = False,
+    extra: dict | None = None,
+    debug: bool = False,
 ) -> int:
     """`--check FILE...`: lists the files that would change; writes nothing. Exit 1 when
-    some would change, 2 when some cannot be read, else 0."""
+    some would change, 2 when some cannot be read, 3 when one failed by a bug, else 0."""
     started = time.perf_counter()
     results = batch.check_many(paths, options=options)
     changing = [r for r in results if r.status == WOULD_CHANGE]
@@ -286,7 +303,7 @@ def run_check(
         elif not failed:
             print(f"{len(results)} files up to date")
     for result in failed:
-        print(f"gltf-framecull: error: {result.error}", file=sys.stderr)
+        print(failure_text(result, debug), file=sys.stderr)
     if failed:
         return _failure_code(failed)
     return EXIT_WOULD_CHANGE if changing else EXIT_OK

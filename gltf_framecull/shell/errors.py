@@ -33,10 +33,11 @@ def bad_input(exc: BaseException, source: Path, target: Path | None = None) -> s
     return None
 
 
-def internal_error(exc: BaseException, source: Path) -> str:
-    """The one line for a bug met while processing `source`."""
+def internal_error(exc: BaseException, source: Path | None) -> str:
+    """The one line for a bug met while processing `source` (None: outside any file)."""
     text = " ".join(str(exc).split())[:200]
-    return f"{source}: {INTERNAL} ({type(exc).__name__}: {text})"
+    where = "" if source is None else f"{source}: "
+    return f"{where}{INTERNAL} ({type(exc).__name__}: {text})"
 
 
 def classify(
