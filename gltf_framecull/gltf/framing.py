@@ -23,6 +23,7 @@ CHUNK_JSON = 0x4E4F534A
 CHUNK_BIN = 0x004E4942
 MAX_DEPTH = 200  # JSON nesting levels; glTF itself needs fewer than 15
 _ESCAPE = re.compile(rb"\\.", re.DOTALL)
+FLOAT_DIGITS = 309  # an integer of this many digits may be beyond float64 (1.8e308)
 _STEPS = np.zeros(256, dtype=np.int8)  # +1 for [ and {, -1 for ] and }
 _STEPS[[0x5B, 0x7B]], _STEPS[[0x5D, 0x7D]] = 1, -1
 
@@ -33,6 +34,14 @@ def nesting_depth(text: bytes) -> int:
     outside = np.cumsum(codes == 0x22, dtype=np.int32) % 2 == 0  # even quotes before: not a string
     steps = np.where(outside, _STEPS[codes], 0)
     return int(np.cumsum(steps, dtype=np.int32).max(initial=0))
+
+
+def longest_digit_run(text: bytes) -> int:
+    """The most consecutive ASCII digits in `text` (a linear scan)."""
+    codes = np.frombuffer(text, dtype=np.uint8)
+    breaks = np.flatnonzero((codes < 0x30) | (codes > 0x39))
+    edges = np.concatenate([[-1], breaks, [codes.size]])
+    return int(np.diff(edges).max(initial=1)) - 1
 
 
 class _NotFinite(float):
@@ -46,6 +55,17 @@ def _number(text: str) -> float:
 
 def _constant(text: str) -> float:
     return _NotFinite(float(text))
+
+
+def _integer(text: str) -> int | float:
+    """An integer literal; one beyond float64's range (1e400 written out) is not finite:
+    every number of a glTF document is a float64 somewhere (a translation, a count)."""
+    value = int(text)
+    try:
+        float(value)
+    except OverflowError:
+        return _NotFinite(math.inf)
+    return value
 
 
 def _find_not_finite(doc: Any) -> str | None:
@@ -79,8 +99,20 @@ def parse_json(path: Path, text: bytes) -> dict[str, Any]:
         found.append(True)
         return _constant(literal)
 
+    def integer(literal: str) -> int | float:
+        value = _integer(literal)
+        if isinstance(value, _NotFinite):
+            found.append(True)
+        return value
+
+    # Integers are looked at only when one may overflow a float64 (a hook for every
+    # integer would cost a call each).
+    long_digits = longest_digit_run(text) >= FLOAT_DIGITS
     try:
-        doc = json.loads(text.decode("utf-8"), parse_float=number, parse_constant=constant)
+        doc = json.loads(
+            text.decode("utf-8"), parse_float=number, parse_constant=constant,
+            parse_int=integer if long_digits else None,
+        )  # fmt: skip
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise AssetError(path, f"invalid JSON ({exc})") from exc
     if not isinstance(doc, dict):

@@ -13,7 +13,7 @@ from .layout import element_size
 from .problems import AssetError, pointer
 
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
-ZEROS = 1 << 27  # bytes an accessor without a bufferView may stand for (memory stays bounded)
+ZEROS = 1 << 27  # bytes the accessors without a bufferView may stand for together (memory)
 LAST_ROW_TOLERANCE = 1e-6  # an inverse bind matrix's last row against (0, 0, 0, 1), unitless
 # An inverse bind matrix whose 3×3 part has σ_min < SINGULAR_REL · σ_max is singular: float32
 # holds about 7 digits, so below that it is singular within its own rounding.
@@ -78,9 +78,13 @@ def _check_primitive(path: Path, doc: dict[str, Any], primitive: dict[str, Any],
 def check_semantics(path: Path, doc: dict[str, Any]) -> None:
     """Attribute and skin accessors of the types the mesh and skinning code read."""
     accessors = doc.get("accessors", [])
+    zeros = 0  # bytes all accessors without a bufferView stand for, together
     for i, accessor in enumerate(accessors):
-        if "bufferView" not in accessor and accessor["count"] * element_size(accessor) > ZEROS:
-            raise AssetError(path, f"{accessor['count']} elements without data", f"/accessors/{i}")
+        if "bufferView" not in accessor:
+            zeros += accessor["count"] * element_size(accessor)
+            if zeros > ZEROS:
+                problem = f"{accessor['count']} elements without data (over {ZEROS} bytes in all)"
+                raise AssetError(path, problem, f"/accessors/{i}")
     for i, mesh in enumerate(doc.get("meshes", [])):
         for j, primitive in enumerate(mesh["primitives"]):
             _check_primitive(path, doc, primitive, pointer("meshes", i, "primitives", j))

@@ -24,7 +24,10 @@ IMAGE_TYPES = ("image/png", "image/jpeg", "image/webp", "image/ktx2", "image/avi
 
 def relative_file(path: Path, uri: str, where: str) -> str:
     """The percent-decoded relative path of a file URI; refuses schemes and absolute paths."""
-    parsed = urllib.parse.urlsplit(uri)
+    try:
+        parsed = urllib.parse.urlsplit(uri)
+    except ValueError as exc:  # e.g. "//[x": an unclosed IPv6 host
+        raise AssetError(path, f"URI {uri!r} is not a valid URI ({exc})", where) from exc
     if parsed.scheme or parsed.netloc:
         raise AssetError(path, f"URI {uri!r} is not a relative file reference", where)
     relative = urllib.parse.unquote(parsed.path)

@@ -1,0 +1,74 @@
+"""Defects found reading the strict reader (framing.py, source.py, semantics.py): inputs that
+raised something other than the reader's error, or blew up memory from a small file."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from strict_cases import edited, glb_parts, json_text_glb, set_path
+from test_strict import assert_refused, run
+
+from gltf_framecull.gltf.framing import longest_digit_run
+
+HUGE = "1" + "0" * 400  # an integer literal beyond float64 (OverflowError in numpy before)
+
+
+@pytest.mark.parametrize(
+    "where",
+    ["/nodes/0/translation/0", "/nodes/0/scale/1", "/nodes/0/rotation/3", "/nodes/6/weights/0",
+     "/accessors/0/min/0"],
+)  # fmt: skip
+def test_integers_beyond_float64_are_not_finite(capsys, synthetic, tmp_path, where) -> None:
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    doc["nodes"][6]["weights"] = [0]
+    set_path(doc, where, "@@")
+    source = json_text_glb(tmp_path / "in.glb", json.dumps(doc).replace('"@@"', HUGE), binary)
+    assert_refused(capsys, source, tmp_path / "out.glb", f"{where}: number is not finite")
+
+
+def test_integers_within_float64_stay_integers(capsys, synthetic, tmp_path) -> None:
+    """A 308-digit integer is a float64 (1e307): kept as the number it is, no refusal."""
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    doc["extras"] = {"big": "@@"}
+    text = json.dumps(doc).replace('"@@"', "1" + "0" * 307)
+    source = json_text_glb(tmp_path / "in.glb", text, binary)
+    assert run(capsys, source, tmp_path / "out.glb")[0] == 0
+    written, _ = glb_parts(tmp_path / "out.glb")
+    assert written["extras"]["big"] == 10**307
+
+
+def test_longest_digit_run() -> None:
+    assert [longest_digit_run(t) for t in (b"", b"ab", b"a12b3456c", b"7" * 400)] == [0, 0, 4, 400]
+
+
+@pytest.mark.parametrize("uri", ["//[x/a.png", "http://[::1"])
+@pytest.mark.parametrize("holder", ["/images", "/buffers/1"])
+def test_a_malformed_uri_is_bad_input(capsys, synthetic, tmp_path, uri, holder) -> None:
+    """urlsplit raises ValueError on an unclosed IPv6 host (exit 3 before)."""
+
+    def edit(doc):
+        if holder == "/images":
+            doc["images"] = [{"uri": uri}]
+        else:
+            doc["buffers"].append({"byteLength": 4, "uri": uri})
+
+    source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
+    where = "/images/0/uri" if holder == "/images" else "/buffers/1/uri"
+    assert_refused(capsys, source, tmp_path / "out.glb", f"{where}: URI {uri!r} is not a valid URI")
+
+
+def test_accessors_without_data_are_bounded_together(capsys, synthetic, tmp_path) -> None:
+    """Each accessor without a bufferView stands for zeros: 80 MB each is under the limit
+    of one (128 MiB), two are over it in all. (A 22 KB file of such accessors used as 30
+    morph targets took 4 GB before.)"""
+
+    def edit(doc):
+        first = len(doc["accessors"])
+        doc["accessors"] += [{"componentType": 5126, "count": 5_000_000, "type": "VEC4"}] * 2
+        doc["extras"] = {"first": first}
+
+    source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
+    first = glb_parts(source)[0]["extras"]["first"]
+    expected = f"/accessors/{first + 1}: 5000000 elements without data (over 134217728 bytes"
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
