@@ -41,6 +41,7 @@ JSON_EDITS = [  # (fixture, edit, pointer): numbers of the JSON (float64)
     ("chain.glb", _scales, "/nodes/2/scale"),  # 2 · 1e10 · 1e10 at node 2
     ("chain.glb", _matrix, "/nodes/0/matrix"),
     ("chain.glb", ("/nodes/0/rotation", [1e300, 0, 0, 1e300]), "/nodes/0/rotation"),
+    ("chain.glb", ("/nodes/0/rotation", [10**300, 0, 0, 10**300]), "/nodes/0/rotation"),
     ("quantized.glb", ("/nodes/6/translation", [1e300, 0, 0]), "/nodes/6/translation"),
     ("quantized.glb", ("/nodes/6/weights", [1e300, 1e300]), "/nodes/6/weights"),
     ("quantized.glb", ("/meshes/1/weights", [1e300, 0]), "/meshes/1/weights"),

@@ -274,7 +274,7 @@ class _Check:
             for key, size in VECTORS.items():
                 self.numbers(node, key, where, size)
             if "rotation" in node:
-                length = sum(x * x for x in node["rotation"])  # inf when the squares overflow
+                length = sum(float(x) * float(x) for x in node["rotation"])  # inf: overflow
                 if length < 1e-12:
                     self.fail(f"{where}/rotation", "is the zero quaternion (not a rotation)")
                 if length == float("inf"):
