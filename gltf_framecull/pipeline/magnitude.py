@@ -23,6 +23,7 @@ radius is 6.4e6 m).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,62 +47,140 @@ def _curve_bound(sampler: Sampler) -> np.ndarray:
     return bound
 
 
-class _Bounds:
-    """The local bounds S, T [N] and morph weights of one asset, with the pointer of what
-    gave each its value."""
-
-    def __init__(self, gltf: dict[str, Any]) -> None:
-        nodes = gltf.get("nodes", [])
-        self.scale, self.move = np.ones(len(nodes)), np.zeros(len(nodes))
-        self.weights: dict[int, np.ndarray] = {}
-        self.sources: dict[str, list[str]] = {key: [""] * len(nodes) for key in "STW"}
-        for i, node in enumerate(nodes):
-            if "matrix" in node:
-                m = np.array(node["matrix"], float).reshape(4, 4)  # rows: columns of M
-                self.scale[i], self.move[i] = _norm(m[:3, :3]), _norm(m[3, :3])
-                self.sources["S"][i] = self.sources["T"][i] = f"/nodes/{i}/matrix"
-            else:
-                self.scale[i] = np.abs(node.get("scale", [1.0])).max()
-                self.move[i] = _norm(np.array(node.get("translation", [0.0]), float))
-                self.sources["S"][i] = f"/nodes/{i}/scale"
-                self.sources["T"][i] = f"/nodes/{i}/translation"
-            mesh = gltf["meshes"][node["mesh"]] if "mesh" in node else {}
-            if "weights" in node:
-                self.weights[i] = np.abs(np.array(node["weights"], float))
-                self.sources["W"][i] = f"/nodes/{i}/weights"
-            elif "weights" in mesh:
-                self.weights[i] = np.abs(np.array(mesh["weights"], float))
-                self.sources["W"][i] = f"/meshes/{node['mesh']}/weights"
-
-    def animate(self, asset: Asset, index: int) -> None:
-        """Raise the bounds by the keys of animation `index`."""
-        animation = asset.gltf["animations"][index]
-        samplers = read_samplers(asset, animation)
-        for channel in channels(animation):
-            bound = _curve_bound(samplers[channel.sampler])
-            where = f"/animations/{index}/samplers/{channel.sampler}/output"
-            node = channel.node
-            if channel.path == "weights":
-                old = self.weights.get(node, np.zeros(0))
-                size = max(old.size, bound.size)
-                self.weights[node] = np.maximum(
-                    np.pad(old, (0, size - old.size)), np.pad(bound, (0, size - bound.size))
-                )
-                self.sources["W"][node] = where
-            elif channel.path in ("scale", "translation"):
-                key, array = ("S", self.scale) if channel.path == "scale" else ("T", self.move)
-                value = bound.max() if channel.path == "scale" else _norm(bound)
-                if value > array[node]:
-                    array[node], self.sources[key][node] = value, where
-
-
-def _norm(values: np.ndarray) -> float:
-    """The Euclidean (Frobenius) norm, without overflow for finite values."""
+def _norm(values: Any) -> float:
+    """The Euclidean (Frobenius) norm of JSON numbers, without overflow for finite ones."""
     values = np.abs(np.asarray(values, float))
     largest = float(values.max(initial=0.0))
     if largest == 0.0 or not np.isfinite(largest):
         return largest
     return largest * float(np.sqrt(np.sum((values / largest) ** 2)))
+
+
+def _lengths(values: np.ndarray) -> np.ndarray:
+    """Euclidean lengths of the rows of float32-range data [..., C] (no overflow)."""
+    return np.sqrt(np.square(values).sum(axis=-1))
+
+
+@dataclass
+class _Mesh:
+    """What bounds the vertices of one primitive drawn by `node`."""
+
+    node: int
+    at: str  # its JSON pointer
+    vertex: float  # max |v|
+    targets: np.ndarray  # [M] max |δ_m| of its POSITION morph targets (0 where none)
+    skin: int | None  # skinned by this skin
+    weight_sum: float  # max Σ|w| of a vertex (1 when rigid)
+
+
+@dataclass
+class _Rest:
+    """The local bounds S, T [N] and morph weights of the rest pose, with the pointer of
+    what gave each its value; the meshes, and per skin (joints [J], ‖IBM‖ [J], |t_IBM| [J])."""
+
+    scale: np.ndarray
+    move: np.ndarray
+    weights: dict[int, np.ndarray]
+    sources: dict[str, list[str]]
+    meshes: list[_Mesh]
+    skins: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+    def copy(self) -> _Rest:
+        sources = {key: list(value) for key, value in self.sources.items()}
+        weights = dict(self.weights)
+        return _Rest(self.scale.copy(), self.move.copy(), weights, sources, self.meshes, self.skins)
+
+
+def _rest(asset: Asset) -> _Rest:
+    """The rest bounds of `asset`, made once (the asset's data does not change once read)."""
+    if "magnitude" not in asset.decoded:
+        gltf = asset.gltf
+        nodes = gltf.get("nodes", [])
+        sources: dict[str, list[str]] = {key: [""] * len(nodes) for key in "STW"}
+        scale, move = np.ones(len(nodes)), np.zeros(len(nodes))
+        rest = _Rest(scale, move, {}, sources, _meshes(asset), _skins(asset))
+        for i, node in enumerate(nodes):
+            _node_bounds(rest, gltf, i, node)
+        asset.decoded["magnitude"] = rest
+    return asset.decoded["magnitude"]
+
+
+def _node_bounds(rest: _Rest, gltf: dict[str, Any], i: int, node: dict[str, Any]) -> None:
+    if "matrix" in node:
+        m = np.array(node["matrix"], float).reshape(4, 4)  # rows: the columns of M
+        rest.scale[i], rest.move[i] = _norm(m[:3, :3]), _norm(m[3, :3])
+        rest.sources["S"][i] = rest.sources["T"][i] = f"/nodes/{i}/matrix"
+    else:
+        rest.scale[i] = np.abs(np.array(node.get("scale", [1.0]), float)).max()
+        rest.move[i] = _norm(node.get("translation", [0.0]))
+        rest.sources["S"][i], rest.sources["T"][i] = f"/nodes/{i}/scale", f"/nodes/{i}/translation"
+    mesh = gltf["meshes"][node["mesh"]] if "mesh" in node else {}
+    for holder, where in ((node, f"/nodes/{i}"), (mesh, f"/meshes/{node.get('mesh')}")):
+        if "weights" in holder:
+            rest.weights[i] = np.abs(np.array(holder["weights"], float))
+            rest.sources["W"][i] = f"{where}/weights"
+            break
+
+
+def _meshes(asset: Asset) -> list[_Mesh]:
+    found = []
+    for index, node in enumerate(asset.gltf.get("nodes", [])):
+        if "mesh" not in node:
+            continue
+        for j, primitive in enumerate(asset.gltf["meshes"][node["mesh"]]["primitives"]):
+            attributes = primitive["attributes"]
+            if "POSITION" not in attributes:
+                continue
+            vertex = _largest(asset, attributes["POSITION"])
+            targets = [t.get("POSITION") for t in primitive.get("targets", [])]
+            targets = np.array([0.0 if t is None else _largest(asset, t) for t in targets])
+            skinned = "skin" in node and "JOINTS_0" in attributes
+            names = [name for name in attributes if name.startswith("WEIGHTS_")]
+            sums = sum(np.abs(read_accessor(asset, attributes[n])).sum(axis=-1) for n in names)
+            weight_sum = float(np.max(sums)) if skinned and names else 1.0
+            at = f"/meshes/{node['mesh']}/primitives/{j}"
+            found.append(_Mesh(index, at, vertex, targets, node["skin"] if skinned else None,
+                               weight_sum))  # fmt: skip
+    return found
+
+
+def _largest(asset: Asset, accessor: int) -> float:
+    """The longest element of a vector accessor."""
+    return float(_lengths(read_accessor(asset, accessor)).max(initial=0.0))
+
+
+def _skins(asset: Asset) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    found = []
+    for skin in asset.gltf.get("skins", []):
+        joints = np.array(skin["joints"], dtype=np.int64)
+        if "inverseBindMatrices" in skin:
+            columns = read_accessor(asset, skin["inverseBindMatrices"])[: joints.size]
+            ibm = columns.reshape(-1, 4, 4)  # rows: the columns of each matrix
+            found.append((joints, _lengths(ibm[:, :3, :3].reshape(-1, 9)), _lengths(ibm[:, 3, :3])))
+        else:
+            found.append((joints, np.full(joints.size, np.sqrt(3.0)), np.zeros(joints.size)))
+    return found
+
+
+def _animate(bounds: _Rest, asset: Asset, index: int) -> None:
+    """Raise the bounds by the keys of animation `index`."""
+    animation = asset.gltf["animations"][index]
+    samplers = read_samplers(asset, animation)
+    for channel in channels(animation):
+        bound = _curve_bound(samplers[channel.sampler])
+        where, node = f"/animations/{index}/samplers/{channel.sampler}/output", channel.node
+        if channel.path == "weights":
+            old = bounds.weights.get(node, np.zeros(0))
+            size = max(old.size, bound.size)
+            bounds.weights[node] = np.maximum(
+                np.pad(old, (0, size - old.size)), np.pad(bound, (0, size - bound.size))
+            )
+            bounds.sources["W"][node] = where
+        elif channel.path in ("scale", "translation"):
+            key, array = ("S", bounds.scale) if channel.path == "scale" else ("T", bounds.move)
+            value = bound.max() if channel.path == "scale" else _norm(bound)
+            if value > array[node]:
+                array[node], bounds.sources[key][node] = value, where
 
 
 def check_measurable(
@@ -110,21 +189,24 @@ def check_measurable(
     """Refuse (AssetError) an asset whose rest pose, or whose pose in `animation`, makes a
     point of the measurement (every vertex; with `probes`, its virtual points too) larger
     than MEASURABLE, naming what makes it so."""
-    bounds = _Bounds(asset.gltf)
+    bounds = _rest(asset)
     if animation is not None:
-        bounds.animate(asset, animation)
+        bounds = bounds.copy()
+        _animate(bounds, asset, animation)
     with np.errstate(over="ignore", invalid="ignore"):
         linear, reach = _world(bounds, parents)
         _check_nodes(asset, bounds, parents, linear, reach)
         _check_meshes(asset, bounds, linear, reach)
-        if probes is not None:
-            for node, offsets in zip(probes.virtual_nodes, probes.virtual_offsets, strict=True):
-                extent = linear[node] * np.linalg.norm(offsets, axis=-1).max() + reach[node]
-                if not extent <= MEASURABLE:
-                    raise AssetError(asset.path, TOO_LARGE, f"/nodes/{int(node)}")
+        if probes is not None and probes.virtual_nodes.size:
+            nodes = probes.virtual_nodes
+            offsets = _lengths(probes.virtual_offsets).max(axis=1)
+            extent = linear[nodes] * offsets + reach[nodes]
+            if not (extent <= MEASURABLE).all():
+                node = int(nodes[np.argmin(extent <= MEASURABLE)])
+                raise AssetError(asset.path, TOO_LARGE, f"/nodes/{node}")
 
 
-def _world(bounds: _Bounds, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _world(bounds: _Rest, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A [N] (world linear norm) and P [N] (world translation length), roots first."""
     linear, reach = bounds.scale.copy(), bounds.move.copy()
     for level in depth_levels(parents)[1:]:
@@ -134,7 +216,7 @@ def _world(bounds: _Bounds, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return linear, reach
 
 
-def _check_nodes(asset: Asset, bounds: _Bounds, parents, linear, reach) -> None:
+def _check_nodes(asset: Asset, bounds: _Rest, parents, linear, reach) -> None:
     """The shallowest node whose world transform exceeds the limit is refused, by the
     source of its own scale or translation (its parent is still measurable)."""
     over = ~((linear <= MEASURABLE) & (reach <= MEASURABLE))
@@ -148,68 +230,26 @@ def _check_nodes(asset: Asset, bounds: _Bounds, parents, linear, reach) -> None:
             raise AssetError(asset.path, TOO_LARGE, bounds.sources[key][node] or f"/nodes/{node}")
 
 
-def _joint_bounds(asset: Asset, skin: int, linear, reach) -> tuple[float, float]:
-    """(max ‖J‖, max |t_J|) over the joint matrices of skin `skin`."""
-    data = asset.gltf["skins"][skin]
-    joints = np.array(data["joints"], dtype=np.int64)
-    if "inverseBindMatrices" in data:
-        columns = read_accessor(asset, data["inverseBindMatrices"])[: joints.size]
-        ibm = columns.reshape(-1, 4, 4)
-        size = np.array([_norm(m[:3, :3]) for m in ibm])
-        move = np.array([_norm(m[3, :3]) for m in ibm])
-    else:
-        size, move = np.full(joints.size, np.sqrt(3.0)), np.zeros(joints.size)
-    where = f"/skins/{skin}/inverseBindMatrices"
-    matrix = linear[joints] * size
-    shift = linear[joints] * move + reach[joints]
-    if not (matrix.max() <= MEASURABLE and shift.max() <= MEASURABLE):
-        raise AssetError(asset.path, TOO_LARGE, where)
-    return float(matrix.max()), float(shift.max())
-
-
-def _check_meshes(asset: Asset, bounds: _Bounds, linear, reach) -> None:
-    """Every vertex of every mesh node, skinned or rigid, morphed by its weights."""
-    gltf = asset.gltf
-    for index, node in enumerate(gltf.get("nodes", [])):
-        if "mesh" not in node:
-            continue
-        for j, primitive in enumerate(gltf["meshes"][node["mesh"]]["primitives"]):
-            attributes = primitive["attributes"]
-            if "POSITION" not in attributes:
-                continue
-            at = f"/meshes/{node['mesh']}/primitives/{j}"
-            vertex = _norm_rows(read_accessor(asset, attributes["POSITION"]))
-            if "skin" in node and "JOINTS_0" in attributes:
-                matrix, shift = _joint_bounds(asset, node["skin"], linear, reach)
-                total = _weight_sum(asset, attributes)
-            else:
-                matrix, shift, total = linear[index], reach[index], 1.0
-            if not total * (matrix * vertex + shift) <= MEASURABLE:
-                name = "POSITION" if matrix * vertex + shift > MEASURABLE else "WEIGHTS_0"
-                raise AssetError(asset.path, TOO_LARGE, f"{at}/attributes/{name}")
-            morph = _morph_bound(asset, primitive, bounds.weights.get(index))
-            if not total * (matrix * (vertex + morph) + shift) <= MEASURABLE:
-                raise AssetError(asset.path, TOO_LARGE, bounds.sources["W"][index] or at)
-
-
-def _norm_rows(values: np.ndarray) -> float:
-    """The largest Euclidean length of the rows of `values` [V, C] (0 when empty)."""
-    return float(np.sqrt(np.square(values).sum(axis=-1)).max(initial=0.0))
-
-
-def _weight_sum(asset: Asset, attributes: dict[str, int]) -> float:
-    """The largest Σ|w| of a vertex over every WEIGHTS_n set."""
-    names = [name for name in attributes if name.startswith("WEIGHTS_")]
-    sets = [read_accessor(asset, attributes[name]) for name in names]
-    return float(sum(np.abs(w).sum(axis=-1) for w in sets).max(initial=0.0)) if sets else 1.0
-
-
-def _morph_bound(asset: Asset, primitive: dict[str, Any], weights: np.ndarray | None) -> float:
-    """Σ_m |w_m| · max |δ_m| over the POSITION morph targets (0 without weights)."""
-    if weights is None:
-        return 0.0
-    total = 0.0
-    for m, target in enumerate(primitive.get("targets", [])[: weights.size]):
-        if "POSITION" in target and weights[m] > 0:
-            total += weights[m] * _norm_rows(read_accessor(asset, target["POSITION"]))
-    return total
+def _check_meshes(asset: Asset, bounds: _Rest, linear, reach) -> None:
+    """Every joint matrix, and every vertex of every mesh node, skinned or rigid, morphed
+    by its weights."""
+    joint_bounds = []
+    for skin, (joints, size, move) in enumerate(bounds.skins):
+        matrix = float((linear[joints] * size).max())
+        shift = float((linear[joints] * move + reach[joints]).max())
+        if not (matrix <= MEASURABLE and shift <= MEASURABLE):
+            raise AssetError(asset.path, TOO_LARGE, f"/skins/{skin}/inverseBindMatrices")
+        joint_bounds.append((matrix, shift))
+    for mesh in bounds.meshes:
+        if mesh.skin is not None:
+            matrix, shift = joint_bounds[mesh.skin]
+        else:
+            matrix, shift = linear[mesh.node], reach[mesh.node]
+        if not mesh.weight_sum * (matrix * mesh.vertex + shift) <= MEASURABLE:
+            name = "POSITION" if not matrix * mesh.vertex + shift <= MEASURABLE else "WEIGHTS_0"
+            raise AssetError(asset.path, TOO_LARGE, f"{mesh.at}/attributes/{name}")
+        weights = bounds.weights.get(mesh.node, np.zeros(0))[: mesh.targets.size]
+        morph = float(np.dot(weights, mesh.targets[: weights.size]))
+        if not mesh.weight_sum * (matrix * (mesh.vertex + morph) + shift) <= MEASURABLE:
+            where = bounds.sources["W"][mesh.node] or mesh.at
+            raise AssetError(asset.path, TOO_LARGE, where)
