@@ -72,3 +72,35 @@ def test_accessors_without_data_are_bounded_together(capsys, synthetic, tmp_path
     first = glb_parts(source)[0]["extras"]["first"]
     expected = f"/accessors/{first + 1}: 5000000 elements without data (over 134217728 bytes"
     assert_refused(capsys, source, tmp_path / "out.glb", expected)
+
+
+def _with_text(synthetic, tmp_path, where: str, literal: str):
+    """chain.glb with the JSON text `literal` at `where` (a string JSON itself would not
+    write as given)."""
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    set_path(doc, where, "@@")
+    text = json.dumps(doc).replace('"@@"', literal)
+    return json_text_glb(tmp_path / "in.glb", text, binary)
+
+
+def test_a_lone_surrogate_is_refused(capsys, synthetic, tmp_path) -> None:
+    """\\ud800 alone is no character: UTF-8 cannot write it back (exit 3 before)."""
+    source = _with_text(synthetic, tmp_path, "/nodes/0/name", '"a\\ud800b"')
+    assert_refused(capsys, source, tmp_path / "out.glb", "/nodes/0/name: a \\u escape is half")
+    source = _with_text(synthetic, tmp_path, "/extras", '{"\\udfff": 1}')
+    assert_refused(capsys, source, tmp_path / "out.glb", "/extras/\\udfff: a \\u escape is half")
+
+
+def test_a_surrogate_pair_is_one_character(capsys, synthetic, tmp_path) -> None:
+    source = _with_text(synthetic, tmp_path, "/nodes/0/name", '"a\\ud83d\\ude00b"')
+    assert run(capsys, source, tmp_path / "out.glb")[0] == 0
+    assert glb_parts(tmp_path / "out.glb")[0]["nodes"][0]["name"] == "a\U0001f600b"
+
+
+def test_a_refusal_is_one_line_whatever_the_names_hold(capsys, synthetic, tmp_path) -> None:
+    source = edited(
+        synthetic / "chain.glb", tmp_path / "in.glb",
+        lambda d: set_path(d, "/meshes/0/primitives/0/attributes/_A\nB", 99),
+    )  # fmt: skip
+    expected = "/meshes/0/primitives/0/attributes/_A\\nB: 99 is not a valid index"
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)

@@ -82,6 +82,28 @@ def _find_not_finite(doc: Any) -> str | None:
     return None
 
 
+_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")  # \ud800..\udfff in the raw text
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def _find_lone_surrogate(doc: Any) -> str | None:
+    """The JSON pointer of the first string (or key) holding a lone surrogate: `\\ud800`
+    escaped without its pair decodes to no Unicode character, and UTF-8 cannot hold it."""
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(doc, ())]
+    while stack:
+        value, parts = stack.pop()
+        if isinstance(value, str) and _SURROGATE.search(value):
+            return pointer(*parts) or "/"
+        if isinstance(value, dict):
+            for key, item in value.items():
+                if _SURROGATE.search(key):
+                    return pointer(*parts, key)
+                stack.append((item, (*parts, key)))
+        elif isinstance(value, list):
+            stack.extend((v, (*parts, i)) for i, v in enumerate(value))
+    return None
+
+
 def parse_json(path: Path, text: bytes) -> dict[str, Any]:
     """The JSON object of a document; refuses deep nesting and non-finite numbers."""
     depth = nesting_depth(text)
@@ -120,6 +142,9 @@ def parse_json(path: Path, text: bytes) -> dict[str, Any]:
     where = _find_not_finite(doc) if found else None
     if where is not None:
         raise AssetError(path, "number is not finite (NaN, Infinity or out of range)", where)
+    where = _find_lone_surrogate(doc) if _SURROGATE_ESCAPE.search(text) else None
+    if where is not None:
+        raise AssetError(path, "a \\u escape is half a surrogate pair (not Unicode text)", where)
     return doc
 
 

@@ -3,6 +3,16 @@
 from __future__ import annotations
 
 import os
+import re
+
+# Characters that would break the one line of a refusal, or that no encoding can print:
+# control characters, line and paragraph separators, lone surrogates.
+_UNPRINTABLE = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029\ud800-\udfff]")
+
+
+def one_line(text: str) -> str:
+    """`text` with every unprintable character escaped as Python writes it (\\n, \\ud800)."""
+    return _UNPRINTABLE.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
 
 
 class AssetError(Exception):
@@ -10,8 +20,8 @@ class AssetError(Exception):
     (`model.glb: /accessors/12/byteOffset: -4 is negative`)."""
 
     def __init__(self, path: str | os.PathLike[str], problem: str, pointer: str = "") -> None:
-        self.problem = f"{pointer}: {problem}" if pointer else problem
-        super().__init__(f"{path}: {self.problem}")
+        self.problem = one_line(f"{pointer}: {problem}" if pointer else problem)
+        super().__init__(one_line(f"{path}: ") + self.problem)
         self.path = str(path)
         self.pointer = pointer
 

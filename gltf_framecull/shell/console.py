@@ -20,7 +20,7 @@ from ..options import Options
 from ..results import FileResult
 from . import batch
 from .batch import ALREADY, FAILED, PROCESSED, WOULD_CHANGE
-from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, EXIT_WOULD_CHANGE
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, EXIT_WOULD_CHANGE, error_line
 
 
 def _percent(after: int, before: int) -> str:
@@ -159,7 +159,7 @@ def _print_table(results: list[FileResult], seconds: float) -> None:
 def failure_text(result: FileResult, debug: bool) -> str:
     """What stderr gets for a failed file: its one line, and with `debug` the traceback
     of an internal error (made where it happened, maybe in a worker process)."""
-    text = f"gltf-framecull: error: {result.error}"
+    text = error_line(result.error)
     return f"{text}\n{result.trace.rstrip()}" if debug and result.trace else text
 
 

@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 
 from ..gltf.document import AssetError
+from ..gltf.problems import one_line
 from ..options import OptionsError
 
 EXIT_OK, EXIT_WOULD_CHANGE, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -51,8 +52,9 @@ def classify(
 
 
 def error_line(problem: str) -> str:
-    """The line printed on stderr: `gltf-framecull: error: FILE: /pointer: problem`."""
-    return f"{PROG}: error: {problem}"
+    """The line printed on stderr: `gltf-framecull: error: FILE: /pointer: problem` (one
+    line, whatever the file's name holds)."""
+    return f"{PROG}: error: {one_line(problem)}"
 
 
 def debug_trace(exc: BaseException) -> str:
