@@ -23,6 +23,7 @@ CHUNK_JSON = 0x4E4F534A
 CHUNK_BIN = 0x004E4942
 MAX_DEPTH = 200  # JSON nesting levels; glTF itself needs fewer than 15
 _ESCAPE = re.compile(rb"\\.", re.DOTALL)
+FLOAT_DIGITS = 309  # an integer of this many digits may be beyond float64 (1.8e308)
 _STEPS = np.zeros(256, dtype=np.int8)  # +1 for [ and {, -1 for ] and }
 _STEPS[[0x5B, 0x7B]], _STEPS[[0x5D, 0x7D]] = 1, -1
 
@@ -33,6 +34,14 @@ def nesting_depth(text: bytes) -> int:
     outside = np.cumsum(codes == 0x22, dtype=np.int32) % 2 == 0  # even quotes before: not a string
     steps = np.where(outside, _STEPS[codes], 0)
     return int(np.cumsum(steps, dtype=np.int32).max(initial=0))
+
+
+def longest_digit_run(text: bytes) -> int:
+    """The most consecutive ASCII digits in `text` (a linear scan)."""
+    codes = np.frombuffer(text, dtype=np.uint8)
+    breaks = np.flatnonzero((codes < 0x30) | (codes > 0x39))
+    edges = np.concatenate([[-1], breaks, [codes.size]])
+    return int(np.diff(edges).max(initial=1)) - 1
 
 
 class _NotFinite(float):
@@ -48,6 +57,17 @@ def _constant(text: str) -> float:
     return _NotFinite(float(text))
 
 
+def _integer(text: str) -> int | float:
+    """An integer literal; one beyond float64's range (1e400 written out) is not finite:
+    every number of a glTF document is a float64 somewhere (a translation, a count)."""
+    value = int(text)
+    try:
+        float(value)
+    except OverflowError:
+        return _NotFinite(math.inf)
+    return value
+
+
 def _find_not_finite(doc: Any) -> str | None:
     """The JSON pointer of the first non-finite number in `doc` (iterative walk)."""
     stack: list[tuple[Any, tuple[str | int, ...]]] = [(doc, ())]
@@ -57,6 +77,28 @@ def _find_not_finite(doc: Any) -> str | None:
             return pointer(*parts) or "/"
         if isinstance(value, dict):
             stack.extend((v, (*parts, k)) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, (*parts, i)) for i, v in enumerate(value))
+    return None
+
+
+_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")  # \ud800..\udfff in the raw text
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def _find_lone_surrogate(doc: Any) -> str | None:
+    """The JSON pointer of the first string (or key) holding a lone surrogate: `\\ud800`
+    escaped without its pair decodes to no Unicode character, and UTF-8 cannot hold it."""
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(doc, ())]
+    while stack:
+        value, parts = stack.pop()
+        if isinstance(value, str) and _SURROGATE.search(value):
+            return pointer(*parts) or "/"
+        if isinstance(value, dict):
+            for key, item in value.items():
+                if _SURROGATE.search(key):
+                    return pointer(*parts, key)
+                stack.append((item, (*parts, key)))
         elif isinstance(value, list):
             stack.extend((v, (*parts, i)) for i, v in enumerate(value))
     return None
@@ -79,8 +121,20 @@ def parse_json(path: Path, text: bytes) -> dict[str, Any]:
         found.append(True)
         return _constant(literal)
 
+    def integer(literal: str) -> int | float:
+        value = _integer(literal)
+        if isinstance(value, _NotFinite):
+            found.append(True)
+        return value
+
+    # Integers are looked at only when one may overflow a float64 (a hook for every
+    # integer would cost a call each).
+    long_digits = longest_digit_run(text) >= FLOAT_DIGITS
     try:
-        doc = json.loads(text.decode("utf-8"), parse_float=number, parse_constant=constant)
+        doc = json.loads(
+            text.decode("utf-8"), parse_float=number, parse_constant=constant,
+            parse_int=integer if long_digits else None,
+        )  # fmt: skip
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise AssetError(path, f"invalid JSON ({exc})") from exc
     if not isinstance(doc, dict):
@@ -88,6 +142,9 @@ def parse_json(path: Path, text: bytes) -> dict[str, Any]:
     where = _find_not_finite(doc) if found else None
     if where is not None:
         raise AssetError(path, "number is not finite (NaN, Infinity or out of range)", where)
+    where = _find_lone_surrogate(doc) if _SURROGATE_ESCAPE.search(text) else None
+    if where is not None:
+        raise AssetError(path, "a \\u escape is half a surrogate pair (not Unicode text)", where)
     return doc
 
 

@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 
 from ..gltf.document import AssetError
+from ..gltf.problems import one_line
 from ..options import OptionsError
 
 EXIT_OK, EXIT_WOULD_CHANGE, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -33,10 +34,11 @@ def bad_input(exc: BaseException, source: Path, target: Path | None = None) -> s
     return None
 
 
-def internal_error(exc: BaseException, source: Path) -> str:
-    """The one line for a bug met while processing `source`."""
+def internal_error(exc: BaseException, source: Path | None) -> str:
+    """The one line for a bug met while processing `source` (None: outside any file)."""
     text = " ".join(str(exc).split())[:200]
-    return f"{source}: {INTERNAL} ({type(exc).__name__}: {text})"
+    where = "" if source is None else f"{source}: "
+    return f"{where}{INTERNAL} ({type(exc).__name__}: {text})"
 
 
 def classify(
@@ -50,8 +52,9 @@ def classify(
 
 
 def error_line(problem: str) -> str:
-    """The line printed on stderr: `gltf-framecull: error: FILE: /pointer: problem`."""
-    return f"{PROG}: error: {problem}"
+    """The line printed on stderr: `gltf-framecull: error: FILE: /pointer: problem` (one
+    line, whatever the file's name holds)."""
+    return f"{PROG}: error: {one_line(problem)}"
 
 
 def debug_trace(exc: BaseException) -> str:
