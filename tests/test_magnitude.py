@@ -131,12 +131,12 @@ def test_the_html_report_holds_no_nan(capsys, synthetic, tmp_path) -> None:
 
 def test_a_nan_in_the_report_is_a_bug_not_a_result(capsys, synthetic, tmp_path, monkeypatch):
     """What the bounds miss must not print a NaN with exit 0: exit 3, one line."""
-    measure = steps.joint_error
+    measure = steps.vertex_error
 
     def broken(*args):
-        return dataclasses.replace(measure(*args), maximum=float("nan"))
+        return dataclasses.replace(measure(*args), joint_maximum=float("nan"))
 
-    monkeypatch.setattr(steps, "joint_error", broken)
+    monkeypatch.setattr(steps, "vertex_error", broken)
     code, lines = run(capsys, synthetic / "chain.glb", tmp_path / "out.glb")
     assert code == 3 and len(lines) == 1, lines
     assert "internal error, please report" in lines[0] and "max_joint_error is nan" in lines[0]

@@ -35,7 +35,8 @@ from ..anim.stack import ChannelStack, Stacked
 from ..gltf.document import Asset
 from ..gltf.scene import node_parents
 from .bones import BonePoints, largest_errors
-from .probes import Probes, bone_points, position_probes
+from .groups import bone_points, position_probes
+from .probes import Probes
 
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size

@@ -15,7 +15,7 @@ convex hull points, per skin joint, which bound the error of every one of them
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,7 +24,10 @@ from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
 from ..gltf.primitives import read_influences
 from ..gltf.scene import animated_nodes, node_parents, subtree
-from .bones import BonePoints, group_points
+
+if TYPE_CHECKING:
+    from .bones import BonePoints
+    from .groups import PositionProbes
 from .cover import (
     HULL_FROM_POINTS,
     below_mask,
@@ -78,8 +81,8 @@ class Probes:
     stride: int = 1  # every vertex is covered (kept for the report's probe_stride)
     vertices: int = 0  # the real vertices whose error the probes bound
     _layout: tuple[np.ndarray, np.ndarray] | None = None  # (blend, rigid bone nodes), lazily
-    _bones: BonePoints | None = None  # the single-matrix points (bone_points), lazily
-    _positioned: PositionProbes | None = None  # the others (position_probes), lazily
+    _bones: BonePoints | None = None  # the single-matrix points (groups.bone_points), lazily
+    _positioned: PositionProbes | None = None  # the others (groups.position_probes), lazily
 
     @property
     def count(self) -> int:
@@ -290,7 +293,7 @@ def _bone_layout(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
     return blend.reshape(count, 4 * bones), np.array(rigid, dtype=np.int64)
 
 
-def _mesh_positions(
+def mesh_positions(
     probes: Probes, points: MeshPoints, world: np.ndarray, morph_weights: dict[int, np.ndarray]
 ) -> np.ndarray:
     """World positions [T, V, 3] of one mesh's points: morphed, then skinned (or moved by
@@ -325,85 +328,8 @@ def probe_positions(
     bones.append(world[:, rigid])
     parts = [skin_stacked(blend, np.concatenate(bones, axis=1))] if blend.size else []
     for points in probes.morphed_meshes():
-        parts.append(_mesh_positions(probes, points, world, morph_weights))
+        parts.append(mesh_positions(probes, points, world, morph_weights))
     return np.concatenate(parts, axis=1) if parts else np.zeros((times, 0, 3))
-
-
-def _single_matrix(probes: Probes, mesh: MeshPoints) -> bool:
-    """Every point of a static mesh moves with one matrix (at most one positive weight)."""
-    return mesh.skin is None or bool(np.all((mesh.weights > 0).sum(axis=1) <= 1))
-
-
-def bone_points(probes: Probes) -> BonePoints:
-    """The static probe points that one matrix moves alone (hull points, rigid hulls, virtual
-    points), grouped by that matrix (measure/bones.py); `position_probes` has the others."""
-    if probes._bones is not None:
-        return probes._bones
-    skins = sorted(probes.skin_joints)
-    offsets, joints_total = {}, 0
-    for skin in skins:
-        offsets[skin], joints_total = joints_total, joints_total + probes.skin_joints[skin].size
-    ids, points, scales = [], [], []
-    for mesh in probes.static_meshes():
-        if not _single_matrix(probes, mesh):
-            continue
-        if mesh.skin is None:
-            ids.append(np.full(mesh.positions.shape[0], joints_total + mesh.node))
-            scales.append(np.ones(mesh.positions.shape[0]))
-        else:
-            slot = np.argmax(mesh.weights, axis=1)
-            rows = np.arange(mesh.positions.shape[0])
-            ids.append(offsets[mesh.skin] + mesh.joints[rows, slot])
-            scales.append(mesh.weights[rows, slot])
-        points.append(mesh.positions)
-    for node, offsets_of_node in zip(probes.virtual_nodes, probes.virtual_offsets, strict=True):
-        ids.append(np.full(4, joints_total + int(node)))
-        scales.append(np.ones(4))
-        points.append(offsets_of_node)
-    if not ids:
-        empty = BonePoints(np.zeros(0, np.int64), np.zeros((0, 4, 4)), np.zeros((0, 3)), [], 0)
-        probes._bones = empty
-        return empty
-    distinct, centroids, forms, corners = group_points(
-        np.concatenate(ids).astype(np.int64), np.concatenate(points), np.concatenate(scales)
-    )
-    nodes, binds = np.empty(distinct.size, np.int64), np.tile(np.eye(4), (distinct.size, 1, 1))
-    for k, bone in enumerate(distinct.tolist()):
-        if bone >= joints_total:
-            nodes[k] = bone - joints_total
-            continue
-        skin = max(s for s in skins if offsets[s] <= bone)
-        nodes[k] = probes.skin_joints[skin][bone - offsets[skin]]
-        binds[k] = probes.inverse_binds[skin][bone - offsets[skin]]
-    count = sum(f.shape[0] for f in forms)
-    probes._bones = BonePoints(nodes, binds, centroids, forms, count, corners)
-    return probes._bones
-
-
-@dataclass(frozen=True)
-class PositionProbes:
-    """The probes measured by their positions: morphing meshes (every vertex) and static
-    points that blend several matrices."""
-
-    probes: Probes
-    meshes: list[MeshPoints]
-
-    @property
-    def count(self) -> int:
-        return sum(m.positions.shape[0] for m in self.meshes)
-
-    def positions(self, world: np.ndarray, morph_weights: dict[int, np.ndarray]) -> np.ndarray:
-        """World positions [T, P, 3] at world matrices [T, N, 4, 4], morph weights."""
-        parts = [_mesh_positions(self.probes, m, world, morph_weights) for m in self.meshes]
-        return np.concatenate(parts, axis=1) if parts else np.zeros((world.shape[0], 0, 3))
-
-
-def position_probes(probes: Probes) -> PositionProbes:
-    """The probes `bone_points` leaves out, measured as positions."""
-    if probes._positioned is None:
-        blended = [m for m in probes.static_meshes() if not _single_matrix(probes, m)]
-        probes._positioned = PositionProbes(probes, blended + probes.morphed_meshes())
-    return probes._positioned
 
 
 def probe_anchors(probes: Probes, nodes: int) -> np.ndarray:
