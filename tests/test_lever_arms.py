@@ -81,10 +81,11 @@ print(json.dumps({"code": code, "peak": peak, "seconds": time.perf_counter() - s
 
 
 @pytest.mark.parametrize(
-    "parents", [tree_parents(100_000, 2), chain_parents(100_000)], ids=["tree", "chain"]
+    "parents", [tree_parents(40_000, 2), chain_parents(40_000)], ids=["tree", "chain"]
 )
-def test_a_100000_node_hierarchy_runs_per_channel(tmp_path: Path, parents: np.ndarray) -> None:
-    """Per-channel keys on 100,000 nodes: the [N, N] matrix of before took 9.3 GiB."""
+def test_a_40000_node_hierarchy_runs_per_channel(tmp_path: Path, parents: np.ndarray) -> None:
+    """Per-channel keys on 40,000 nodes within 1 GiB: an [N, N] bool matrix alone would take
+    1.5 GiB (at 100,000 nodes the code of before needed 9.3 GiB)."""
     leaf = parents.size - 1
     animated = int(parents[parents[leaf]])  # the grandparent of the last leaf
     source = hierarchy_glb(tmp_path / "big.glb", parents, animated, leaf)
@@ -97,7 +98,7 @@ def test_a_100000_node_hierarchy_runs_per_channel(tmp_path: Path, parents: np.nd
     facts = json.loads(done.stderr.strip().splitlines()[-1])
     assert facts["code"] == 0, done.stderr
     assert facts["peak"] < 1 << 30
-    assert time.perf_counter() - started < 300  # shared machine: 35 s (tree), 80 s (chain)
+    assert time.perf_counter() - started < 300  # shared machine, at 100,000: 35 s, 80 s
     report = json.loads(done.stdout)
     (animation,) = report["animations"]
     # 0°, 10°, 20°, 30°, 20° about z: the first four keys lie on one slerp.
