@@ -164,8 +164,11 @@ class Reference:
         if interp == "STEP":
             return out[np.searchsorted(keys, t, side="right") - 1]
         if interp == "LINEAR":
-            if path == "rotation":
-                return Slerp(keys, Rotation.from_quat(out))(t).as_quat()
+            if path == "rotation":  # the keys bracketing `times` (Slerp is local to a span)
+                first = max(int(np.searchsorted(keys, t.min(), side="left")) - 1, 0)
+                last = min(int(np.searchsorted(keys, t.max(), side="right")) + 1, n)
+                keep = slice(first, last)
+                return Slerp(keys[keep], Rotation.from_quat(out[keep]))(t).as_quat()
             return np.stack([np.interp(t, keys, out[:, c]) for c in range(out.shape[1])], 1)
         k = np.minimum(np.searchsorted(keys, t, side="right") - 1, n - 2)
         dt = keys[k + 1] - keys[k]
@@ -288,27 +291,27 @@ def vertex_positions(
             if w is None and (node.weights or mesh.weights):
                 w = np.tile(node.weights or mesh.weights, (times.size, 1))
             if targets and w is not None:
-                for m, target in enumerate(targets):
-                    delta = ref.accessor(target.POSITION)[::stride]
-                    verts += w[:, m, None, None] * delta[None]
+                deltas = np.stack([ref.accessor(tg.POSITION)[::stride] for tg in targets])
+                verts += np.einsum("tm,mvc->tvc", w[:, : len(targets)], deltas)
             homogeneous = np.concatenate([verts, np.ones((*verts.shape[:2], 1))], axis=2)
             if node.skin is None:
                 result.append(np.einsum("tij,tvj->tvi", world[index], homogeneous)[..., :3])
                 continue
             skin = gltf.skins[node.skin]
             ibm = ref.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
-            skinned = np.zeros_like(verts)
+            joint_matrices = np.stack([world[j] for j in skin.joints], axis=1) @ ibm  # [T, J]
+            # Σ_k w_k J_k v = (Σ_k w_k J_k) v: each vertex's summed weight of each joint [V, J]
+            influence = np.zeros((base.shape[0], len(skin.joints)))
             n = 0
             while getattr(attrs, f"JOINTS_{n}") is not None:
                 joints = ref.accessor(getattr(attrs, f"JOINTS_{n}")).astype(int)[::stride]
                 weights = ref.accessor(getattr(attrs, f"WEIGHTS_{n}"))[::stride]
                 for k in range(joints.shape[1]):
-                    nodes = np.array(skin.joints)[joints[:, k]]
-                    mats = np.stack([world[j] for j in nodes], axis=1) @ ibm[joints[:, k]]
-                    moved = np.einsum("tvij,tvj->tvi", mats, homogeneous)[..., :3]
-                    skinned += weights[None, :, k, None] * moved
+                    np.add.at(influence, (np.arange(len(joints)), joints[:, k]), weights[:, k])
                 n += 1
-            result.append(skinned)
+            rows = joint_matrices[..., :3, :]
+            blended = np.einsum("vj,tjab->tvab", influence, rows, optimize=True)
+            result.append(np.einsum("tvab,tvb->tva", blended, homogeneous))
     return np.concatenate(result, axis=1)
 
 
