@@ -12,7 +12,14 @@ from reference import load_document, vertex_error
 from gltf_framecull import cull
 from gltf_framecull.anim.select import select_within_bound
 
-SYNTHETIC = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
+SYNTHETIC = [
+    "chain.glb",
+    "quantized.glb",
+    "layouts.gltf",
+    "rigid.gltf",
+    "multi.glb",
+    "spline_zero.glb",
+]  # face.glb's default output: test_bench_fixtures.py, every vertex 8 times per interval
 
 
 def check_bound(

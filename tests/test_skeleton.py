@@ -38,7 +38,15 @@ def test_chain_by_hand() -> None:
 
 
 def test_every_animation_agrees_with_the_reference(synthetic: Path) -> None:
-    for name in ["chain.glb", "layouts.gltf", "rigid.gltf", "multi.glb", "quantized.glb"]:
+    for name in [
+        "chain.glb",
+        "layouts.gltf",
+        "rigid.gltf",
+        "multi.glb",
+        "quantized.glb",
+        "face.glb",
+        "spline_zero.glb",
+    ]:
         asset, ref = read_asset(synthetic / name), Reference(synthetic / name)
         parents = node_parents(asset)
         for index, animation in enumerate(asset.gltf["animations"]):

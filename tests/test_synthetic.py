@@ -20,7 +20,15 @@ _spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "
 generate = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(generate)
 
-FILES = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
+FILES = [
+    "chain.glb",
+    "quantized.glb",
+    "layouts.gltf",
+    "rigid.gltf",
+    "multi.glb",
+    "face.glb",
+    "spline_zero.glb",
+]
 UNTOUCHED = [
     "asset",
     "scene",

@@ -42,7 +42,15 @@ from gltf_framecull.measure.probes import model_size
 
 TOLERANCE_REL = 1e-5  # of the model size, absolute, per coordinate (the project's spec)
 MAX_ANIMATIONS = 4  # culled animations compared per file, those with the most keys
-SYNTHETIC = ["chain.glb", "quantized.glb", "layouts.gltf", "rigid.gltf", "multi.glb"]
+SYNTHETIC = [
+    "chain.glb",
+    "quantized.glb",
+    "layouts.gltf",
+    "rigid.gltf",
+    "multi.glb",
+    "face.glb",
+    "spline_zero.glb",
+]
 FLOAT = 5126
 NLERP_ABOVE = 0.9995  # three.js's Quaternion.slerpFlat: nlerp when the raw dot is at least this
 
