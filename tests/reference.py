@@ -235,10 +235,13 @@ class Reference:
         samplers = self.gltf.animations[animation].samplers
         return np.unique(np.concatenate([self.accessor(s.input)[:, 0] for s in samplers]))
 
-    def measured_times(self, animation: int, per_interval: int | None = None) -> np.ndarray:
+    def measured_times(
+        self, animation: int, per_interval: int | None = None, interval_step: int = 1
+    ) -> np.ndarray:
         """The times the tool's bound is documented to hold at: every frame and the midpoints
         between frames, or 8 evenly spaced times per frame interval when a sampler is
-        CUBICSPLINE (`per_interval` forces a count)."""
+        CUBICSPLINE (`per_interval` forces a count). `interval_step`: only every
+        interval_step-th frame interval (and the last frame), a subsample for long clips."""
         frames = self.frame_times(animation)
         if per_interval is None:
             samplers = self.gltf.animations[animation].samplers
@@ -246,7 +249,7 @@ class Reference:
             per_interval = 8 if spline else 2
         u = np.arange(per_interval) / per_interval
         inside = frames[:-1, None] + u[None] * np.diff(frames)[:, None]
-        return np.concatenate([inside.ravel(), frames[-1:]])
+        return np.concatenate([inside[::interval_step].ravel(), frames[-1:]])
 
 
 def joint_error(original: Path, result: Path, animation: int, nodes: list[int]) -> float:
@@ -315,16 +318,33 @@ def vertex_positions(
     return np.concatenate(result, axis=1)
 
 
+VERTEX_TIMES_AT_ONCE = 1 << 20  # vertices × times posed at once (about 100 MB per file)
+
+
 def vertex_error(
-    original: Path, result: Path, animation: int, stride: int = 1, per_interval: int | None = None
+    original: Path,
+    result: Path,
+    animation: int,
+    stride: int = 1,
+    per_interval: int | None = None,
+    interval_step: int = 1,
 ) -> float:
     """Largest distance of any (every stride-th) vertex between the two files, at the
-    original animation's measured times, or `per_interval` times per frame interval."""
+    original animation's measured times, or `per_interval` times per frame interval (of
+    every interval_step-th interval: `Reference.measured_times`)."""
     ref_a, ref_b = Reference(original), Reference(result)
-    times = ref_a.measured_times(animation, per_interval)
+    times = ref_a.measured_times(animation, per_interval, interval_step)
+    gltf = ref_a.gltf
+    vertices = sum(
+        gltf.accessors[p.attributes.POSITION].count // stride
+        for node in gltf.nodes or []
+        if node.mesh is not None
+        for p in gltf.meshes[node.mesh].primitives
+    )
+    step = max(128, VERTEX_TIMES_AT_ONCE // max(vertices, 1))
     worst = 0.0
-    for start in range(0, times.size, 128):
-        t = times[start : start + 128]
+    for start in range(0, times.size, step):
+        t = times[start : start + step]
         a, b = (
             vertex_positions(ref_a, animation, t, stride),
             vertex_positions(ref_b, animation, t, stride),
