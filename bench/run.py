@@ -3,12 +3,14 @@
 `make bench` installs the peers (bench/package.json) and runs this script with the venv's
 Python. Every tool runs as its own process, one at a time; each output is then measured here:
 keys kept, animation bytes, file bytes, wall time, peak memory, and the largest probe error
-of the project's metric (gltf_framecull.measure.metrics) against the original. Also: the exact
-minimum of shared kept frames (dynamic programming) on clips of up to --dp-max-frames frames,
-against gltf-framecull's shared-frame selection. Writes bench/results.md and prints it.
+of the project's metric (gltf_framecull.measure.metrics) against the original, and for
+gltf-framecull's default output the "strict" error: every vertex, 8 times per frame interval,
+by the independent tests/reference.py. Also: the exact minimum of shared kept frames (dynamic
+programming) on clips of up to --dp-max-frames frames, against gltf-framecull's shared-frame
+selection. Writes bench/results.md and prints it.
 
-Usage: python bench/run.py [--shared DIR] [--results FILE] [--only TEXT] [--joints N]
-[--frames N] [--dp-max-frames N] [--no-synthetic] [--no-dp]
+Usage: python bench/run.py [--shared DIR] [--results FILE] [--only TEXT...] [--joints N]
+[--frames N] [--dp-max-frames N] [--no-synthetic] [--no-dp] [--no-strict]
 """
 
 from __future__ import annotations
@@ -54,6 +56,10 @@ from gltf_framecull.plan.planner import plan_animation
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "tests"))  # tests/reference.py, the independent measure
+
+import reference  # noqa: E402
+
 NODE_BIN = HERE / "node_modules" / ".bin"
 FRAMECULL = Path(sys.executable).parent / "gltf-framecull"
 GLTF_TRANSFORM = NODE_BIN / "gltf-transform"
@@ -80,6 +86,10 @@ TOOL_ORDER = (
 )
 
 ROWS_TIMES_PROBES = 1 << 19  # times × probe points posed at once by the mapped measure
+STRICT_PER_INTERVAL = 8  # the strict error: times per frame interval of the original
+STRICT_CLIP_INTERVAL_STEP = 4  # the large synthetic clip: every 4th frame interval only
+SYNTHETIC_FIXTURES = {"face.glb": "build_face", "spline_zero.glb": "build_spline_zero"}
+"""The fixtures the bench also runs: file name → its builder in fixtures/faces.py."""
 
 
 def tool_command(tool: str, src: Path, dst: Path, max_error: float | None = None) -> list[str]:
@@ -430,6 +440,7 @@ class Original:
     measured: list[int]
     skipped: dict[int, str]
     frames: int
+    strict_step: int = 1  # the strict error on every strict_step-th frame interval
 
     @classmethod
     def load(cls, group: str, name: str, path: Path) -> Original:
@@ -558,6 +569,39 @@ def match_nodes(original: dict[str, Any], output: dict[str, Any]) -> dict[int, i
     return mapping
 
 
+def _target_count(gltf: dict[str, Any], node: dict[str, Any]) -> int:
+    """Morph targets of the node's mesh (0 without a mesh)."""
+    if "mesh" not in node:
+        return 0
+    return max(len(p.get("targets", [])) for p in gltf["meshes"][node["mesh"]]["primitives"])
+
+
+def match_morph_nodes(
+    original: dict[str, Any], output: dict[str, Any], nodes: dict[int, int]
+) -> dict[int, int]:
+    """Output node → original node for the morph weights of meshes the output moved to a
+    node of its own (gltfpack moves a quantized mesh to a new unnamed node, with its
+    dequantization transform, and leaves the named node empty): an unmatched output node
+    whose mesh has n > 0 targets goes to the one original node with a mesh of n targets
+    whose matched output node has no mesh, when there is exactly one."""
+    o_nodes, p_nodes = original.get("nodes", []), output.get("nodes", [])
+    matched = set(nodes.values())
+    found = {}
+    for p, node in enumerate(p_nodes):
+        count = _target_count(output, node)
+        if p in matched or count == 0:
+            continue
+        candidates = [
+            o
+            for o, o_node in enumerate(o_nodes)
+            if _target_count(original, o_node) == count
+            and (o not in nodes or "mesh" not in p_nodes[nodes[o]])
+        ]
+        if len(candidates) == 1:
+            found[p] = candidates[0]
+    return found
+
+
 def match_animations(original: dict[str, Any], output: dict[str, Any]) -> dict[int, int]:
     """Original animation → output animation: the k-th of a name to the k-th of that name
     (unnamed ones count as one name)."""
@@ -585,6 +629,8 @@ class Measured:
     error: float | None = None  # largest probe distance over the measured animations
     notes: list[str] = field(default_factory=list)
     mapped: float | None = None  # gltf-framecull default: the peers' mapped error, as a check
+    strict: float | None = None  # gltf-framecull default: tests/reference.py's vertex error
+    strict_seconds: float = 0.0  # the time the strict measure took (s)
 
 
 def _span(asset: Asset, animation: dict[str, Any]) -> tuple[float, float]:
@@ -611,6 +657,7 @@ def mapped_error(original: Original, output: Asset, notes: list[str]) -> float |
     o_gltf, p_gltf = original.asset.gltf, output.gltf
     nodes = match_nodes(o_gltf, p_gltf)
     back = {p: o for o, p in nodes.items()}
+    morph_back = match_morph_nodes(o_gltf, p_gltf, nodes)
     animations = match_animations(o_gltf, p_gltf)
     base = rest_transforms(o_gltf)
     p_rest = rest_transforms(p_gltf)
@@ -628,7 +675,11 @@ def mapped_error(original: Original, output: Asset, notes: list[str]) -> float |
             lost.append(o_animation.get("name") or f"#{index}")
             continue
         p_animation = p_gltf["animations"][animations[index]]
-        p_chans = [c for c in channels(p_animation) if c.node in back]
+        p_chans = [
+            c
+            for c in channels(p_animation)
+            if c.node in back or (c.path == "weights" and c.node in morph_back)
+        ]
         p_samplers = read_samplers(output, p_animation)
         o_samplers = read_samplers(original.asset, o_animation)
         o_span, p_span = _span(original.asset, o_animation), _span(output, p_animation)
@@ -644,7 +695,8 @@ def mapped_error(original: Original, output: Asset, notes: list[str]) -> float |
                 if c.node not in nodes:  # a node the output lost keeps the original's values
                     _assign(posed, c.node, c.path, value)
             for c in p_chans:
-                _assign(posed, back[c.node], c.path, sample(p_samplers[c.sampler], t))
+                o = back[c.node] if c.node in back else morph_back[c.node]
+                _assign(posed, o, c.path, sample(p_samplers[c.sampler], t))
             a = _positions(original, reference)
             b = _positions(original, posed)
             worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max(initial=0.0)))
@@ -658,16 +710,48 @@ def mapped_error(original: Original, output: Asset, notes: list[str]) -> float |
     return None if lost or unmatched else worst
 
 
-def measure(original: Original, path: Path, same_layout: bool, check: bool = False) -> Measured:
+def strict_error(original: Original, path: Path, notes: list[str]) -> float | None:
+    """The error of a same-layout output re-measured by independent code: tests/reference.py's
+    `vertex_error` (its own decoding, sampling, forward kinematics, morphing and skinning), on
+    every vertex of every mesh node, at STRICT_PER_INTERVAL evenly spaced times per frame
+    interval of the original (of every original.strict_step-th interval), the largest over
+    the measured animations, in scene units. None, with a note, if the reference cannot."""
+    try:
+        return max(
+            (
+                reference.vertex_error(
+                    original.path,
+                    path,
+                    index,
+                    per_interval=STRICT_PER_INTERVAL,
+                    interval_step=original.strict_step,
+                )
+                for index in original.measured
+            ),
+            default=0.0,
+        )
+    except Exception as exc:  # an input the reference does not read is a result too
+        notes.append(f"strict n/a: {type(exc).__name__}: {exc}"[:120])
+        return None
+
+
+def measure(
+    original: Original, path: Path, same_layout: bool, check: bool = False, strict: bool = False
+) -> Measured:
     """Keys, bytes and error of one output. same_layout: gltf-framecull's output (same nodes
     and animations), measured with metrics.vertex_error; otherwise with `mapped_error`.
-    check: also measure a same-layout output with `mapped_error`."""
+    check: also measure a same-layout output with `mapped_error`; strict: with
+    `strict_error` (timed)."""
     output = read_asset(path)
     result = Measured(key_count(output.gltf), animation_bytes(output.gltf), file_bytes(output))
     if same_layout:
         result.error = library_error(original, output)
         if check:
             result.mapped = mapped_error(original, output, [])
+        if strict:
+            started = time.perf_counter()
+            result.strict = strict_error(original, path, result.notes)
+            result.strict_seconds = time.perf_counter() - started
     else:
         result.error = mapped_error(original, output, result.notes)
     return result
@@ -821,8 +905,15 @@ def discover(shared: Path) -> list[tuple[str, Path]]:
     return found
 
 
-def run_tool(original: Original, tool: str, out_dir: Path, max_error: float | None = None) -> Row:
-    """Run one tool on one input (always writing .glb) and measure its output."""
+def run_tool(
+    original: Original,
+    tool: str,
+    out_dir: Path,
+    max_error: float | None = None,
+    strict: bool = True,
+) -> Row:
+    """Run one tool on one input (always writing .glb) and measure its output (strict: also
+    gltf-framecull's default output by `strict_error`)."""
     row = Row(original.group, original.name, tool, original, max_error=max_error)
     safe = "".join(c if c.isalnum() else "_" for c in f"{original.name}-{tool}")
     dst = out_dir / f"{safe}.glb"
@@ -833,17 +924,18 @@ def run_tool(original: Original, tool: str, out_dir: Path, max_error: float | No
         return row
     try:
         same = tool.startswith("gltf-framecull")
-        row.measured = measure(original, dst, same, check=tool == FRAMECULL_DEFAULT)
+        default = tool == FRAMECULL_DEFAULT
+        row.measured = measure(original, dst, same, check=default, strict=strict and default)
     except Exception as exc:  # a peer output we cannot read is a result too
         row.failure = f"output not measurable: {type(exc).__name__}: {exc}"[:160]
     return row
 
 
-def bench_input(original: Original, out_dir: Path, log: Any) -> list[Row]:
+def bench_input(original: Original, out_dir: Path, log: Any, strict: bool = True) -> list[Row]:
     """Every tool on one input; gltf-framecull also at resample's measured error."""
     rows = []
     for tool in (FRAMECULL_DEFAULT, FRAMECULL_KEEP, RESAMPLE, GLTFPACK_DEFAULT, GLTFPACK_NOQ):
-        rows.append(run_tool(original, tool, out_dir))
+        rows.append(run_tool(original, tool, out_dir, strict=strict))
         log(rows[-1])
     resample = rows[2]
     if resample.error is not None:
@@ -870,6 +962,11 @@ def log_row(row: Row) -> None:
         if row.measured
         else ""
     )
+    if row.measured and row.measured.strict_seconds:
+        what += (
+            f" strict {_fmt_error(row.measured.strict, row.original.size)}"
+            f" ({row.measured.strict_seconds:.1f} s)"
+        )
     print(f"  {row.tool:<34} {timing}  {what}", file=sys.stderr, flush=True)
 
 
@@ -877,8 +974,8 @@ def input_table(rows: list[Row]) -> list[str]:
     """The markdown table of one input group."""
     lines = [
         "| input | tool | keys | keys % | anim bytes % | file bytes % | max error (% of size) "
-        "| wall s | peak MiB | notes |",
-        "|---|---|--:|--:|--:|--:|--:|--:|--:|---|",
+        "| strict error (% of size) | wall s | peak MiB | notes |",
+        "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|---|",
     ]
     previous = None
     for row in rows:
@@ -887,7 +984,7 @@ def input_table(rows: list[Row]) -> list[str]:
             lines.append(
                 f"| **{o.name}** | original: {len(o.asset.gltf.get('animations', []))} anim., "
                 f"{o.frames} frames, size {o.size:.4g} | {o.keys} | 100% | "
-                f"{o.animation_bytes:,} B | {o.file_bytes:,} B | | | | "
+                f"{o.animation_bytes:,} B | {o.file_bytes:,} B | | | | | "
                 + "; ".join(f"#{i} not measured: {r[:60]}" for i, r in o.skipped.items())
                 + " |"
             )
@@ -895,13 +992,17 @@ def input_table(rows: list[Row]) -> list[str]:
         tool = row.tool if row.max_error is None else f"{row.tool} = {row.max_error:.3g}"
         timing = f"{row.process.wall:.2f} | {row.process.peak_mib:.0f}" if row.process else "|"
         if row.measured is None:
-            lines.append(f"| | {tool} | | | | | failed | {timing} | {row.failure} |")
+            lines.append(f"| | {tool} | | | | | failed | | {timing} | {row.failure} |")
             continue
         m = row.measured
+        strict, notes = "", list(m.notes)
+        if m.strict_seconds:
+            strict = _fmt_error(m.strict, o.size) + _strict_mark(o)
+            notes.append(f"strict measure {m.strict_seconds:.1f} s")
         lines.append(
             f"| | {tool} | {m.keys} | {_pct(m.keys, o.keys)} | "
             f"{_pct(m.animation_bytes, o.animation_bytes)} | {_pct(m.file_bytes, o.file_bytes)} | "
-            f"{_fmt_error(m.error, o.size)} | {timing} | {'; '.join(m.notes)} |"
+            f"{_fmt_error(m.error, o.size)} | {strict} | {timing} | {'; '.join(notes)} |"
         )
     return lines
 
@@ -910,9 +1011,10 @@ def summary_table(rows: list[Row]) -> list[str]:
     """Per tool over the rows of one group: totals, worst error, median wall time."""
     lines = [
         "| tool | files | keys kept (% of original) | anim bytes % | file bytes % "
-        "| worst error, % of size (file) | worst error, scene units (file) | median wall s "
-        "| max peak MiB | failed or error n/a |",
-        "|---|--:|--:|--:|--:|--:|--:|--:|--:|---|",
+        "| worst error, % of size (file) | worst error, scene units (file) "
+        "| worst strict error, % of size (file) | median wall s | max peak MiB "
+        "| failed or error n/a |",
+        "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|---|",
     ]
     for tool in TOOL_ORDER:
         mine = [r for r in rows if r.tool == tool]
@@ -937,12 +1039,33 @@ def summary_table(rows: list[Row]) -> list[str]:
         peak = max((r.process.peak_mib for r in mine if r.process), default=0.0)
         missing = [r.input for r in mine if r.measured is None]
         missing += [f"{r.input} (error n/a)" for r in done if r.error is None]
+        missing += [
+            f"{r.input} (strict n/a)"
+            for r in done
+            if r.measured.strict_seconds and r.measured.strict is None
+        ]
         lines.append(
             f"| {tool} | {len(mine)} | {keys:,} / {keys_before:,} ({_pct(keys, keys_before)}) "
             f"| {_pct(anim, anim_before)} | {_pct(size, size_before)} | {worst_rel} "
-            f"| {worst_abs} | {wall} | {peak:.0f} | {', '.join(missing) or '-'} |"
+            f"| {worst_abs} | {worst_strict(done)} | {wall} | {peak:.0f} "
+            f"| {', '.join(missing) or '-'} |"
         )
     return lines
+
+
+def _strict_mark(original: Original) -> str:
+    """The footnote mark of a strict error measured on a subsample of the intervals."""
+    return " ¹" if original.strict_step > 1 else ""
+
+
+def worst_strict(rows: list[Row]) -> str:
+    """The largest strict error over `rows` as % of its file's model size, and the file
+    ('-' when none was measured)."""
+    strict = [r for r in rows if r.measured and r.measured.strict is not None]
+    if not strict:
+        return "-"
+    r = max(strict, key=lambda r: r.measured.strict / r.original.size)
+    return f"{100 * r.measured.strict / r.original.size:.3g}%{_strict_mark(r.original)} ({r.input})"
 
 
 # --------------------------------------------------------------------------------------------
@@ -1053,10 +1176,11 @@ def target_time(rows: list[Row]) -> Verdict:
     return Verdict(name, not slower, detail, table)
 
 
-def target_large(rows: list[Row]) -> Verdict:
-    """(d) the large synthetic clip in under 10 s and 2 GB peak memory."""
+def target_large(rows: list[Row], clip: str) -> Verdict:
+    """(d) the large synthetic clip (the input named `clip`) in under 10 s and 2 GB peak
+    memory."""
     name = "(d) the synthetic clip in < 10 s and < 2 GB peak memory"
-    found = [r for r in rows if r.group == "synthetic" and r.tool == FRAMECULL_DEFAULT]
+    found = [r for r in rows if r.input == clip and r.tool == FRAMECULL_DEFAULT]
     if not found or found[0].process is None:
         return Verdict(name, None, "synthetic clip not run")
     p = found[0].process
@@ -1125,7 +1249,12 @@ the largest distance of a probe point (skinned vertices, rigid vertices under an
 nodes, virtual points around bare animated nodes; `gltf_framecull.measure.probes`) between the
 original and the output, at every frame time of the original and every midpoint between
 frames, over all animations, in scene units and as % of the model size (the rest
-bounding-box diagonal).
+bounding-box diagonal); **strict error** (gltf-framecull's default output only) = the same
+error re-measured by independent code, `tests/reference.py`'s `vertex_error` (its own GLB
+and accessor decoding, scipy's Slerp, the spec's Hermite formula, its own forward kinematics,
+morphing and skinning; no gltf_framecull code), on **every vertex** of every mesh node, at 8
+evenly spaced times in every frame interval of the original (¹: in every 4th interval only),
+the largest over the animations, as % of the model size: the number the README quotes.
 
 - gltf-framecull's outputs keep node and animation order and are measured with the library's
   own `metrics.vertex_error`.
@@ -1133,7 +1262,9 @@ bounding-box diagonal).
   clip ends rounded up to the 30 Hz grid). Their outputs are mapped back: animations by name
   (k-th of a name to k-th of that name), nodes by name and nearest named ancestor (then by
   name alone, by position in the skins' joint lists, and by index when the node count is
-  unchanged). The **original's** skeleton, meshes, weights and inverse bind matrices are then
+  unchanged); the morph weights of a mesh the output moved to a new unnamed node (gltfpack
+  does, for quantized meshes) go to the one original node whose mesh has as many targets.
+  The **original's** skeleton, meshes, weights and inverse bind matrices are then
   posed by the output's local transforms of those nodes (the output's rest values,
   overridden by the output's animation channels, sampled with `animation.sample`) and
   compared with the original's own animation, on the original's probe points, at the
@@ -1211,6 +1342,50 @@ def mapping_check(rows: list[Row]) -> str:
     )
 
 
+def strict_check(rows: list[Row]) -> str:
+    """The strict error of gltf-framecull's default output against its bound and against the
+    error the bench's own measure found, and what the strict measure cost."""
+    done = [
+        r
+        for r in rows
+        if r.tool == FRAMECULL_DEFAULT and r.measured and r.measured.strict is not None
+    ]
+    if not done:
+        return "Strict check: not run."
+    bound = Options.make()
+    over = [r.input for r in done if r.measured.strict > bound.bound(r.original.size)]
+    ratios = [
+        (r.measured.strict / r.measured.error, r.input)
+        for r in done
+        if r.measured.error and r.measured.strict
+    ]
+    seconds = sorted((r.measured.strict_seconds, r.input) for r in done)
+    subsampled = [r.input for r in done if r.original.strict_step > 1]
+    text = (
+        f"Strict check: gltf-framecull's default output of {len(done)} files re-measured by "
+        f"`tests/reference.py`'s `vertex_error` (every vertex, {STRICT_PER_INTERVAL} times per "
+        f"frame interval); {len(done) - len(over)} within the bound (0.1% of the size)"
+        + (f", over it: {', '.join(over)}" if over else "")
+        + "."
+    )
+    if ratios:
+        high, low = max(ratios), min(ratios)
+        text += (
+            f" Strict / the max error above: from {low[0]:.3f} ({low[1]}) to {high[0]:.3f} "
+            f"({high[1]})."
+        )
+    text += (
+        f" The strict measure took {sum(s for s, _ in seconds):.1f} s in all, the longest "
+        f"{seconds[-1][0]:.1f} s ({seconds[-1][1]})."
+    )
+    if subsampled:
+        text += (
+            f" ¹ {', '.join(subsampled)}: every {STRICT_CLIP_INTERVAL_STEP}th frame interval "
+            "only (8 times in each, and the last frame)."
+        )
+    return text
+
+
 def report(
     rows: list[Row],
     found: list[Optimality],
@@ -1243,7 +1418,7 @@ def report(
         mine = [r for r in rows if r.group == group]
         if mine:
             lines += ["", f"### {group}", "", *summary_table(mine)]
-    lines += ["", mapping_check(rows), "", "## Method", "", METHOD.rstrip()]
+    lines += ["", mapping_check(rows), "", strict_check(rows), "", "## Method", "", METHOD.rstrip()]
     for group in GROUPS:
         mine = [r for r in rows if r.group == group]
         if mine:
@@ -1257,17 +1432,55 @@ def report(
     return "\n".join(lines) + "\n"
 
 
+def _wanted(args: argparse.Namespace, name: str) -> bool:
+    """Whether --only selects the input named `name` (every input without --only)."""
+    return not args.only or any(part in name for part in args.only)
+
+
+def synthetic_inputs(work: Path, args: argparse.Namespace, notes: list[str]) -> list[Path]:
+    """The synthetic inputs --only selects, written into `work`: the large clip
+    (`write_synthetic`) and the fixtures of SYNTHETIC_FIXTURES (fixtures/generate.py)."""
+    if args.no_synthetic:
+        return []
+    paths = []
+    clip = work / f"synthetic_{args.joints}x{args.frames}.glb"
+    if _wanted(args, clip.name):
+        described = write_synthetic(clip, args.joints, args.frames)
+        notes.append(f"synthetic clip ({clip.name}, written by run.py): {described}")
+        paths.append(clip)
+    fixtures = _fixtures()
+    for name, builder in SYNTHETIC_FIXTURES.items():
+        if _wanted(args, name):
+            (work / name).write_bytes(getattr(fixtures.faces, builder)()[name])
+            paths.append(work / name)
+    if any(p.name in SYNTHETIC_FIXTURES for p in paths):
+        faces = fixtures.faces
+        notes.append(
+            "synthetic fixtures (fixtures/faces.py, written by run.py): face.glb, a head of "
+            f"{faces.FACE_VERTEX_COUNT:,} vertices with {len(faces.FACE_TARGET_NAMES)} morph "
+            f"targets (the ARKit blendshapes), skinned to {len(faces.FACE_JOINTS)} joints, "
+            f"{faces.FACE_TIMES.size} LINEAR keys at {faces.FACE_FPS:g} fps of every weight "
+            "and of the head's rotation; spline_zero.glb, a "
+            f"{len(faces.SPLINE_ZERO_JOINTS)}-joint skinned chain, {faces.SPLINE_ZERO_TIMES.size}"
+            " CUBICSPLINE keys of rotations and a translation, every tangent zero"
+        )
+    return paths
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns the exit code (0 also when a target fails)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "fixtures")
     parser.add_argument("--results", type=Path, default=HERE / "results.md")
-    parser.add_argument("--only", help="only inputs whose name contains this (development)")
+    parser.add_argument(
+        "--only", nargs="+", help="only inputs whose name contains one of these (development)"
+    )
     parser.add_argument("--joints", type=int, default=100)
     parser.add_argument("--frames", type=int, default=10_000)
     parser.add_argument("--dp-max-frames", type=int, default=300)
     parser.add_argument("--no-synthetic", action="store_true")
     parser.add_argument("--no-dp", action="store_true")
+    parser.add_argument("--no-strict", action="store_true", help="skip the strict error")
     args = parser.parse_args(argv)
     missing = [str(p) for p in (FRAMECULL, GLTF_TRANSFORM, GLTFPACK) if not p.exists()]
     if missing:
@@ -1277,51 +1490,64 @@ def main(argv: list[str] | None = None) -> int:
     notes = []
     inputs = discover(args.shared)
     if not inputs:
-        notes.append(f"{args.shared} not found: only the synthetic clip was run")
+        notes.append(f"{args.shared} not found: only the synthetic inputs were run")
         print(f"bench: {notes[-1]}", file=sys.stderr)
     with tempfile.TemporaryDirectory(prefix="framecull-bench-") as temp:
         work = Path(temp)
-        clip = work / f"synthetic_{args.joints}x{args.frames}.glb"
-        if not args.no_synthetic and (not args.only or args.only in clip.name):
-            notes.append(
-                f"synthetic clip ({clip.name}, written by run.py): "
-                + write_synthetic(clip, args.joints, args.frames)
-            )
-            inputs.append(("synthetic", clip))
+        inputs = [(g, p) for g, p in inputs if _wanted(args, p.name)]
+        inputs += [("synthetic", p) for p in synthetic_inputs(work, args, notes)]
         if args.only:
-            inputs = [(g, p) for g, p in inputs if args.only in p.name]
-            notes.append(f"partial run: only inputs whose name contains {args.only!r}")
+            notes.append(f"partial run: only inputs whose name contains one of {args.only}")
+        if args.no_strict:
+            notes.append("strict error not measured (--no-strict)")
         if not inputs:
             print("bench: no input", file=sys.stderr)
             return 2
-        warm = work / "warm"
-        warm.mkdir()
-        smallest = min(inputs, key=lambda gp: gp[1].stat().st_size)[1]
-        for tool in (FRAMECULL_DEFAULT, RESAMPLE, GLTFPACK_DEFAULT):
-            run_process(tool_command(tool, smallest, warm / "out.glb"))
-        rows: list[Row] = []
-        found: list[Optimality] = []
-        for group, path in inputs:
-            name = str(path.relative_to(args.shared / group)) if group != "synthetic" else path.name
-            print(f"{group}/{name}", file=sys.stderr, flush=True)
-            original = Original.load(group, name, path)
-            out_dir = work / group / name.replace("/", "_")
-            out_dir.mkdir(parents=True)
-            rows += bench_input(original, out_dir, log_row)
-            if not args.no_dp and group != "synthetic":
-                try:
-                    found += optimality(original, args.dp_max_frames)
-                except Exception as exc:  # the DP uses library internals that may change
-                    notes.append(f"DP failed on {name}: {type(exc).__name__}: {exc}")
-                    print(f"bench: {notes[-1]}", file=sys.stderr)
-            shutil.rmtree(out_dir)
-    verdicts = [target_keys(rows), target_optimum(found), target_time(rows), target_large(rows)]
+        rows, found = run_inputs(inputs, work, args, notes)
+    clip = f"synthetic_{args.joints}x{args.frames}.glb"
+    verdicts = [
+        target_keys(rows),
+        target_optimum(found),
+        target_time(rows),
+        target_large(rows, clip),
+    ]
     text = report(rows, found, verdicts, notes, args, time.perf_counter() - started)
     args.results.write_text(text)
     print(text)
     for verdict in verdicts:
         print(f"{verdict.label}: {verdict.name}: {verdict.detail}")
     return 0
+
+
+def run_inputs(
+    inputs: list[tuple[str, Path]], work: Path, args: argparse.Namespace, notes: list[str]
+) -> tuple[list[Row], list[Optimality]]:
+    """Every tool on every input, one process at a time, after a warm-up run of each tool
+    on the smallest input; and the DP optimum on the non-synthetic ones."""
+    warm = work / "warm"
+    warm.mkdir()
+    smallest = min(inputs, key=lambda gp: gp[1].stat().st_size)[1]
+    for tool in (FRAMECULL_DEFAULT, RESAMPLE, GLTFPACK_DEFAULT):
+        run_process(tool_command(tool, smallest, warm / "out.glb"))
+    rows: list[Row] = []
+    found: list[Optimality] = []
+    for group, path in inputs:
+        name = str(path.relative_to(args.shared / group)) if group != "synthetic" else path.name
+        print(f"{group}/{name}", file=sys.stderr, flush=True)
+        original = Original.load(group, name, path)
+        if name == f"synthetic_{args.joints}x{args.frames}.glb":
+            original.strict_step = STRICT_CLIP_INTERVAL_STEP
+        out_dir = work / group / name.replace("/", "_")
+        out_dir.mkdir(parents=True)
+        rows += bench_input(original, out_dir, log_row, strict=not args.no_strict)
+        if not args.no_dp and group != "synthetic":
+            try:
+                found += optimality(original, args.dp_max_frames)
+            except Exception as exc:  # the DP uses library internals that may change
+                notes.append(f"DP failed on {name}: {type(exc).__name__}: {exc}")
+                print(f"bench: {notes[-1]}", file=sys.stderr)
+        shutil.rmtree(out_dir)
+    return rows, found
 
 
 if __name__ == "__main__":
