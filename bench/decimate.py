@@ -26,7 +26,10 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import run as peers  # noqa: E402  (bench/run.py: process timing, node matching, versions)
+import peers  # noqa: E402  (bench/peers.py: the tools, process timing, versions)
+from inputs import file_bytes  # noqa: E402
+from mapping import match_nodes  # noqa: E402
+from synthetic import fixtures_module  # noqa: E402
 
 from gltf_framecull import read_asset  # noqa: E402
 from gltf_framecull.anim.pose import world_matrices  # noqa: E402
@@ -182,7 +185,7 @@ def posed_locals(original: Asset, output: Asset, pose: tuple[int, float]) -> Loc
         original.gltf, read_samplers(original, animation), chans, np.array([t])
     )
     local = rest_transforms(output.gltf)
-    mapping = peers.match_nodes(original.gltf, output.gltf)
+    mapping = match_nodes(original.gltf, output.gltf)
     for channel in chans:
         target = mapping.get(channel.node)
         if target is None:
@@ -242,7 +245,7 @@ def bench_input(name: str, path: Path, work: Path, ratio: float) -> list[Row]:
     decimate_asset(original, ratio, None, animated_poses(original, parents, playable))
     stage = time.perf_counter() - started
     for label, template in tools(ratio).items():
-        row = Row(name, label, before, peers.file_bytes(original))
+        row = Row(name, label, before, file_bytes(original))
         dst = work / f"{''.join(c if c.isalnum() else '_' for c in name + label)}.glb"
         argv = [a.format(src=path, dst=dst) for a in template]
         process = peers.run_process(argv)
@@ -254,7 +257,7 @@ def bench_input(name: str, path: Path, work: Path, ratio: float) -> list[Row]:
             continue
         output = read_asset(dst)
         row.triangles = drawn_triangles(output.gltf)
-        row.file_bytes = peers.file_bytes(output)
+        row.file_bytes = file_bytes(output)
         row.rest = deviation(rest, scene_surface(output, rest_transforms(output.gltf)))
         if pose:
             row.animated = deviation(
@@ -403,7 +406,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="framecull-decimate-") as temp:
         work = Path(temp)
         textured = work / "textured.glb"
-        textured.write_bytes(peers._fixtures().build_textured()["textured.glb"])
+        textured.write_bytes(fixtures_module().build_textured()["textured.glb"])
         inputs.append(("textured.glb (synthetic)", textured))
         notes.append(
             "synthetic input: textured.glb from fixtures/generate.py (a skinned, morphing, "

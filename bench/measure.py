@@ -1,0 +1,126 @@
+"""One output measured against its original: keys, bytes, the error by the project's own
+measure (`metrics.vertex_error`, or `mapping.mapped_error` for the peers), and for
+gltf-framecull's default output the strict error, re-measured by tests/reference.py."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from inputs import Original, file_bytes, key_count
+from mapping import mapped_error
+from peers import ROOT, Process
+
+from gltf_framecull import read_asset
+from gltf_framecull.gltf.document import Asset
+from gltf_framecull.gltf.prune import animation_bytes
+from gltf_framecull.measure.metrics import vertex_error
+
+sys.path.insert(0, str(ROOT / "tests"))  # tests/reference.py, the independent measure
+
+import reference
+
+STRICT_PER_INTERVAL = 8  # the strict error: times per frame interval of the original
+STRICT_CLIP_INTERVAL_STEP = 4  # the large synthetic clip: every 4th frame interval only
+
+
+@dataclass
+class Measured:
+    """One output file measured against its original."""
+
+    keys: int = 0
+    animation_bytes: int = 0
+    file_bytes: int = 0
+    error: float | None = None  # largest probe distance over the measured animations
+    notes: list[str] = field(default_factory=list)
+    mapped: float | None = None  # gltf-framecull default: the peers' mapped error, as a check
+    strict: float | None = None  # gltf-framecull default: tests/reference.py's vertex error
+    strict_seconds: float = 0.0  # the time the strict measure took (s)
+
+
+@dataclass
+class Row:
+    """One tool on one input."""
+
+    group: str
+    input: str
+    tool: str
+    original: Original
+    process: Process | None = None
+    measured: Measured | None = None
+    failure: str = ""
+    max_error: float | None = None  # the --max-error given (FRAMECULL_AT_PEER)
+
+    @property
+    def error(self) -> float | None:
+        return None if self.measured is None else self.measured.error
+
+
+def library_error(original: Original, output: Asset) -> float:
+    """The project's metric as is (same node and animation order): metrics.vertex_error."""
+    return max(
+        (
+            vertex_error(original.asset, output, i, original.probes).maximum
+            for i in original.measured
+        ),
+        default=0.0,
+    )
+
+
+def strict_error(original: Original, path: Path, notes: list[str]) -> float | None:
+    """The error of a same-layout output re-measured by independent code: tests/reference.py's
+    `vertex_error` (its own decoding, sampling, forward kinematics, morphing and skinning), on
+    every vertex of every mesh node, at STRICT_PER_INTERVAL evenly spaced times per frame
+    interval of the original (of every original.strict_step-th interval), the largest over
+    the measured animations, in scene units. None, with a note, if the reference cannot."""
+    try:
+        return max(
+            (
+                reference.vertex_error(
+                    original.path,
+                    path,
+                    index,
+                    per_interval=STRICT_PER_INTERVAL,
+                    interval_step=original.strict_step,
+                )
+                for index in original.measured
+            ),
+            default=0.0,
+        )
+    except Exception as exc:  # an input the reference does not read is a result too
+        notes.append(f"strict n/a: {type(exc).__name__}: {exc}"[:120])
+        return None
+
+
+def measure(
+    original: Original, path: Path, same_layout: bool, check: bool = False, strict: bool = False
+) -> Measured:
+    """Keys, bytes and error of one output. same_layout: gltf-framecull's output (same nodes
+    and animations), measured with metrics.vertex_error; otherwise with `mapped_error`.
+    check: also measure a same-layout output with `mapped_error`; strict: with
+    `strict_error` (timed)."""
+    output = read_asset(path)
+    result = Measured(key_count(output.gltf), animation_bytes(output.gltf), file_bytes(output))
+    if same_layout:
+        result.error = library_error(original, output)
+        if check:
+            result.mapped = mapped_error(original, output, [])
+        if strict:
+            started = time.perf_counter()
+            result.strict = strict_error(original, path, result.notes)
+            result.strict_seconds = time.perf_counter() - started
+    else:
+        result.error = mapped_error(original, output, result.notes)
+    return result
+
+
+def fmt_error(value: float | None, size: float) -> str:
+    if value is None:
+        return "n/a"
+    return f"{value:.3g} ({100 * value / size:.3g}%)"
+
+
+def pct(part: float, whole: float) -> str:
+    return f"{100.0 * part / whole:.1f}%" if whole else "-"
