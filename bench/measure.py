@@ -18,7 +18,8 @@ from gltf_framecull.gltf.document import Asset
 from gltf_framecull.gltf.prune import animation_bytes
 from gltf_framecull.measure.metrics import vertex_error
 
-sys.path.insert(0, str(ROOT / "tests"))  # tests/reference.py, the independent measure
+if str(ROOT / "tests") not in sys.path:  # tests/reference.py, the independent measure
+    sys.path.insert(0, str(ROOT / "tests"))
 
 import reference
 
