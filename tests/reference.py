@@ -312,8 +312,9 @@ def vertex_positions(
                 for k in range(joints.shape[1]):
                     np.add.at(influence, (np.arange(len(joints)), joints[:, k]), weights[:, k])
                 n += 1
-            rows = joint_matrices[..., :3, :]
-            blended = np.einsum("vj,tjab->tvab", influence, rows, optimize=True)
+            used = np.flatnonzero(influence.any(axis=0))  # the joints this primitive uses
+            rows = joint_matrices[:, used, :3, :]
+            blended = np.einsum("vj,tjab->tvab", influence[:, used], rows, optimize=True)
             result.append(np.einsum("tvab,tvb->tva", blended, homogeneous))
     return np.concatenate(result, axis=1)
 
