@@ -164,8 +164,11 @@ class Reference:
         if interp == "STEP":
             return out[np.searchsorted(keys, t, side="right") - 1]
         if interp == "LINEAR":
-            if path == "rotation":
-                return Slerp(keys, Rotation.from_quat(out))(t).as_quat()
+            if path == "rotation":  # the keys bracketing `times` (Slerp is local to a span)
+                first = max(int(np.searchsorted(keys, t.min(), side="left")) - 1, 0)
+                last = min(int(np.searchsorted(keys, t.max(), side="right")) + 1, n)
+                keep = slice(first, last)
+                return Slerp(keys[keep], Rotation.from_quat(out[keep]))(t).as_quat()
             return np.stack([np.interp(t, keys, out[:, c]) for c in range(out.shape[1])], 1)
         k = np.minimum(np.searchsorted(keys, t, side="right") - 1, n - 2)
         dt = keys[k + 1] - keys[k]
@@ -232,10 +235,13 @@ class Reference:
         samplers = self.gltf.animations[animation].samplers
         return np.unique(np.concatenate([self.accessor(s.input)[:, 0] for s in samplers]))
 
-    def measured_times(self, animation: int, per_interval: int | None = None) -> np.ndarray:
+    def measured_times(
+        self, animation: int, per_interval: int | None = None, interval_step: int = 1
+    ) -> np.ndarray:
         """The times the tool's bound is documented to hold at: every frame and the midpoints
         between frames, or 8 evenly spaced times per frame interval when a sampler is
-        CUBICSPLINE (`per_interval` forces a count)."""
+        CUBICSPLINE (`per_interval` forces a count). `interval_step`: only every
+        interval_step-th frame interval (and the last frame), a subsample for long clips."""
         frames = self.frame_times(animation)
         if per_interval is None:
             samplers = self.gltf.animations[animation].samplers
@@ -243,7 +249,7 @@ class Reference:
             per_interval = 8 if spline else 2
         u = np.arange(per_interval) / per_interval
         inside = frames[:-1, None] + u[None] * np.diff(frames)[:, None]
-        return np.concatenate([inside.ravel(), frames[-1:]])
+        return np.concatenate([inside[::interval_step].ravel(), frames[-1:]])
 
 
 def joint_error(original: Path, result: Path, animation: int, nodes: list[int]) -> float:
@@ -288,40 +294,58 @@ def vertex_positions(
             if w is None and (node.weights or mesh.weights):
                 w = np.tile(node.weights or mesh.weights, (times.size, 1))
             if targets and w is not None:
-                for m, target in enumerate(targets):
-                    delta = ref.accessor(target.POSITION)[::stride]
-                    verts += w[:, m, None, None] * delta[None]
+                deltas = np.stack([ref.accessor(tg.POSITION)[::stride] for tg in targets])
+                verts += np.einsum("tm,mvc->tvc", w[:, : len(targets)], deltas)
             homogeneous = np.concatenate([verts, np.ones((*verts.shape[:2], 1))], axis=2)
             if node.skin is None:
                 result.append(np.einsum("tij,tvj->tvi", world[index], homogeneous)[..., :3])
                 continue
             skin = gltf.skins[node.skin]
             ibm = ref.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
-            skinned = np.zeros_like(verts)
+            joint_matrices = np.stack([world[j] for j in skin.joints], axis=1) @ ibm  # [T, J]
+            # Σ_k w_k J_k v = (Σ_k w_k J_k) v: each vertex's summed weight of each joint [V, J]
+            influence = np.zeros((base.shape[0], len(skin.joints)))
             n = 0
             while getattr(attrs, f"JOINTS_{n}") is not None:
                 joints = ref.accessor(getattr(attrs, f"JOINTS_{n}")).astype(int)[::stride]
                 weights = ref.accessor(getattr(attrs, f"WEIGHTS_{n}"))[::stride]
                 for k in range(joints.shape[1]):
-                    nodes = np.array(skin.joints)[joints[:, k]]
-                    mats = np.stack([world[j] for j in nodes], axis=1) @ ibm[joints[:, k]]
-                    moved = np.einsum("tvij,tvj->tvi", mats, homogeneous)[..., :3]
-                    skinned += weights[None, :, k, None] * moved
+                    np.add.at(influence, (np.arange(len(joints)), joints[:, k]), weights[:, k])
                 n += 1
-            result.append(skinned)
+            used = np.flatnonzero(influence.any(axis=0))  # the joints this primitive uses
+            rows = joint_matrices[:, used, :3, :]
+            blended = np.einsum("vj,tjab->tvab", influence[:, used], rows, optimize=True)
+            result.append(np.einsum("tvab,tvb->tva", blended, homogeneous))
     return np.concatenate(result, axis=1)
 
 
+VERTEX_TIMES_AT_ONCE = 1 << 20  # vertices × times posed at once (about 100 MB per file)
+
+
 def vertex_error(
-    original: Path, result: Path, animation: int, stride: int = 1, per_interval: int | None = None
+    original: Path,
+    result: Path,
+    animation: int,
+    stride: int = 1,
+    per_interval: int | None = None,
+    interval_step: int = 1,
 ) -> float:
     """Largest distance of any (every stride-th) vertex between the two files, at the
-    original animation's measured times, or `per_interval` times per frame interval."""
+    original animation's measured times, or `per_interval` times per frame interval (of
+    every interval_step-th interval: `Reference.measured_times`)."""
     ref_a, ref_b = Reference(original), Reference(result)
-    times = ref_a.measured_times(animation, per_interval)
+    times = ref_a.measured_times(animation, per_interval, interval_step)
+    gltf = ref_a.gltf
+    vertices = sum(
+        gltf.accessors[p.attributes.POSITION].count // stride
+        for node in gltf.nodes or []
+        if node.mesh is not None
+        for p in gltf.meshes[node.mesh].primitives
+    )
+    step = max(128, VERTEX_TIMES_AT_ONCE // max(vertices, 1))
     worst = 0.0
-    for start in range(0, times.size, 128):
-        t = times[start : start + 128]
+    for start in range(0, times.size, step):
+        t = times[start : start + step]
         a, b = (
             vertex_positions(ref_a, animation, t, stride),
             vertex_positions(ref_b, animation, t, stride),
