@@ -23,6 +23,10 @@ from typing import Any
 
 DEFAULT_MAX_ERROR_REL = 0.001  # the default mode: 0.1% of the model's size
 KEY_MODES = ("auto", "shared", "per-channel")
+COMPRESS_MODES = ("none", "meshopt")
+# OUTPUT options the file's record leaves out at their default (added after files were
+# recorded without them; a missing option had its default), so default outputs keep their bytes
+UNRECORDED_DEFAULTS = ("compress",)
 MODE_GROUPS = (("keep",), ("ta", "td"), ("max_error",), ("max_error_rel",))  # give one
 MODE_OPTIONS = tuple(name for group in MODE_GROUPS for name in group)
 BOUNDED_OPTIONS = ("max_error", "max_error_rel")
@@ -137,6 +141,21 @@ class Options:
         kind="switch",
         help="error-bounded mode: keep rotation keys as floats (by default they are stored as "
         "normalized 16-bit integers wherever the bound still holds, in core glTF)",
+    )
+    compress: str = _option(
+        "none",
+        kind="choice",
+        choices=COMPRESS_MODES,
+        help="meshopt: write the bufferViews with EXT_meshopt_compression, losslessly (the "
+        "extension required; runtimes need a meshopt decoder). none (the default) compresses "
+        "nothing the input did not: compressed mesh data stays as it came, and animation data "
+        "is written compressed when the input's was",
+    )
+    compress_fallback: bool = _option(
+        False,
+        kind="switch",
+        help="with compression: keep the uncompressed data too, so that runtimes without a "
+        "meshopt decoder read the file (the extension used, not required; a larger file)",
     )
     force: bool = _option(
         False,
@@ -253,9 +272,7 @@ def check(name: str, value: Any, spell: Callable[[str], str] = str) -> Any:
         number = value if isinstance(value, int | float) and not isinstance(value, bool) else None
         if spec.kind == "fraction" and not (number is not None and 0.0 < number <= 1.0):
             problem = "must be in (0, 1]"
-        elif spec.kind == "non_negative" and not (
-            number is not None and 0.0 <= number < math.inf
-        ):
+        elif spec.kind == "non_negative" and not (number is not None and 0.0 <= number < math.inf):
             problem = "must be a non-negative number"
         else:
             return float(number)

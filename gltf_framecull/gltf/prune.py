@@ -23,8 +23,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-from . import draco, meshopt
+from . import compress, draco, meshopt
 from .accessors import data_bytes
+from .compress import Compression
 from .strict import COMPRESSED, KEEPABLE_EXTENSIONS
 
 # Draco's attribute ids are not indices; meshopt's buffer index is renumbered here
@@ -116,8 +117,11 @@ def _compact(items: list[Any], slots: list[Slot]) -> list[Any]:
     return [items[i] for i in used]
 
 
-def repack(doc: dict[str, Any], buffers: list[bytes]) -> tuple[bytes, list[str]]:
-    """Prune unused accessors and bufferViews, merge all buffers into buffer 0.
+def repack(
+    doc: dict[str, Any], buffers: list[bytes], compression: Compression | None = None
+) -> tuple[bytes, list[str]]:
+    """Prune unused accessors and bufferViews, merge all buffers into buffer 0, and with
+    `compression` compress the bufferViews it covers (compress.py).
 
     Mutates `doc`; returns the merged buffer bytes and warnings.
     """
@@ -131,16 +135,7 @@ def repack(doc: dict[str, Any], buffers: list[bytes]) -> tuple[bytes, list[str]]
     else:
         doc["accessors"] = _compact(doc.get("accessors", []), list(accessor_slots(doc)))
         doc["bufferViews"] = _compact(doc.get("bufferViews", []), list(buffer_view_slots(doc)))
-    merged, fallbacks = bytearray(), {}  # fallbacks: name → [buffer index, length]
-    for view in doc.get("bufferViews", []):
-        found = meshopt.extension(view)
-        if found is not None:
-            _place(merged, found[1], 0, buffers[found[1]["buffer"]])
-            if not buffers[view["buffer"]]:  # its decoded layout goes in a fallback buffer
-                layout = fallbacks.setdefault(found[0], [1 + len(fallbacks), 0])
-                layout[1] = _reserve(view, *layout)
-                continue
-        _place(merged, view, 0, buffers[view["buffer"]])
+    merged, fallbacks = _lay_out(doc, buffers, compression)
     merged += b"\0" * (-len(merged) % 4)
     doc["buffers"] = [_first_buffer(doc, len(merged))] if merged else []
     for name, (_, length) in fallbacks.items():
@@ -148,16 +143,53 @@ def repack(doc: dict[str, Any], buffers: list[bytes]) -> tuple[bytes, list[str]]
     if not doc["buffers"]:
         doc.pop("buffers", None)
     _drop_unused_compression(doc)
+    if compression is not None:
+        compress.list_extensions(doc)
     return bytes(merged), warnings
 
 
-def _place(out: bytearray, holder: dict[str, Any], buffer: int, source: bytes) -> None:
-    """Append the bytes `holder` (a bufferView or a meshopt extension object) names in
-    `source` to `out`, at the same offset modulo 4, and point `holder` there in `buffer`."""
-    offset, length = holder.get("byteOffset", 0), holder["byteLength"]
-    out += b"\0" * ((offset % 4 - len(out)) % 4)
-    holder["buffer"], holder["byteOffset"] = buffer, len(out)
-    out += source[offset : offset + length]
+def _lay_out(
+    doc: dict[str, Any], buffers: list[bytes], compression: Compression | None
+) -> tuple[bytearray, dict[str, list[int]]]:
+    """Every bufferView's bytes into one buffer: (those bytes, the fallback buffers without
+    data: name → [buffer index, byteLength]). A compressed view's compressed bytes go in
+    the buffer; its decoded layout too when it has data there (the input's, or with
+    `compression.fallback` always), else in a fallback buffer without data."""
+    merged, fallbacks = bytearray(), {}
+    encoded = compress.encode_views(doc, buffers, compression) if compression else {}
+    for index, view in enumerate(doc.get("bufferViews", [])):
+        data = _slice(view, buffers[view["buffer"]])  # b"": a fallback buffer's layout
+        found = meshopt.extension(view)
+        if index in encoded:
+            body, payload, data = encoded[index]
+            view.setdefault("extensions", {})[compression.name] = body
+            view["byteLength"], found = len(data), (compression.name, body)
+            _put(merged, body, payload)
+        elif found is not None:
+            _put(merged, found[1], _slice(found[1], buffers[found[1]["buffer"]]))
+        keep = compression.fallback if compression is not None else bool(data)
+        if found is not None and not keep:
+            layout = fallbacks.setdefault(found[0], [1 + len(fallbacks), 0])
+            layout[1] = _reserve(view, *layout)
+            continue
+        if found is not None and not data:  # kept as uncompressed data too: decode it
+            data = compress.decoded_bytes(found[1], _slice(found[1], merged))
+        _put(merged, view, data)
+    return merged, fallbacks
+
+
+def _slice(holder: dict[str, Any], source: bytes) -> bytes:
+    """The bytes `holder` (a bufferView or a meshopt extension object) names in `source`."""
+    offset = holder.get("byteOffset", 0)
+    return source[offset : offset + holder["byteLength"]]
+
+
+def _put(out: bytearray, holder: dict[str, Any], data: bytes) -> None:
+    """Append `data` to `out` at `holder`'s byteOffset modulo 4 (a bufferView or a meshopt
+    extension object), and point `holder` there in buffer 0."""
+    out += b"\0" * ((holder.get("byteOffset", 0) % 4 - len(out)) % 4)
+    holder["buffer"], holder["byteOffset"] = 0, len(out)
+    out += data
     if holder["byteOffset"] == 0:
         del holder["byteOffset"]
 

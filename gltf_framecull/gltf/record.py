@@ -2,11 +2,10 @@
 
 Every output carries `asset.extras["gltf-framecull"] = {"version", "settings", "animations"}`:
 - `settings`: every option of `Options` that shapes the output (role OUTPUT) and is not
-  None (nor a switch left off), with the mode filled in with its default and a preset
-  expanded (`cull()` and
-  `cull(max_error_rel=0.001)` both record `{"max_error_rel": 0.001, "keys": "auto"}`; the
-  preset's name is not recorded, its values are). An option missing from a record had its
-  default there;
+  None (nor a switch left off, nor `compress` at its default), with the mode filled in
+  with its default and a preset expanded (`cull()` and `cull(max_error_rel=0.001)` both
+  record `{"max_error_rel": 0.001, "keys": "auto"}`; the preset's name is not recorded, its
+  values are). An option missing from a record had its default there;
 - `animations`: a SHA-256 of the animation data as written (channels, interpolations and the
   stored key times and values), so an animation edited afterwards, by a tool that keeps
   `asset.extras`, is processed again;
@@ -24,7 +23,7 @@ import hashlib
 import json
 from typing import Any
 
-from ..options import DEFAULTS, OUTPUT_OPTIONS, Options
+from ..options import DEFAULTS, OUTPUT_OPTIONS, UNRECORDED_DEFAULTS, Options
 from ..version import __version__
 from .accessors import read_accessor
 from .document import Asset, AssetError
@@ -74,6 +73,14 @@ def read_record(asset: Asset) -> dict[str, Any] | None:
     return record if isinstance(record, dict) else None
 
 
+def _recorded(name: str, value: Any) -> bool:
+    """Whether a setting goes into the file's record: not None, not a switch left off, not
+    an option of UNRECORDED_DEFAULTS at its default."""
+    if value is None or value is False:
+        return False
+    return name not in UNRECORDED_DEFAULTS or value != DEFAULTS.get(name)
+
+
 def stamp(asset: Asset, settings: dict[str, Any]) -> str:
     """Write the record into `asset.gltf` (call it on the final document: the digest is
     of its animations). Returns a warning, or '' when the record was written."""
@@ -82,7 +89,7 @@ def stamp(asset: Asset, settings: dict[str, Any]) -> str:
         return "asset.extras is not an object: no record written, the file will be processed again"
     extras[RECORD_KEY] = {
         "version": __version__,
-        "settings": {k: v for k, v in settings.items() if v is not None and v is not False},
+        "settings": {k: v for k, v in settings.items() if _recorded(k, v)},
         "animations": animation_digest(asset),
     }
     return ""

@@ -14,8 +14,9 @@ from ..anim.rewrite import (
     keep_clip_span,
     write_samplers,
 )
+from ..gltf.compress import Compression, regroup_animation
 from ..gltf.document import Asset
-from ..gltf.prune import repack
+from ..gltf.prune import hidden_reference_extensions, repack
 from ..gltf.scene import animation_targets
 from ..mesh import Decimation
 from ..plan.state import AnimationPlan, new_samplers
@@ -36,9 +37,11 @@ def build(
     plans: list[AnimationPlan],
     bounded: bool,
     decimation: Decimation | None = None,
+    compression: Compression | None = None,
 ) -> Built:
     """The rewritten document and its merged buffer. `decimation`: simplified mesh
-    primitives to write too (the old geometry is pruned)."""
+    primitives to write too (the old geometry is pruned); `compression`: the bufferViews
+    to compress (gltf/compress.py), the animation keys first regrouped by element size."""
     doc = json.loads(json.dumps(original.gltf))  # a copy without Python recursion
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
@@ -62,7 +65,9 @@ def build(
     if mesh_data:
         doc.setdefault("buffers", []).append({"byteLength": len(mesh_data)})
         buffers.append(mesh_data)
-    merged, warnings = repack(doc, buffers)
+    if compression is not None and not hidden_reference_extensions(doc):
+        regroup_animation(doc, buffers, compression)
+    merged, warnings = repack(doc, buffers, compression)
     result = Asset(
         original.path,
         doc,

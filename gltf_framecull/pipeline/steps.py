@@ -14,6 +14,7 @@ from typing import Any
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid
 from ..anim.stack import rest_transforms
+from ..gltf.compress import compression_for
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
 from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
@@ -121,7 +122,8 @@ def decimate(run: Run) -> None:
 def _build_and_measure(run: Run) -> None:
     """Build the output, stamp its record, serialize it once as GLB and measure what a
     reader of those bytes sees against the original."""
-    run.built = build(run.original, run.plans, run.options.bounded, run.decimation)
+    compression = compression_for(run.original.gltf, run.options)
+    run.built = build(run.original, run.plans, run.options.bounded, run.decimation, compression)
     run.stamp_warning = stamp(run.built.asset, run.settings)
     path = run.built.asset.path.with_suffix(".glb")
     run.glb = serialize(run.built.asset, path)[path]

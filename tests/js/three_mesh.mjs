@@ -11,12 +11,14 @@
 //             three.js's own morphing and skinning (Mesh.getVertexPosition), then matrixWorld}
 //
 // As in three_pose.mjs: textures become empty placeholders (Node has no image decoder), files
-// next to a .gltf are read from disk as data: URLs, and ProgressEvent gets a stand-in.
+// next to a .gltf are read from disk as data: URLs, ProgressEvent gets a stand-in, and meshopt
+// compression is decoded by three's MeshoptDecoder (GLTFLoader.setMeshoptDecoder).
 import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath, pathToFileURL } from 'node:url';
 import { AnimationMixer, LoadingManager, LoopOnce, Texture, Vector3 } from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+import { MeshoptDecoder } from 'three/examples/jsm/libs/meshopt_decoder.module.js';
 
 if (typeof globalThis.ProgressEvent === 'undefined') {
   globalThis.ProgressEvent = class ProgressEvent extends Event {
@@ -38,6 +40,7 @@ function load(file) {
     parser.loadTextureImage = () => Promise.resolve(new Texture());
     return { name: 'NODE_PLACEHOLDER_TEXTURES' };
   });
+  loader.setMeshoptDecoder(MeshoptDecoder);
   const data = fs.readFileSync(file);
   const buffer = data.buffer.slice(data.byteOffset, data.byteOffset + data.byteLength);
   const resourcePath = `${pathToFileURL(path.dirname(path.resolve(file))).href}/`;

@@ -15,6 +15,8 @@
 // GLTFParser.loadTextureImage, the one function every texture path goes through (core glTF,
 // EXT_texture_webp, EXT_texture_avif, KHR_texture_basisu). Geometry, skins and animations load
 // exactly as in a browser.
+// EXT_ and KHR_meshopt_compression are decoded by three's own MeshoptDecoder (its wasm build
+// of meshoptimizer), registered as an application does with GLTFLoader.setMeshoptDecoder.
 // Node's fetch cannot read file: URLs, so external resources (a .bin next to a .gltf) are read
 // from disk and handed to three's FileLoader as data: URLs by the loading manager's URL
 // modifier; data: URIs in the file go to fetch as they are (Node's fetch decodes them).
@@ -25,6 +27,7 @@ import path from 'node:path';
 import { fileURLToPath, pathToFileURL } from 'node:url';
 import { AnimationMixer, LoadingManager, LoopOnce, Texture, Vector3 } from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+import { MeshoptDecoder } from 'three/examples/jsm/libs/meshopt_decoder.module.js';
 
 if (typeof globalThis.ProgressEvent === 'undefined') {
   globalThis.ProgressEvent = class ProgressEvent extends Event {
@@ -50,6 +53,7 @@ function load(file) {
   const manager = new LoadingManager();
   manager.setURLModifier(localFilesAsDataURLs);
   const loader = new GLTFLoader(manager).register(placeholderTextures);
+  loader.setMeshoptDecoder(MeshoptDecoder);
   const data = fs.readFileSync(file);
   const buffer = data.buffer.slice(data.byteOffset, data.byteOffset + data.byteLength);
   const resourcePath = `${pathToFileURL(path.dirname(path.resolve(file))).href}/`;
