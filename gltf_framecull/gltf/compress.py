@@ -289,17 +289,12 @@ def decoded_bytes(body: dict[str, Any], payload: bytes) -> bytes:
     return decoded.tobytes()
 
 
-def list_extensions(doc: dict[str, Any]) -> None:
+def list_extensions(doc: dict[str, Any], fallback_data: bool) -> None:
     """Every meshopt extension the bufferViews use in `extensionsUsed`, and in
-    `extensionsRequired` exactly when some compressed view has no data but in a fallback
-    buffer without it."""
-    buffers, used, required = doc.get("buffers", []), set(), set()
-    for view in doc.get("bufferViews", []):
-        found = meshopt.extension(view)
-        if found is not None:
-            used.add(found[0])
-            if meshopt.is_fallback(buffers[view["buffer"]]):
-                required.add(found[0])
+    `extensionsRequired` unless the fallback buffers hold data (`fallback_data`): then
+    readers without a meshopt decoder read that."""
+    used = {found[0] for found in map(meshopt.extension, doc.get("bufferViews", [])) if found}
+    required = set() if fallback_data else used
     for key, names in (("extensionsUsed", used), ("extensionsRequired", required)):
         kept = [n for n in doc.get(key, []) if n not in meshopt.NAMES or n in names]
         doc[key] = kept + sorted(names - set(kept))

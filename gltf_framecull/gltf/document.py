@@ -182,10 +182,12 @@ def write_asset(
     """Write `asset` to `path`: GLB for `.glb`, JSON + buffers for `.gltf`. Returns the
     bytes written (the file and its buffer file; copied images not counted).
 
-    The asset must have at most one buffer with data (the rewrite stage merges buffers);
-    the others are meshopt fallback buffers without data (prune.py). For `.gltf`
-    the buffer is embedded as a data URI when the input's buffers were embedded, otherwise
-    written next to the file as `<stem>.bin`, or at the relative `buffer_uri` when given.
+    The asset must have one buffer with data (the rewrite stage merges buffers) besides
+    meshopt fallback buffers (prune.py), with data or without. For `.gltf` each buffer with
+    data is embedded as a data URI when the input's buffers were embedded, otherwise
+    written next to the file as `<stem>.bin`, or at the relative `buffer_uri` when given (a
+    fallback buffer's data as `<stem>.fallback.bin` beside it); a `.glb` holds one binary
+    chunk, so a fallback buffer's data go there, after buffer 0's.
     External images are copied next to the output when it goes to another folder. Nothing
     is written unless everything can be. `files`: `serialize(asset, path)` when the caller
     already has it (a document is serialized once).
@@ -207,27 +209,57 @@ def serialize(
     doc = json.loads(json.dumps(asset.gltf, allow_nan=False))
     for key in [k for k, v in doc.items() if v == []]:
         del doc[key]  # an empty top-level array is not valid glTF (what pruning left)
-    binary = asset.buffers[0] if asset.buffers else None
-    if any(asset.buffers[1:]):  # empty: a meshopt fallback buffer without data
-        raise ValueError("write_asset expects the buffers to be merged into one")
+    buffers = list(asset.buffers)
+    for index, data in enumerate(buffers[1:], 1):
+        if data and not meshopt.is_fallback(doc["buffers"][index]):
+            raise ValueError("write_asset expects the buffers to be merged into one")
     files: dict[Path, bytes] = {}
     if path.suffix.lower() == ".glb":
+        binary = _inline_fallbacks(doc, buffers) if buffers else None
         if binary is not None:
             doc["buffers"][0].pop("uri", None)
             doc["buffers"][0]["byteLength"] = len(binary)
         files[path] = glb_bytes(doc, binary)
-    else:
-        if binary is not None:
-            buffer = doc["buffers"][0]
-            buffer["byteLength"] = len(binary)
-            if asset.embedded_buffers:
-                buffer["uri"] = DATA_URI_PREFIX + base64.b64encode(binary).decode("ascii")
-            else:
-                uri = buffer_uri or urllib.parse.quote(path.stem + ".bin")
-                buffer["uri"] = uri
-                files[resolve_uri(path, path.parent, uri)] = binary
-        files[path] = _json_bytes(doc, asset.pretty_json) + (b"\n" if asset.pretty_json else b"")
+        return files
+    uri = buffer_uri or urllib.parse.quote(path.stem + ".bin")
+    for index, data in enumerate(buffers):
+        if index and not data:
+            continue  # a fallback buffer without data
+        buffer = doc["buffers"][index]
+        buffer["byteLength"] = len(data)
+        if asset.embedded_buffers:
+            buffer["uri"] = DATA_URI_PREFIX + base64.b64encode(data).decode("ascii")
+            continue
+        buffer["uri"] = uri if index == 0 else _fallback_uri(uri, index)
+        files[resolve_uri(path, path.parent, buffer["uri"])] = data
+    files[path] = _json_bytes(doc, asset.pretty_json) + (b"\n" if asset.pretty_json else b"")
     return files
+
+
+def _fallback_uri(uri: str, index: int) -> str:
+    """The file of fallback buffer `index` next to the main buffer's `uri`:
+    `<stem>.fallback.bin` (then `.fallback2.bin`, ...)."""
+    stem = uri[: -len(".bin")] if uri.endswith(".bin") else uri
+    return f"{stem}.fallback{index if index > 1 else ''}.bin"
+
+
+def _inline_fallbacks(doc: dict[str, Any], buffers: list[bytes]) -> bytes:
+    """Buffer 0's bytes with every fallback buffer that holds data appended (a GLB holds one
+    binary chunk), its bufferViews pointed there and the buffer removed from `doc`."""
+    binary = bytearray(buffers[0])
+    for index in range(len(buffers) - 1, 0, -1):
+        if not buffers[index]:
+            continue
+        binary += bytes(-len(binary) % 4)
+        start = len(binary)
+        binary += buffers[index]
+        del doc["buffers"][index]
+        for view in doc.get("bufferViews", []):
+            if view["buffer"] == index:
+                view["buffer"], view["byteOffset"] = 0, start + view.get("byteOffset", 0)
+            elif view["buffer"] > index:
+                view["buffer"] -= 1
+    return bytes(binary)
 
 
 def _copy_images(asset: Asset, out_dir: Path) -> None:

@@ -119,11 +119,12 @@ def _compact(items: list[Any], slots: list[Slot]) -> list[Any]:
 
 def repack(
     doc: dict[str, Any], buffers: list[bytes], compression: Compression | None = None
-) -> tuple[bytes, list[str]]:
+) -> tuple[list[bytes], list[str]]:
     """Prune unused accessors and bufferViews, merge all buffers into buffer 0, and with
     `compression` compress the bufferViews it covers (compress.py).
 
-    Mutates `doc`; returns the merged buffer bytes and warnings.
+    Mutates `doc`; returns the buffers' bytes (buffer 0; then the fallback buffers, empty
+    when they hold no data) and warnings.
     """
     warnings: list[str] = []
     hidden = hidden_reference_extensions(doc)
@@ -135,27 +136,51 @@ def repack(
     else:
         doc["accessors"] = _compact(doc.get("accessors", []), list(accessor_slots(doc)))
         doc["bufferViews"] = _compact(doc.get("bufferViews", []), list(buffer_view_slots(doc)))
-    merged, fallbacks = _lay_out(doc, buffers, compression)
+    fallbacks = _Fallbacks(compression is not None and compression.fallback)
+    merged = _lay_out(doc, buffers, compression, fallbacks)
     merged += b"\0" * (-len(merged) % 4)
-    doc["buffers"] = [_first_buffer(doc, len(merged))] if merged else []
-    for name, (_, length) in fallbacks.items():
+    doc["buffers"] = [_first_buffer(doc, len(merged))] if merged or fallbacks.layouts else []
+    for name, (_, length, _) in fallbacks.layouts.items():
         doc["buffers"].append({"byteLength": length, "extensions": {name: {"fallback": True}}})
     if not doc["buffers"]:
         doc.pop("buffers", None)
     _drop_unused_compression(doc)
     if compression is not None:
-        compress.list_extensions(doc)
-    return bytes(merged), warnings
+        compress.list_extensions(doc, fallbacks.with_data)
+    datas = [bytes(data) for _, _, data in fallbacks.layouts.values()]
+    return ([bytes(merged), *datas] if doc.get("buffers") else []), warnings
+
+
+class _Fallbacks:
+    """The fallback buffers, one per meshopt extension: the decoded layout of compressed
+    bufferViews, without data (a reader must decode) or `with_data` (readers without a
+    meshopt decoder read that)."""
+
+    def __init__(self, with_data: bool) -> None:
+        self.with_data = with_data
+        self.layouts: dict[str, list[Any]] = {}  # name → [buffer index, byteLength, data]
+
+    def put(self, name: str, view: dict[str, Any], data: bytes) -> None:
+        """Lay compressed `view` out in `name`'s fallback buffer, at its byteOffset modulo
+        4, holding `data` when `with_data`."""
+        layout = self.layouts.setdefault(name, [1 + len(self.layouts), 0, bytearray()])
+        index, end, out = layout
+        start = end + (view.get("byteOffset", 0) % 4 - end) % 4
+        view["buffer"], view["byteOffset"] = index, start
+        if start == 0:
+            del view["byteOffset"]
+        layout[1] = start + view["byteLength"]
+        if self.with_data:
+            out += bytes(start - len(out)) + data
 
 
 def _lay_out(
-    doc: dict[str, Any], buffers: list[bytes], compression: Compression | None
-) -> tuple[bytearray, dict[str, list[int]]]:
-    """Every bufferView's bytes into one buffer: (those bytes, the fallback buffers without
-    data: name → [buffer index, byteLength]). A compressed view's compressed bytes go in
-    the buffer; its decoded layout too when it has data there (the input's, or with
-    `compression.fallback` always), else in a fallback buffer without data."""
-    merged, fallbacks = bytearray(), {}
+    doc: dict[str, Any], buffers: list[bytes], compression: Compression | None, fallbacks: Any
+) -> bytearray:
+    """Every bufferView's bytes in one buffer, returned. A compressed view's compressed
+    bytes go in it; its decoded layout too when the input had that data and nothing is
+    compressed (`compression` None), else in a fallback buffer (`_Fallbacks`)."""
+    merged = bytearray()
     encoded = compress.encode_views(doc, buffers, compression) if compression else {}
     for index, view in enumerate(doc.get("bufferViews", [])):
         data = _slice(view, buffers[view["buffer"]])  # b"": a fallback buffer's layout
@@ -167,15 +192,13 @@ def _lay_out(
             _put(merged, body, payload)
         elif found is not None:
             _put(merged, found[1], _slice(found[1], buffers[found[1]["buffer"]]))
-        keep = compression.fallback if compression is not None else bool(data)
-        if found is not None and not keep:
-            layout = fallbacks.setdefault(found[0], [1 + len(fallbacks), 0])
-            layout[1] = _reserve(view, *layout)
+        if found is None or (compression is None and data):
+            _put(merged, view, data)
             continue
-        if found is not None and not data:  # kept as uncompressed data too: decode it
+        if fallbacks.with_data and not data:  # the input had no data: decode it
             data = compress.decoded_bytes(found[1], _slice(found[1], merged))
-        _put(merged, view, data)
-    return merged, fallbacks
+        fallbacks.put(found[0], view, data)
+    return merged
 
 
 def _slice(holder: dict[str, Any], source: bytes) -> bytes:
@@ -192,16 +215,6 @@ def _put(out: bytearray, holder: dict[str, Any], data: bytes) -> None:
     out += data
     if holder["byteOffset"] == 0:
         del holder["byteOffset"]
-
-
-def _reserve(view: dict[str, Any], buffer: int, end: int) -> int:
-    """Lay `view` out at `end` of fallback buffer `buffer` (same offset modulo 4); returns
-    the new end."""
-    start = end + (view.get("byteOffset", 0) % 4 - end) % 4
-    view["buffer"], view["byteOffset"] = buffer, start
-    if start == 0:
-        del view["byteOffset"]
-    return start + view["byteLength"]
 
 
 def _first_buffer(doc: dict[str, Any], length: int) -> dict[str, Any]:

@@ -67,11 +67,11 @@ def build(
         buffers.append(mesh_data)
     if compression is not None and not hidden_reference_extensions(doc):
         regroup_animation(doc, buffers, compression)
-    merged, warnings = repack(doc, buffers, compression)
+    packed, warnings = repack(doc, buffers, compression)
     result = Asset(
         original.path,
         doc,
-        [merged] if merged else [],
+        packed,
         original.source_dir,
         pretty_json=original.pretty_json,
         embedded_buffers=original.embedded_buffers,
