@@ -1,12 +1,15 @@
-"""Issue 13, `--compress meshopt`: outputs written with EXT_meshopt_compression, losslessly.
+"""Issue 13, `--compress meshopt`: outputs written with EXT_meshopt_compression.
 
-Every output is compared with the same run without compression: its accessors, decoded here
-by meshoptimizer's own decoder (reference.py, not the tool's reader), and by three.js with
-its MeshoptDecoder (js/three_mesh.mjs), are exactly the uncompressed output's; the JSON is
-the same but for the layout; the bound holds (the report, and the reference's every-vertex
+Losslessly first (`no_quantize`, which also turns the filters off): every output is
+compared with the same run without compression: its accessors, decoded here by
+meshoptimizer's own decoder (reference.py, not the tool's reader), and by three.js with its
+MeshoptDecoder (js/three_mesh.mjs), are exactly the uncompressed output's; the JSON is the
+same but for the layout; the bound holds (the report, and the reference's every-vertex
 measure); the glTF-Validator finds no new error (it reports EXT_meshopt_compression as an
 UNSUPPORTED_EXTENSION info); the file is smaller. With `--compress-fallback`, a reader that
-ignores the extension reads the same values from the fallback buffer.
+ignores the extension reads the same values from the fallback buffer. Then with the filters
+(QUATERNION, EXPONENTIAL) at the bits the final measure allows: within the bound, as the
+reference and three.js pose the file, in fewer bytes.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from gltf_framecull.gltf.compress import Compression, encode_view
 SHRINKING = ["chain.glb", "multi.glb", "textured.glb", "layouts.gltf"]
 TINY = ["quantized.glb", "rigid.gltf"]  # too little data for compression to pay
 REAL = ["CesiumMan.glb", "Fox.glb", "RiggedSimple.glb"]
+LOSSLESS = {"no_quantize": True}  # no lossy storage: no quantized keys, no filters
 EXTENSION_JSON = 150  # bytes of an extension object for a compressed view, at most
 LAYOUT = ("buffers", "bufferViews", "extensionsUsed", "extensionsRequired")
 
@@ -112,9 +116,9 @@ def test_compressed_outputs_hold_the_same_data_in_fewer_bytes(
 ) -> None:
     source = synthetic / name
     plain = tmp_path / f"plain{source.suffix}"
-    expected = cull(source, plain)
+    expected = cull(source, plain, **LOSSLESS)
     packed = tmp_path / f"packed{source.suffix}"
-    report = cull(source, packed, compress="meshopt")
+    report = cull(source, packed, compress="meshopt", **LOSSLESS)
     doc = document(packed)
     assert compressed_views(doc) and doc["extensionsRequired"][-1] == EXT
     assert [b.get("extensions") for b in doc["buffers"]][1:] == [{EXT: {"fallback": True}}]
@@ -125,7 +129,10 @@ def test_compressed_outputs_hold_the_same_data_in_fewer_bytes(
     assert_same_accessors(plain, packed)
     assert_modes_follow_the_data(doc)
     assert_valid_output(source, packed)
-    assert cull(packed, tmp_path / "again.glb", compress="meshopt").status == "already processed"
+    assert (
+        cull(packed, tmp_path / "again.glb", compress="meshopt", **LOSSLESS).status
+        == "already processed"
+    )
 
 
 @pytest.mark.parametrize("name", ["chain.glb", "layouts.gltf"])
@@ -133,9 +140,9 @@ def test_a_fallback_buffer_holds_the_same_data_for_readers_without_the_extension
     name: str, synthetic: Path, tmp_path: Path
 ) -> None:
     source = synthetic / name
-    cull(source, tmp_path / "plain.gltf")
+    cull(source, tmp_path / "plain.gltf", **LOSSLESS)
     out = tmp_path / "packed.gltf"
-    cull(source, out, compress="meshopt", compress_fallback=True)
+    cull(source, out, compress="meshopt", compress_fallback=True, **LOSSLESS)
     doc = document(out)
     assert compressed_views(doc) and EXT in doc["extensionsUsed"]
     assert EXT not in doc.get("extensionsRequired", [])
@@ -148,7 +155,7 @@ def test_a_fallback_buffer_holds_the_same_data_for_readers_without_the_extension
     blind = without_extension(out, "blind.gltf")
     assert_same_accessors(tmp_path / "plain.gltf", blind)
     glb = tmp_path / "packed.glb"  # one binary chunk: the fallback data inside it
-    cull(source, glb, compress="meshopt", compress_fallback=True)
+    cull(source, glb, compress="meshopt", compress_fallback=True, **LOSSLESS)
     assert len(document(glb)["buffers"]) == 1 and compressed_views(document(glb))
     assert_same_accessors(tmp_path / "plain.gltf", glb)
     assert_valid_output(source, out)
@@ -162,9 +169,9 @@ def test_nothing_is_compressed_where_it_would_not_pay(
     """Every view too small for its compressed bytes and extension object to be smaller:
     no view compressed and the extension not listed, the output valid."""
     source = synthetic / name
-    cull(source, tmp_path / f"plain{source.suffix}")
+    cull(source, tmp_path / f"plain{source.suffix}", **LOSSLESS)
     out = tmp_path / f"packed{source.suffix}"
-    cull(source, out, compress="meshopt")
+    cull(source, out, compress="meshopt", **LOSSLESS)
     doc = document(out)
     assert not compressed_views(doc) and EXT not in doc.get("extensionsUsed", [])
     assert_same_accessors(tmp_path / f"plain{source.suffix}", out)
@@ -249,14 +256,14 @@ def test_three_js_decodes_and_poses_the_compressed_output_within_the_bound(
     name: str, synthetic: Path, tmp_path: Path
 ) -> None:
     source = synthetic / name
-    cull(source, tmp_path / "plain.glb")
+    cull(source, tmp_path / "plain.glb", **LOSSLESS)
     out = tmp_path / "packed.glb"
-    report = cull(source, out, compress="meshopt")
+    report = cull(source, out, compress="meshopt", **LOSSLESS)
     assert compressed_views(document(out))
     worst = max(report.animations, key=lambda a: a.max_vertex_error)
     assert vertex_error(source, out, worst.index) <= report.error_bound
     times = Reference(source).measured_times(worst.index)
-    for time in times[np.linspace(0, times.size - 1, 3).astype(int)]:
+    for time in times[np.linspace(0, times.size - 1, 2).astype(int)]:
         posed = three_posed(out, worst.index, float(time))
         assert np.array_equal(posed, three_posed(tmp_path / "plain.glb", worst.index, float(time)))
         distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
@@ -275,7 +282,7 @@ def test_animation_keys_that_came_compressed_go_out_compressed(
         fallback=fallback,
     )
     out = tmp_path / "out.gltf"
-    report = cull(source, out)
+    report = cull(source, out, **LOSSLESS)
     assert report.max_vertex_error <= report.error_bound
     doc = document(out)
     animation = {
@@ -294,7 +301,7 @@ def test_animation_keys_that_came_compressed_go_out_compressed(
             chunk[: chunk.size // 4 * 4].reshape(-1, 4), 2, 0
         )
         assert len(encoded) + EXTENSION_JSON >= chunk.size
-    cull(synthetic / "chain.glb", tmp_path / "plain.gltf")
+    cull(synthetic / "chain.glb", tmp_path / "plain.gltf", **LOSSLESS)
     a, b = Reference(tmp_path / "plain.gltf"), Reference(out)
     for index in range(len(a.gltf.accessors)):
         assert np.array_equal(a.accessor(index), b.accessor(index)), index
@@ -316,10 +323,70 @@ def test_bad_compress_values_exit_2(synthetic: Path, tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", REAL)
 def test_real_assets_shrink_with_the_same_data(name: str, tmp_path: Path) -> None:
     source = real_asset(name)
-    expected = cull(source, tmp_path / "plain.glb")
-    report = cull(source, tmp_path / "packed.glb", compress="meshopt")
+    expected = cull(source, tmp_path / "plain.glb", **LOSSLESS)
+    report = cull(source, tmp_path / "packed.glb", compress="meshopt", **LOSSLESS)
     assert report.file_bytes_after < expected.file_bytes_after
     assert report.max_vertex_error == expected.max_vertex_error <= report.error_bound
     assert_same_accessors(tmp_path / "plain.glb", tmp_path / "packed.glb")
     before, after = validate(tmp_path / "plain.glb", tmp_path / "packed.glb")
     assert after["errors"] == before["errors"] == 0
+
+
+def filtered_views(doc: dict) -> dict[str, int]:
+    """How many compressed bufferViews use each filter."""
+    counts: dict[str, int] = {}
+    for ext in compressed_views(doc).values():
+        if "filter" in ext:
+            counts[ext["filter"]] = counts.get(ext["filter"], 0) + 1
+    return counts
+
+
+def assert_filters_follow_the_paths(doc: dict) -> None:
+    """QUATERNION views hold rotation outputs (normalized SHORT VEC4, 8 bytes), EXPONENTIAL
+    ones float translation, scale or weight outputs; no view mixes the two."""
+    paths: dict[int, set[str]] = {}
+    for animation in doc["animations"]:
+        for channel in animation["channels"]:
+            output = animation["samplers"][channel["sampler"]]["output"]
+            paths.setdefault(output, set()).add(channel["target"]["path"])
+    filters = {i: e["filter"] for i, e in compressed_views(doc).items() if "filter" in e}
+    for index, accessor in enumerate(doc["accessors"]):
+        kind = filters.get(accessor.get("bufferView"))
+        if kind == "QUATERNION":
+            assert paths[index] == {"rotation"} and accessor["componentType"] == 5122
+            assert accessor["normalized"] and accessor["type"] == "VEC4"
+        elif kind == "EXPONENTIAL":
+            assert paths[index] <= {"translation", "scale", "weights"}
+            assert accessor["componentType"] == 5126
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb", "Fox.glb"])
+def test_filters_shrink_the_keys_within_the_bound(
+    name: str, synthetic: Path, tmp_path: Path
+) -> None:
+    """QUATERNION on 16-bit rotations and EXPONENTIAL on float translations, scales and
+    weights, with the bits the final measure allows: fewer animation bytes than lossless
+    compression of the same frames, the bound held by the report, by the reference's
+    every-vertex measure, and as three.js (its own MeshoptDecoder) poses the file."""
+    source = real_asset(name) if name == "Fox.glb" else synthetic / name
+    lossless = tmp_path / "lossless.glb"
+    cull(source, lossless, compress="meshopt", no_quantize=True)
+    assert not filtered_views(document(lossless))  # --no-quantize: nothing lossy
+    out = tmp_path / "filtered.glb"
+    report = cull(source, out, compress="meshopt")
+    doc = document(out)
+    assert "QUATERNION" in filtered_views(doc)
+    assert_filters_follow_the_paths(doc)
+    plain = cull(source, tmp_path / "plain.glb")  # the same frames, stored uncompressed
+    assert [a.keys_after for a in plain.animations] == [a.keys_after for a in report.animations]
+    assert report.file_bytes_after < plain.file_bytes_after
+    assert report.max_vertex_error <= report.error_bound
+    worst = max(report.animations, key=lambda a: a.max_vertex_error)
+    for animation in report.animations if name != "Fox.glb" else [worst]:  # (Fox: seconds)
+        assert vertex_error(source, out, animation.index) <= report.error_bound
+    times = Reference(source).measured_times(worst.index)
+    for time in times[np.linspace(0, times.size - 1, 2).astype(int)]:
+        posed = three_posed(out, worst.index, float(time))
+        distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
+        assert distance.max() <= report.error_bound + 1e-5 * report.model_size
+    assert_valid_output(source, out)

@@ -29,13 +29,14 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..options import Options
 from . import meshopt
+from .filters import filter_plan, filtered
 from .layout import COMPONENT_DTYPES, element_size
 
 EXT, KHR = meshopt.EXT, meshopt.KHR
@@ -50,11 +51,13 @@ EXTENSION_COST = 80  # JSON bytes of a fallback buffer and the lists, besides 3 
 class Compression:
     """How to compress an output: `name` the extension of newly compressed views;
     `animation_only`: compress only views that animation samplers alone use; `fallback`:
-    keep every compressed view's uncompressed data (the extension not required)."""
+    keep every compressed view's uncompressed data (the extension not required); `filters`:
+    animation index → (QUATERNION bits, EXPONENTIAL bits) of its outputs (filters.py)."""
 
     name: str
     animation_only: bool
     fallback: bool
+    filters: dict[int, tuple[int, int]] = field(default_factory=dict)  # filters.filter_plan
 
 
 def animation_accessors(doc: dict[str, Any]) -> set[int]:
@@ -130,9 +133,11 @@ def view_uses(doc: dict[str, Any]) -> dict[int, list[tuple[str, dict[str, Any], 
 def regroup_animation(doc: dict[str, Any], buffers: list[bytes], compression: Compression) -> None:
     """Move the keys of animation accessors out of uncompressed, packed bufferViews that
     only animation samplers use, into one new packed bufferView per element size that is a
-    multiple of 4 (up to 256), and one for the other sizes (each accessor 4-byte aligned),
-    in a new buffer appended to `buffers` (the old views, no longer used, are pruned by the
-    repack). Mutates `doc` and `buffers`."""
+    multiple of 4 (up to 256) and filter, and one for the other sizes (each accessor 4-byte
+    aligned), in a new buffer appended to `buffers` (the old views, no longer used, are
+    pruned by the repack). A filtered group is compressed here, its compressed bytes in one
+    more buffer; a group that compression would not make smaller is not filtered, and not
+    given a view of its own. Mutates `doc` and `buffers`."""
     views, uses = doc.get("bufferViews", []), view_uses(doc)
     movable = [
         index
@@ -141,31 +146,82 @@ def regroup_animation(doc: dict[str, Any], buffers: list[bytes], compression: Co
         and meshopt.extension(views[index]) is None
         and "byteStride" not in views[index]
     ]
-    groups: dict[int, bytearray] = {}
-    placed: dict[int, list[dict[str, Any]]] = defaultdict(list)
+    entries = []  # [accessor, group key, stored bytes]: key 0 for sizes not to be compressed
     for accessor in (a for i in movable for _, a, _ in uses[i]):
         size = element_size(accessor)
-        key = size if size % 4 == 0 and size <= 256 else 0  # 0: not to be compressed
         view = views[accessor["bufferView"]]
         start = view.get("byteOffset", 0) + accessor.get("byteOffset", 0)
+        data = buffers[view["buffer"]][start : start + size * accessor["count"]]
+        entries.append([accessor, size if size % 4 == 0 and size <= 256 else 0, data])
+    inputs = _filter_groups(entries, filter_plan(doc, compression.filters), compression.name)
+    groups: dict[Any, bytearray] = {}
+    placed: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+    for accessor, key, data in entries:
         group = groups.setdefault(key, bytearray())
         group += bytes(-len(group) % 4)
         accessor["byteOffset"] = len(group)
-        group += buffers[view["buffer"]][start : start + size * accessor["count"]]
+        group += data
         placed[key].append(accessor)
-    for key in [k for k in groups if k and _saving(compression, k, groups[k]) <= VIEW_COST]:
-        _merge_group(groups, placed, key)
-    buffer, merged = len(buffers), bytearray()
+    for key in [k for k in groups if isinstance(k, int) and k]:
+        if _saving(compression, key, groups[key]) <= VIEW_COST:
+            _merge_group(groups, placed, key)
+    _append_groups(doc, buffers, compression.name, groups, placed, inputs)
+
+
+def _filter_groups(entries: list[list[Any]], plan: dict[int, Any], name: str) -> dict:
+    """Filter the `entries` that `plan` names (filters.filter_plan): their key becomes
+    (size, filter, bits) and their bytes the decoded ones, for every such group that
+    compresses to fewer bytes than it holds (JSON counted). Returns each filtered group's
+    filter input."""
+    inputs: dict[Any, bytearray] = defaultdict(bytearray)
+    decoded: dict[Any, list[tuple[list[Any], bytes]]] = defaultdict(list)
+    for entry in entries:
+        accessor, size, data = entry
+        if size and id(accessor) in plan:
+            key = (size, *plan[id(accessor)])
+            raw, values = filtered(data, accessor, *plan[id(accessor)])
+            inputs[key] += raw
+            decoded[key].append((entry, values))
+    for key, members in decoded.items():
+        payload = _attributes(bytes(inputs[key]), key[0], name)
+        if len(payload) + VIEW_COST + 2 * _cost(name, {}) >= len(inputs[key]):
+            del inputs[key]
+            continue
+        for entry, values in members:
+            entry[1], entry[2] = key, values
+    return inputs
+
+
+def _append_groups(
+    doc: dict[str, Any], buffers: list[bytes], name: str, groups: dict, placed: dict, inputs: dict
+) -> None:
+    """One packed bufferView per group, in a new buffer; a filtered group's view compressed
+    (ATTRIBUTES with its filter), its compressed bytes in another new buffer."""
+    views, buffer, merged, packed = (
+        doc.setdefault("bufferViews", []),
+        len(buffers),
+        bytearray(),
+        bytearray(),
+    )
     for key, data in groups.items():
         for accessor in placed[key]:
             accessor["bufferView"] = len(views)
             if not accessor["byteOffset"]:
                 del accessor["byteOffset"]
-        views.append({"buffer": buffer, "byteOffset": len(merged), "byteLength": len(data)})
+        view = {"buffer": buffer, "byteOffset": len(merged), "byteLength": len(data)}
+        if key in inputs:
+            payload = _attributes(bytes(inputs[key]), key[0], name)
+            body = {"buffer": buffer + 1, "byteOffset": len(packed), "byteLength": len(payload),
+                    "byteStride": key[0], "mode": "ATTRIBUTES", "count": len(data) // key[0],
+                    "filter": key[1]}  # fmt: skip
+            view["extensions"] = {name: body}
+            packed += payload + bytes(-len(payload) % 4)
+        views.append(view)
         merged += data + bytes(-len(data) % 4)
-    if merged:
-        doc.setdefault("buffers", []).append({"byteLength": len(merged)})
-        buffers.append(bytes(merged))
+    for data in (merged, packed) if packed else (merged,):
+        if data:
+            doc.setdefault("buffers", []).append({"byteLength": len(data)})
+            buffers.append(bytes(data))
 
 
 def _merge_group(groups: dict[int, bytearray], placed: dict, key: int) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid
 from ..anim.stack import rest_transforms
-from ..gltf.compress import compression_for
+from ..gltf.compress import Compression, compression_for
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
 from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
@@ -29,6 +29,7 @@ from ..plan.planner import plan_animation
 from ..plan.state import AnimationPlan, Geometry, frames_to_restore, unprocessable
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
+from .filters import choose_filters
 from .magnitude import check_measurable
 from .passthrough import input_bytes
 
@@ -55,6 +56,7 @@ class Run:
     stamp_warning: str = ""
     readback: Asset | None = None  # the output as parsed back from its GLB bytes
     glb: bytes = b""  # those bytes
+    compression: Compression | None = None  # how the output is compressed (gltf/compress.py)
     errors: dict[int, PointError] = field(default_factory=dict)
 
 
@@ -122,8 +124,7 @@ def decimate(run: Run) -> None:
 def _build_and_measure(run: Run) -> None:
     """Build the output, stamp its record, serialize it once as GLB and measure what a
     reader of those bytes sees against the original."""
-    compression = compression_for(run.original.gltf, run.options)
-    run.built = build(run.original, run.plans, run.options.bounded, run.decimation, compression)
+    run.built = build(run.original, run.plans, run.options.bounded, run.decimation, run.compression)
     run.stamp_warning = stamp(run.built.asset, run.settings)
     path = run.built.asset.path.with_suffix(".glb")
     run.glb = serialize(run.built.asset, path)[path]
@@ -141,7 +142,9 @@ def _build_and_measure(run: Run) -> None:
 def measure_and_repair(run: Run) -> None:
     """Build and measure; in the error-bounded mode restore the removed frames next to
     where the written file exceeds the bound (or give up per-channel keys that exceed
-    it), up to MAX_REPAIRS times."""
+    it), up to MAX_REPAIRS times; then the bits of the meshopt filters on its keys, when
+    compressed (pipeline/filters.py)."""
+    run.compression = compression_for(run.original.gltf, run.options)
     for attempt in range(MAX_REPAIRS + 1):
         _build_and_measure(run)
         if run.bound is None or attempt == MAX_REPAIRS:
@@ -160,6 +163,7 @@ def measure_and_repair(run: Run) -> None:
                 p.quantized = {}  # over at its kept frames, or at the last repair: floats
             else:
                 p.kept[restore[p.index]] = True
+    choose_filters(run, _build_and_measure)
 
 
 def _fill_animation_report(report: AnimationReport, plan: AnimationPlan, new: dict) -> None:

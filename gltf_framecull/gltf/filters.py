@@ -1,0 +1,79 @@
+"""meshopt filters on animation keys (EXT_meshopt_compression, Appendix B): lossy, so the
+pipeline chooses their bits by measuring the written file (pipeline/filters.py).
+
+- QUATERNION for rotation outputs stored as normalized SHORT VEC4 (the filter decodes to
+  16-bit normalized integers): the three smallest components in K bits (4 ≤ K ≤ 16) and
+  the largest rebuilt, so the decoded quaternions are unit;
+- EXPONENTIAL for float translation, scale and weight outputs: a mantissa of K bits
+  (1 ≤ K ≤ 24) with one exponent per vector (meshoptimizer's SharedVector mode).
+
+CUBICSPLINE rotation outputs (their tangents are not unit quaternions), sparse accessors and
+accessors with min/max are not filtered. `filtered` gives both sides of a filtered accessor:
+the bytes the ATTRIBUTES codec compresses, and the bytes they decode to, which the
+accessor then holds (also as fallback data), exactly as a decoder gives them back.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+QUATERNION, EXPONENTIAL = "QUATERNION", "EXPONENTIAL"
+SHORT, FLOAT = 5122, 5126
+
+
+def filter_kinds(doc: dict[str, Any]) -> dict[int, tuple[int, str]]:
+    """The animation outputs a filter can hold: accessor index → (animation index, filter).
+    An output that channels of different paths share is left out."""
+    accessors, kinds, refused = doc.get("accessors", []), {}, set()
+    for index, animation in enumerate(doc.get("animations", [])):
+        samplers = animation.get("samplers", [])
+        for channel in animation.get("channels", []):
+            sampler = samplers[channel["sampler"]]
+            output = sampler["output"]
+            kind = _kind(accessors[output], channel["target"].get("path"), sampler)
+            if kind is None or kinds.get(output, (index, kind)) != (index, kind):
+                refused.add(output)
+            kinds[output] = (index, kind)
+    return {i: found for i, found in kinds.items() if i not in refused}
+
+
+def _kind(accessor: dict[str, Any], path: str | None, sampler: dict[str, Any]) -> str | None:
+    if "sparse" in accessor or "min" in accessor or "max" in accessor:
+        return None
+    ctype, vector = accessor["componentType"], accessor["type"]
+    if path == "rotation" and ctype == SHORT and accessor.get("normalized") and vector == "VEC4":
+        return QUATERNION if sampler.get("interpolation") != "CUBICSPLINE" else None
+    if path in ("translation", "scale", "weights") and ctype == FLOAT:
+        return EXPONENTIAL
+    return None
+
+
+def filtered(stored: bytes, accessor: dict[str, Any], kind: str, bits: int) -> tuple[bytes, bytes]:
+    """(filter input, decoded bytes) of an accessor's packed `stored` bytes under filter
+    `kind` with `bits`: the decoded bytes are meshoptimizer's own decoding of the input."""
+    import meshopt as codec  # meshoptimizer's own filters and codec, loaded only to compress
+
+    count = accessor["count"]
+    if kind == QUATERNION:
+        values = np.frombuffer(stored, "<i2").reshape(count, 4) / 32767.0
+        values /= np.maximum(np.linalg.norm(values, axis=1, keepdims=True), 1e-12)
+        rows = codec.encode_filter_quat(values, 8, bits)
+    else:
+        values = np.frombuffer(stored, "<f4").reshape(count, -1)
+        rows = codec.encode_filter_exp(values, bits, "SharedVector")
+    encoded = codec.encode_vertex_buffer_level(rows, 2, 0)
+    decoded = codec.decode_vertex_buffer(encoded, count, rows.shape[1], kind)
+    return rows.tobytes(), decoded.tobytes()
+
+
+def filter_plan(doc: dict[str, Any], bits: dict[int, tuple[int, int]]) -> dict[int, Any]:
+    """id(accessor) → (filter, bits) for the outputs of the animations that `bits` gives
+    (animation index → (QUATERNION bits, EXPONENTIAL bits); 0: no filter)."""
+    accessors, plan = doc.get("accessors", []), {}
+    for index, (animation, kind) in filter_kinds(doc).items():
+        chosen = bits.get(animation, (0, 0))[0 if kind == QUATERNION else 1]
+        if chosen:
+            plan[id(accessors[index])] = (kind, chosen)
+    return plan
