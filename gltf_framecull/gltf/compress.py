@@ -84,11 +84,14 @@ def compressed_animation(doc: dict[str, Any]) -> list[str]:
 
 
 def compression_for(doc: dict[str, Any], options: Options) -> Compression | None:
-    """The compression of an output of input `doc`: everything with `compress="meshopt"`;
-    otherwise the animation keys when the input's were compressed (with the input's
-    extension, and its fallback data when it did not require the extension); else None."""
+    """The compression of an output of input `doc`: everything with `compress="meshopt"`
+    (KHR_meshopt_compression when the input uses it and not EXT_, else EXT_); otherwise the
+    animation keys when the input's were compressed (with the input's extension, and its
+    fallback data when it did not require the extension); else None."""
+    used = doc.get("extensionsUsed", [])
     if options.compress == "meshopt":
-        return Compression(EXT, animation_only=False, fallback=options.compress_fallback)
+        name = KHR if KHR in used and EXT not in used else EXT
+        return Compression(name, animation_only=False, fallback=options.compress_fallback)
     names = compressed_animation(doc)
     if not names:
         return None

@@ -13,9 +13,12 @@ Compressed data is copied as it came: a Draco bitstream is an ordinary bufferVie
 meshopt bufferView's compressed bytes go into the one buffer too (its extension's `buffer`
 and `byteOffset` renumbered), and its decoded layout either stays in that buffer, when the
 input had uncompressed fallback data, or is laid out in a fallback buffer without data
-(`fallback: true`, no uri), as gltfpack writes it. A compression extension that nothing
-uses any more (every Draco primitive decimated, every compressed bufferView pruned) leaves
-`extensionsUsed` and `extensionsRequired`.
+(`fallback: true`, no uri), as gltfpack writes it. With a `Compression` (compress.py), the
+views it covers are compressed here too, and the decoded layout of every compressed view
+goes in a fallback buffer: without data (the extension required) or, with its `fallback`,
+holding the uncompressed data (the extension only used). A compression extension that
+nothing uses any more (every Draco primitive decimated, every compressed bufferView
+pruned) leaves `extensionsUsed` and `extensionsRequired`.
 """
 
 from __future__ import annotations
