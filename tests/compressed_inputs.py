@@ -136,7 +136,7 @@ BOUNDED = {
 def model_size(path: Path) -> float:
     """The model size the tool takes (its rest bounding-box diagonal) of a file."""
     from gltf_framecull.anim.pose import world_matrices
-    from gltf_framecull.anim.sample import rest_transforms
+    from gltf_framecull.anim.stack import rest_transforms
     from gltf_framecull.gltf.document import read_asset
     from gltf_framecull.gltf.scene import node_parents
     from gltf_framecull.measure.probes import model_size as size

@@ -30,16 +30,22 @@ def test_a_meshopt_file_is_culled_as_its_uncompressed_self(
     synthetic: Path, tmp_path: Path, name: str, version: int
 ) -> None:
     """Every bufferView compressed losslessly: the same model size, frames and errors as
-    the plain file; the mesh data written back compressed, byte for byte."""
+    the plain file (errors: without the meshopt filters its compressed keys now get,
+    test_compress.py); the mesh data written back compressed, byte for byte."""
     plain = synthetic / "chain.glb"
     packed = meshopt_encoded(plain, tmp_path / "in.glb", name, version)
     expected = cull(plain, tmp_path / "plain.glb")
     report = cull(packed, tmp_path / "out.glb")
     assert report.model_size == expected.model_size
-    assert report.max_vertex_error == expected.max_vertex_error <= report.error_bound
+    assert max(report.max_vertex_error, expected.max_vertex_error) <= report.error_bound
     assert [a.frames_after for a in report.animations] == [
         a.frames_after for a in expected.animations
     ]
+    lossless = cull(packed, tmp_path / "lossless.glb", no_quantize=True)
+    assert (
+        lossless.max_vertex_error
+        == cull(plain, tmp_path / "p.glb", no_quantize=True).max_vertex_error
+    )
     kept = compressed_bytes(tmp_path / "out.glb")["meshopt"]
     assert kept and sorted(kept) == sorted(compressed_bytes(packed)["meshopt"])
     doc, _ = glb_parts(tmp_path / "out.glb")
@@ -65,7 +71,9 @@ def test_uncompressed_fallback_data_is_kept_beside_the_compressed(
     for view in views:
         ext, start = view["extensions"][EXT], view.get("byteOffset", 0)
         packed = binary[ext.get("byteOffset", 0) : ext.get("byteOffset", 0) + ext["byteLength"]]
-        rows = meshopt.decode_gltf_buffer(packed, ext["count"], ext["byteStride"], ext["mode"])
+        rows = meshopt.decode_gltf_buffer(
+            packed, ext["count"], ext["byteStride"], ext["mode"], ext.get("filter", "NONE")
+        )
         assert rows.tobytes() == binary[start : start + view["byteLength"]]
     assert_valid_output(source, tmp_path / "out.glb")
 
