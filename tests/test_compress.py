@@ -390,3 +390,4 @@ def test_filters_shrink_the_keys_within_the_bound(
         distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
         assert distance.max() <= report.error_bound + 1e-5 * report.model_size
     assert_valid_output(source, out)
+    assert cull(out, tmp_path / "again.glb", compress="meshopt").status == "already processed"

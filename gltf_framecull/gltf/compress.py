@@ -16,7 +16,9 @@ uncompressed. `encode_view` chooses a view's mode from what uses it:
 
 Animation keys are first regrouped (`regroup_animation`): every accessor of animation
 samplers whose element size is a multiple of 4 moves to one packed bufferView per element
-size, so that each is compressed with its own stride.
+size, so that each is compressed with its own stride; the outputs that `Compression.filters`
+names go through a meshopt filter (filters.py), one view per element size, filter and bits,
+compressed right there.
 
 `prune.repack` lays the result out: the compressed bytes in the one buffer, and the decoded
 layout either in a fallback buffer without data (`fallback: true`, the extension required,
