@@ -122,17 +122,25 @@ def skin_vertices(
     vertices: np.ndarray, joints: np.ndarray, weights: np.ndarray, joint_matrices: np.ndarray
 ) -> np.ndarray:
     """Linear blend skinning [T, V, 3] of vertices [T, V, 3] (or [1, V, 3]) with joint
-    matrices [T, J, 4, 4] and influences joints, weights [V, K]: each influence slot moves
-    only the vertices it weighs, and the weighted results are summed, slot by slot."""
+    matrices [T, J, 4, 4] and influences joints, weights [V, K]: joint by joint, the vertices
+    it weighs are moved by its matrix (one batched product over the times) and added with
+    their weight (a joint listed twice for a vertex adds both weights)."""
     times, count = joint_matrices.shape[0], joints.shape[0]
-    vertices = np.broadcast_to(vertices, (times, count, 3))
+    vertices = np.broadcast_to(vertices, (max(times, vertices.shape[0]), count, 3))
     result = np.zeros((times, count, 3))
-    for slot in range(joints.shape[1]):
-        used = np.flatnonzero(weights[:, slot] > 0)
-        if used.size == 0:
-            continue
-        moved = transform_points(joint_matrices[:, joints[used, slot]], vertices[:, used])
-        result[:, used] += weights[used, slot, None] * moved
+    rows, slots = np.nonzero(weights > 0)
+    owners = joints[rows, slots]
+    order = np.argsort(owners, kind="stable")
+    rows, owners, amounts = rows[order], owners[order], weights[rows, slots][order]
+    starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
+    for start, end in zip(starts, [*starts[1:], owners.size], strict=True):
+        members, slot_of = np.unique(rows[start:end], return_inverse=True)
+        weight = np.bincount(slot_of, weights=amounts[start:end])
+        matrix = joint_matrices[:, owners[start], None, :3, :]  # [T, 1, 3, 4]
+        if members.size == count:  # every vertex: no gather, no scatter
+            result += weight[:, None] * transform_points(matrix, vertices)
+        else:
+            result[:, members] += weight[:, None] * transform_points(matrix, vertices[:, members])
     return result
 
 
