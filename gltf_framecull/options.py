@@ -139,8 +139,9 @@ class Options:
     no_quantize: bool = _option(
         False,
         kind="switch",
-        help="error-bounded mode: keep rotation keys as floats (by default they are stored as "
-        "normalized 16-bit integers wherever the bound still holds, in core glTF)",
+        help="error-bounded mode: keep rotation and morph-weight keys as floats (by default "
+        "they are stored as normalized 16-bit integers wherever the bound still holds, in "
+        "core glTF)",
     )
     compress: str = _option(
         "none",
