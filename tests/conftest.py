@@ -33,6 +33,17 @@ def asset_params(folder: Path) -> list:
     return [pytest.param(p, id=p.name) for p in assets]
 
 
+# the synthetic fixtures with animations (fixtures/generate.py; textured.glb is for decimation)
+ANIMATED_SYNTHETIC = [
+    "chain.glb",
+    "quantized.glb",
+    "layouts.gltf",
+    "rigid.gltf",
+    "multi.glb",
+    "face.glb",
+    "spline_zero.glb",
+]
+
 REAL_ASSETS = asset_params(REAL_DIR)
 MOCAP_ASSETS = asset_params(MOCAP_DIR)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, assert_valid_output, validate
+from conftest import ANIMATED_SYNTHETIC, ROOT, assert_valid_output, validate
 from reference import Reference, joint_error, load_document
 
 from gltf_framecull import cull, read_asset
@@ -20,15 +20,7 @@ _spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "
 generate = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(generate)
 
-FILES = [
-    "chain.glb",
-    "quantized.glb",
-    "layouts.gltf",
-    "rigid.gltf",
-    "multi.glb",
-    "face.glb",
-    "spline_zero.glb",
-]
+FILES = ANIMATED_SYNTHETIC
 UNTOUCHED = [
     "asset",
     "scene",

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import JS_DIR, MOCAP_ASSETS, REAL_ASSETS
+from conftest import ANIMATED_SYNTHETIC, JS_DIR, MOCAP_ASSETS, REAL_ASSETS
 
 from gltf_framecull import Asset, read_asset
 from gltf_framecull.anim.pose import node_matrices, pose, world_matrices
@@ -42,15 +42,7 @@ from gltf_framecull.measure.probes import model_size
 
 TOLERANCE_REL = 1e-5  # of the model size, absolute, per coordinate (the project's spec)
 MAX_ANIMATIONS = 4  # culled animations compared per file, those with the most keys
-SYNTHETIC = [
-    "chain.glb",
-    "quantized.glb",
-    "layouts.gltf",
-    "rigid.gltf",
-    "multi.glb",
-    "face.glb",
-    "spline_zero.glb",
-]
+SYNTHETIC = ANIMATED_SYNTHETIC
 FLOAT = 5126
 NLERP_ABOVE = 0.9995  # three.js's Quaternion.slerpFlat: nlerp when the raw dot is at least this
 
