@@ -29,13 +29,19 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, renormalize: bool = Tru
     q0, q1 = normalize(q0), normalize(q1)
     d = np.einsum("...i,...i->...", q0, q1)
     sign = np.where(d < 0.0, -1.0, 1.0)
-    angle = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
-    sin_angle = np.sin(angle)
+    cos_angle = np.minimum(np.abs(d), 1.0)
+    sin_angle = np.sqrt(1.0 - cos_angle * cos_angle)
+    angle = np.arctan2(sin_angle, cos_angle)
     small = sin_angle < 1e-6
-    safe = np.where(small, 1.0, sin_angle)
-    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
-    w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
-    return normalize(w0[..., None] * q0 + w1[..., None] * q1)
+    if small.any():
+        safe = np.where(small, 1.0, sin_angle)
+        w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
+        w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
+        return normalize(w0[..., None] * q0 + w1[..., None] * q1)
+    # unit keys at an angle: the slerp of unit quaternions is unit, nothing to normalize
+    w0 = np.sin((1.0 - u) * angle) / sin_angle
+    w1 = np.sin(u * angle) * (sign / sin_angle)
+    return w0[..., None] * q0 + w1[..., None] * q1
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -60,8 +66,8 @@ def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarra
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Rotation angle [...] in radians, in [0, π], between quaternions a, b [..., 4] (not
     necessarily unit; q and -q are the same rotation)."""
-    dot = np.abs(np.sum(a * b, axis=-1))
-    norms = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    dot = np.abs(np.einsum("...i,...i->...", a, b))
+    norms = np.sqrt(np.einsum("...i,...i->...", a, a) * np.einsum("...i,...i->...", b, b))
     return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
 
 

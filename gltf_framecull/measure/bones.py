@@ -2,13 +2,15 @@
 
 Every static probe point (a hull point of one joint's vertices, a hull point of a rigid
 mesh, a virtual point; measure/cover.py) moves with one matrix: the joint matrix
-J_b = world(joint) · inverseBind of a skin joint, or the world matrix of a node, times the
-weight sum S of the vertices it stands for. Between the original (J_b) and another pose
-(J'_b) such a point p moves by
+J = world(joint) · inverseBind of a skin joint, or the world matrix of a node, times the
+weight sum S of the vertices it stands for. The inverse bind matrix is folded into the
+point once (`bone_points` keeps q = inverseBind · p, the point in the joint's frame), so
+every point follows the world matrix W_b of one node, its bone. Between the original (W_b)
+and another pose (W'_b) such a point moves by
 
-    e(p) = S · |D_b p̃|,   D_b = J'_b − J_b  (the top 3 × 4 rows),  p̃ = (p, 1),
+    e(q) = S · |D_b q̃|,   D_b = W'_b − W_b  (the top 3 × 4 rows),  q̃ = (q, 1),
 
-and |D_b p̃|² = p̃ᵀ (D_bᵀ D_b) p̃ is a quadratic form: ten monomials of p (`monomials`)
+and |D_b q̃|² = q̃ᵀ (D_bᵀ D_b) q̃ is a quadratic form: ten monomials of q (`monomials`)
 against ten coefficients of D_bᵀ D_b (`form_coefficients`). So the largest error of a
 bone's n_b points at R times is one [n_b, 10] × [10, R] product, and no skinned position is
 computed. The points are centred on their bone's centroid c_b first (the translation column
@@ -16,10 +18,11 @@ of D_b becomes D_b c̃_b), so the form's terms are of the size of the error, not
 model's offset from its origin: the product is exact to float64 rounding of the error itself.
 
 When only "is the error within a limit?" is asked (the selection), each bone is first
-checked on the 8 corners of its points' oriented box (`box_corners`): the box holds every
-point and |D p̃| is convex, so the largest corner value bounds every point's; a bone whose
-corners are within the limit needs no more, only the others are evaluated point by point.
-The answer is the same as point by point; only values at or below the limit may be larger.
+checked on the 8 corners of its points' oriented box (`box_corners`), moved by D_b
+directly: the box holds every point and |D q̃| is convex, so the largest corner value
+bounds every point's; a bone whose corners are within the limit needs no more, only the
+others are evaluated point by point. The answer is the same as point by point; only values
+at or below the limit may be larger.
 """
 
 from __future__ import annotations
@@ -31,15 +34,14 @@ import numpy as np
 
 @dataclass(frozen=True)
 class BonePoints:
-    """Static probe points grouped by the one matrix that moves each.
+    """Static probe points (in their bone's frame) grouped by the one node matrix that
+    moves each.
 
-    nodes [B]: the node whose world matrix a bone follows; binds [B, 4, 4]: its inverse bind
-    matrix (identity for a rigid node); centroids [B, 3]; forms: per bone [n_b, 10] the
-    monomials of its points (centred) times S²; count: the points in all; corners: [B, 8, 10]
-    the monomials of each bone's box corners (centred) times its largest S²."""
+    nodes [B]: the node whose world matrix a bone follows; centroids [B, 3]; forms: per bone
+    [n_b, 10] the monomials of its points (centred) times S²; count: the points in all;
+    corners: [B, 4, 8] each bone's box corners (homogeneous, columns) times its largest S."""
 
     nodes: np.ndarray
-    binds: np.ndarray
     centroids: np.ndarray
     forms: list[np.ndarray]
     count: int
@@ -51,7 +53,7 @@ class BonePoints:
 
     def matrices(self, world: np.ndarray) -> np.ndarray:
         """The bones' matrices [R, B, 3, 4] at world node matrices [R, N, 4, 4]."""
-        return (world[:, self.nodes] @ self.binds)[..., :3, :]
+        return world[:, self.nodes, :3, :]
 
 
 def monomials(points: np.ndarray) -> np.ndarray:
@@ -77,7 +79,7 @@ def group_points(
 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], np.ndarray]:
     """Points [P, 3] on bone ids [P] (any integers) with weight sums S [P] → the distinct
     bones [B], each bone's centroid [B, 3], its forms [n_b, 10] (monomials × S²) and its box
-    corners' forms [B, 8, 10] (× the bone's largest S²)."""
+    corners [B, 4, 8] (homogeneous columns × the bone's largest S)."""
     order = np.argsort(bones, kind="stable")
     bones, points, scales = bones[order], points[order], scales[order]
     distinct, starts = np.unique(bones, return_index=True)
@@ -91,10 +93,10 @@ def group_points(
     ]
     corners = np.array(
         [
-            monomials(box_corners(points[a:b]) - centroids[k]) * scales[a:b].max() ** 2
-            for k, (a, b) in enumerate(zip(starts, ends, strict=True))
+            np.c_[box_corners(points[a:b]), np.ones(8)].T * scales[a:b].max()
+            for a, b in zip(starts, ends, strict=True)
         ]
-    ).reshape(-1, 8, 10)
+    ).reshape(-1, 4, 8)
     return distinct, centroids, forms, corners
 
 
@@ -119,23 +121,26 @@ def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
 def largest_errors(
     bones: BonePoints, reference: np.ndarray, posed: np.ndarray, limit: float | None = None
 ) -> np.ndarray:
-    """[R] the largest S · |D_b p̃| over every point of every bone, between bone matrices
+    """[R] the largest S · |D_b q̃| over every point of every bone, between bone matrices
     `reference` and `posed` [R, B, 3, 4] (scene units). With `limit`, a row whose every
     bone's box corners are within it may report their bound instead (≤ limit)."""
     rows = reference.shape[0]
     if bones.size == 0:
         return np.zeros(rows)
-    coefficients = form_coefficients(posed - reference, bones.centroids)  # [R, B, 10]
-    worst = np.empty((bones.size, rows))
-    need = np.ones((bones.size, rows), dtype=bool)
-    if limit is not None and bones.corners is not None:
-        by_bone = np.swapaxes(coefficients, 0, 1)  # [B, R, 10]
-        worst = (by_bone @ np.swapaxes(bones.corners, 1, 2)).max(axis=2)  # [B, R]
-        need = worst > limit * limit
-    for bone, form in enumerate(bones.forms):
+    change = posed - reference  # [R, B, 3, 4]
+    if limit is None or bones.corners is None:
+        coefficients = form_coefficients(change, bones.centroids)  # [R, B, 10]
+        worst = np.stack(
+            [(form @ coefficients[:, b].T).max(axis=0) for b, form in enumerate(bones.forms)]
+        )
+        return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
+    moved = change @ bones.corners  # [R, B, 3, 8]
+    worst = np.einsum("rbic,rbic->brc", moved, moved).max(axis=2)  # [B, R]
+    need = worst > limit * limit
+    for bone in np.flatnonzero(need.any(axis=1)).tolist():
         rows_needed = np.flatnonzero(need[bone])
-        if rows_needed.size == rows:
-            worst[bone] = (form @ coefficients[:, bone].T).max(axis=0)
-        elif rows_needed.size:
-            worst[bone, rows_needed] = (form @ coefficients[rows_needed, bone].T).max(axis=0)
+        coefficients = form_coefficients(
+            change[rows_needed, bone][:, None], bones.centroids[bone][None]
+        )[:, 0]
+        worst[bone, rows_needed] = (bones.forms[bone] @ coefficients.T).max(axis=0)
     return np.sqrt(np.maximum(worst.max(axis=0), 0.0))

@@ -19,47 +19,40 @@ def _single_matrix(probes: Probes, mesh: MeshPoints) -> bool:
 
 def bone_points(probes: Probes) -> BonePoints:
     """The static probe points that one matrix moves alone (hull points, rigid hulls, virtual
-    points), grouped by that matrix (measure/bones.py); `position_probes` has the others."""
+    points), each in the frame of the node whose world matrix moves it (a skin joint's
+    point times its inverse bind matrix), grouped by that node (measure/bones.py);
+    `position_probes` has the others."""
     if probes._bones is not None:
         return probes._bones
-    skins = sorted(probes.skin_joints)
-    offsets, joints_total = {}, 0
-    for skin in skins:
-        offsets[skin], joints_total = joints_total, joints_total + probes.skin_joints[skin].size
-    ids, points, scales = [], [], []
+    nodes, points, scales = [], [], []
     for mesh in probes.static_meshes():
         if not _single_matrix(probes, mesh):
             continue
         if mesh.skin is None:
-            ids.append(np.full(mesh.positions.shape[0], joints_total + mesh.node))
+            nodes.append(np.full(mesh.positions.shape[0], mesh.node))
             scales.append(np.ones(mesh.positions.shape[0]))
+            points.append(mesh.positions)
         else:
-            slot = np.argmax(mesh.weights, axis=1)
             rows = np.arange(mesh.positions.shape[0])
-            ids.append(offsets[mesh.skin] + mesh.joints[rows, slot])
+            slot = np.argmax(mesh.weights, axis=1)
+            joint = mesh.joints[rows, slot]
+            binds = probes.inverse_binds[mesh.skin][joint, :3]  # [P, 3, 4]
+            homogeneous = np.c_[mesh.positions, np.ones(rows.size)]
+            nodes.append(probes.skin_joints[mesh.skin][joint])
             scales.append(mesh.weights[rows, slot])
-        points.append(mesh.positions)
+            points.append(np.einsum("pij,pj->pi", binds, homogeneous))
     for node, offsets_of_node in zip(probes.virtual_nodes, probes.virtual_offsets, strict=True):
-        ids.append(np.full(4, joints_total + int(node)))
+        nodes.append(np.full(4, int(node)))
         scales.append(np.ones(4))
         points.append(offsets_of_node)
-    if not ids:
-        empty = BonePoints(np.zeros(0, np.int64), np.zeros((0, 4, 4)), np.zeros((0, 3)), [], 0)
-        probes._bones = empty
-        return empty
+    if not nodes:
+        probes._bones = BonePoints(np.zeros(0, np.int64), np.zeros((0, 3)), [], 0)
+        return probes._bones
     distinct, centroids, forms, corners = group_points(
-        np.concatenate(ids).astype(np.int64), np.concatenate(points), np.concatenate(scales)
+        np.concatenate(nodes).astype(np.int64), np.concatenate(points), np.concatenate(scales)
     )
-    nodes, binds = np.empty(distinct.size, np.int64), np.tile(np.eye(4), (distinct.size, 1, 1))
-    for k, bone in enumerate(distinct.tolist()):
-        if bone >= joints_total:
-            nodes[k] = bone - joints_total
-            continue
-        skin = max(s for s in skins if offsets[s] <= bone)
-        nodes[k] = probes.skin_joints[skin][bone - offsets[skin]]
-        binds[k] = probes.inverse_binds[skin][bone - offsets[skin]]
     count = sum(f.shape[0] for f in forms)
-    probes._bones = BonePoints(nodes, binds, centroids, forms, count, corners)
+    probes._bones = BonePoints(distinct, centroids, forms, count, corners)
     return probes._bones
 
 

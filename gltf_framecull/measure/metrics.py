@@ -40,6 +40,7 @@ from .probes import Probes
 
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
+POSES_KEY = "poses"  # Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed)}
 
 
 @dataclass(frozen=True)
@@ -66,8 +67,10 @@ class Posed:
     points: np.ndarray
     joints: np.ndarray
 
-    def take(self, rows: np.ndarray | slice) -> Posed:
-        return Posed(self.bones[rows], self.points[rows], self.joints[rows])
+    def take(self, rows: np.ndarray | slice, joints: bool = True) -> Posed:
+        """The poses at some rows (joints=False: without the tracked joints)."""
+        tracked = self.joints[rows] if joints else self.joints[:0]
+        return Posed(self.bones[rows], self.points[rows], tracked)
 
 
 def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
@@ -80,11 +83,13 @@ def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
 
 
 class Poser:
-    """Poses one animation of one asset for the probes (`Posed`) from stacked sampler
-    values (anim/stack.py)."""
+    """Poses one animation (its index) of one asset for the probes (`Posed`) from stacked
+    sampler values (anim/stack.py)."""
 
-    def __init__(self, asset: Asset, animation: dict, parents: np.ndarray, probes: Probes):
-        self.asset, self.animation, self.parents, self.probes = asset, animation, parents, probes
+    def __init__(self, asset: Asset, index: int, parents: np.ndarray, probes: Probes):
+        animation = asset.gltf["animations"][index]
+        self.asset, self.index, self.parents, self.probes = asset, index, parents, probes
+        self.animation = animation
         self.samplers = read_samplers(asset, animation)
         self.stack = ChannelStack.of(asset.gltf, self.samplers, channels(animation))
         self.bones = bone_points(probes)
@@ -98,13 +103,40 @@ class Poser:
         """Slices of `rows` evaluation rows small enough to pose at once."""
         return [slice(start, min(start + self.step, rows)) for start in range(0, rows, self.step)]
 
-    def pose(self, values: Stacked, renormalize: bool = True) -> Posed:
+    def fits_cache(self, rows: int) -> bool:
+        """The poses of `rows` evaluation rows fit CACHE_BYTES."""
+        position_floats = position_probes(self.probes).count * 3
+        return rows * (self.bones.size * 12 + position_floats) * 8 <= CACHE_BYTES
+
+    def poses_at(self, times: np.ndarray, renormalize: bool = True) -> Posed | None:
+        """The poses of this animation's own samplers at times [T] (s), computed once per
+        asset, animation, probes and times (kept in `Asset.decoded[POSES_KEY]`: the
+        selection and every re-measure of a written file pose the original at the same
+        times); None when they do not fit CACHE_BYTES."""
+        if not self.fits_cache(times.size):
+            return None
+        cache = self.asset.decoded.setdefault(POSES_KEY, {})
+        hit = cache.get((self.index, renormalize))
+        if hit is not None and hit[1] is self.probes and np.array_equal(hit[0], times):
+            return hit[2]
+        whole = self.pose_all(self.stack.sample(self.samplers, times, renormalize), renormalize)
+        cache[(self.index, renormalize)] = (times.copy(), self.probes, whole)
+        return whole
+
+    def pose_all(self, values: Stacked, renormalize: bool = True) -> Posed:
+        """`pose` of every row of `values`, a slice of rows at a time."""
+        posed = [self.pose(values.take(part), renormalize) for part in self.slices(values.rows)]
+        fields = Posed.__dataclass_fields__
+        return Posed(*(np.concatenate([getattr(p, k) for p in posed]) for k in fields))
+
+    def pose(self, values: Stacked, renormalize: bool = True, joints: bool = True) -> Posed:
         """What the probes see at sampler values [R rows] (renormalize=False: rotations as
         three.js composes them, anim/pose.trs_matrices)."""
         local = self.stack.local(values)
         world = world_matrices(self.asset, local, self.parents, renormalize)
         points = position_probes(self.probes).positions(world, local.weights)
-        return Posed(self.bones.matrices(world), points, joint_positions(world, self.tracked))
+        tracked = self.tracked if joints else self.tracked[:0]
+        return Posed(self.bones.matrices(world), points, joint_positions(world, tracked))
 
 
 def pose_errors(
@@ -135,18 +167,22 @@ def vertex_error(
     times = evaluation_times(original, animation_index)
     per_time = np.zeros(times.size)
     sides = [
-        Poser(asset, asset.gltf["animations"][animation_index], node_parents(asset), probes)
-        for asset in (original, result)
+        Poser(asset, animation_index, node_parents(asset), probes) for asset in (original, result)
     ]
     sides[1].tracked = sides[0].tracked  # the original's joints, on both sides
     differ = [_unit_keys_differ(s.samplers) for s in sides]
     modes = [True] + ([False] if any(differ) else [])
     joints = 0.0
+    # unit keys pose the same both ways: the original posed once unless its own keys differ
+    cached = {m: sides[0].poses_at(times, m if differ[0] else True) for m in modes}
     for part in sides[0].slices(times.size):
         t = times[part]
         reference = None
         for renormalize in modes:
-            if reference is None or differ[0]:  # unit keys pose the same both ways
+            whole = cached[renormalize]
+            if whole is not None:
+                reference = whole.take(part)
+            elif reference is None or differ[0]:
                 reference = _pose_at(sides[0], t, renormalize)
             posed = _pose_at(sides[1], t, renormalize)
             per_time[part] = np.maximum(
@@ -161,6 +197,16 @@ def vertex_error(
 def _pose_at(poser: Poser, t: np.ndarray, renormalize: bool) -> Posed:
     """The pose of `poser`'s animation at times t [R] (s)."""
     return poser.pose(poser.stack.sample(poser.samplers, t, renormalize), renormalize)
+
+
+def _same_samplers(a: dict[int, Sampler], b: dict[int, Sampler]) -> bool:
+    """The two decoded sampler sets are equal (indices, times, values, interpolation)."""
+    return a.keys() == b.keys() and all(
+        a[i].interpolation == b[i].interpolation
+        and np.array_equal(a[i].times, b[i].times)
+        and np.array_equal(a[i].values, b[i].values)
+        for i in a
+    )
 
 
 UNIT_TOLERANCE = 1e-6  # rotation keys longer or shorter than this play differently in three.js
@@ -200,7 +246,8 @@ class AnimationEvaluator(Poser):
         dense: set[int],
         quantized: dict[int, int] | None = None,
     ) -> None:
-        super().__init__(asset, asset.gltf["animations"][animation_index], parents, probes)
+        super().__init__(asset, animation_index, parents, probes)
+        own = _same_samplers(samplers, self.samplers)  # the poses of the original: cached
         self.samplers, self.frames, self.dense = samplers, frames, dense
         self.limit: float | None = None  # the bound span_error answers pass or fail against
         self.parts = evaluation_parts(samplers.values())
@@ -234,18 +281,15 @@ class AnimationEvaluator(Poser):
                     block = self._frame_other[:, start : start + width]
                     block[...] = stored_values("weights", block, quantized[index])
                 start += width
-        self._target: Posed | None = None
-        rows = self.times.size
-        if rows * (self.bones.size * 12 + position_probes(probes).count * 3) * 8 <= CACHE_BYTES:
-            posed = [self.pose(self.eval_values.take(part)) for part in self.slices(rows)]
-            fields = Posed.__dataclass_fields__
-            self._target = Posed(*(np.concatenate([getattr(p, k) for p in posed]) for k in fields))
+        self._target = self.poses_at(self.times) if own else None
+        if self._target is None and self.fits_cache(self.times.size):
+            self._target = self.pose_all(self.eval_values)
 
     def original(self, rows: np.ndarray) -> Posed:
-        """The original's pose at evaluation rows [R]."""
+        """The original's pose at evaluation rows [R] (without the tracked joints)."""
         if self._target is not None:
-            return self._target.take(rows)
-        return self.pose(self.eval_values.take(rows))
+            return self._target.take(rows, joints=False)
+        return self.pose(self.eval_values.take(rows), joints=False)
 
     def reconstruct(self, rows: np.ndarray, before: np.ndarray, after: np.ndarray) -> Stacked:
         """Sampler values at evaluation rows [R] when each row's frame span is (before,
@@ -266,7 +310,8 @@ class AnimationEvaluator(Poser):
     ) -> np.ndarray:
         """[R] the largest probe error at evaluation rows [R] of sampler values there (with
         `limit`: exact above it, a bound ≤ limit at or below it)."""
-        return pose_errors(self.bones, self.original(rows), self.pose(values), limit)
+        posed = self.pose(values, joints=False)
+        return pose_errors(self.bones, self.original(rows), posed, limit)
 
     def error_of(self, values: Stacked, stop_above: float = np.inf) -> float:
         """Largest probe error over all evaluation times of sampler values [E rows]; it

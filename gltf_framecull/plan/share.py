@@ -98,18 +98,26 @@ class ShareSearch:
     lossless: dict[int, NewSampler]
 
     def attempt(self, factor: float, bytes_first: bool) -> tuple[dict[int, NewSampler], float]:
-        """The samplers at `factor` × target and their re-measured error (NaN: not
-        measured, since with `bytes_first` they do not beat `beat_bytes`)."""
+        """The samplers at `factor` × target and their re-measured error. When they do
+        not beat `beat_bytes`: with `bytes_first` not measured (NaN); otherwise measured
+        only as far as `target / SHARE_STEP` (above it a larger share is not tried, so no
+        share up to this one can win: the search ends, `per_channel_samplers`)."""
         new = _attempt_samplers(
             self.asset, self.plan, self.geometry, self.rank, self.target * factor, self.lossless
         )
         new = stored_as(new, self.plan.quantized)
-        if bytes_first and self.beat_bytes is not None and sampler_bytes(new) >= self.beat_bytes:
+        loses = self.loses(new)
+        if bytes_first and loses:
             return new, np.nan
         evaluator = self.evaluator
         rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
         values = evaluator.stack.sample(rebuilt, evaluator.times)
-        return new, evaluator.error_of(values, stop_above=self.target)
+        stop = self.target / SHARE_STEP if loses else self.target
+        return new, evaluator.error_of(values, stop_above=stop)
+
+    def loses(self, new: dict[int, NewSampler]) -> bool:
+        """These samplers write at least `beat_bytes` bytes."""
+        return self.beat_bytes is not None and sampler_bytes(new) >= self.beat_bytes
 
 
 def per_channel_samplers(
@@ -125,7 +133,8 @@ def per_channel_samplers(
     none that writes fewer than `beat_bytes` bytes). See the module docstring; going down,
     and halfway, an attempt that does not beat `beat_bytes` is not measured: going down it
     ends the search (smaller shares only keep more keys) but for the attempt halfway up to
-    the failing share."""
+    the failing share. An attempt that does not beat it and is not far enough within the
+    bound to try a larger share ends the search too."""
     target = bound * SELECTION_MARGIN
     lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
     search = ShareSearch(asset, plan, geometry, rank, evaluator, target, beat_bytes, lossless)
@@ -136,6 +145,8 @@ def per_channel_samplers(
         if np.isnan(error):  # too many bytes here: only a share above this one can win
             low = factor
             break
+        if error > target / SHARE_STEP and search.loses(new):
+            return best  # neither this share nor a smaller one writes fewer bytes
         if error <= target:
             best, low = new, factor
             if high < np.inf or error > target / SHARE_STEP:
