@@ -72,24 +72,20 @@ def library_error(original: Original, output: Asset) -> float:
 
 def strict_error(original: Original, path: Path, notes: list[str]) -> float | None:
     """The error of a same-layout output re-measured by independent code: tests/reference.py's
-    `vertex_error` (its own decoding, sampling, forward kinematics, morphing and skinning), on
-    every vertex of every mesh node, at STRICT_PER_INTERVAL evenly spaced times per frame
+    `vertex_error` of each animation (through `vertex_errors`, which reads each file once;
+    its own decoding, sampling, forward kinematics, morphing and skinning), on every vertex
+    of every mesh node, at STRICT_PER_INTERVAL evenly spaced times per frame
     interval of the original (of every original.strict_step-th interval), the largest over
     the measured animations, in scene units. None, with a note, if the reference cannot."""
     try:
-        return max(
-            (
-                reference.vertex_error(
-                    original.path,
-                    path,
-                    index,
-                    per_interval=STRICT_PER_INTERVAL,
-                    interval_step=original.strict_step,
-                )
-                for index in original.measured
-            ),
-            default=0.0,
+        errors = reference.vertex_errors(
+            original.path,
+            path,
+            original.measured,
+            per_interval=STRICT_PER_INTERVAL,
+            interval_step=original.strict_step,
         )
+        return max(errors, default=0.0)
     except Exception as exc:  # an input the reference does not read is a result too
         notes.append(f"strict n/a: {type(exc).__name__}: {exc}"[:120])
         return None

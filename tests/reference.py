@@ -298,7 +298,7 @@ def vertex_positions(
                 verts += np.einsum("tm,mvc->tvc", w[:, : len(targets)], deltas)
             homogeneous = np.concatenate([verts, np.ones((*verts.shape[:2], 1))], axis=2)
             if node.skin is None:
-                result.append(np.einsum("tij,tvj->tvi", world[index], homogeneous)[..., :3])
+                result.append(homogeneous @ world[index][:, :3, :].transpose(0, 2, 1))
                 continue
             skin = gltf.skins[node.skin]
             ibm = ref.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
@@ -333,8 +333,20 @@ def vertex_error(
     """Largest distance of any (every stride-th) vertex between the two files, at the
     original animation's measured times, or `per_interval` times per frame interval (of
     every interval_step-th interval: `Reference.measured_times`)."""
+    return vertex_errors(original, result, [animation], stride, per_interval, interval_step)[0]
+
+
+def vertex_errors(
+    original: Path,
+    result: Path,
+    animations: list[int],
+    stride: int = 1,
+    per_interval: int | None = None,
+    interval_step: int = 1,
+) -> list[float]:
+    """`vertex_error` of each of `animations`, each file read once (a file of many
+    animations takes longer to read than to pose)."""
     ref_a, ref_b = Reference(original), Reference(result)
-    times = ref_a.measured_times(animation, per_interval, interval_step)
     gltf = ref_a.gltf
     vertices = sum(
         gltf.accessors[p.attributes.POSITION].count // stride
@@ -343,12 +355,16 @@ def vertex_error(
         for p in gltf.meshes[node.mesh].primitives
     )
     step = max(128, VERTEX_TIMES_AT_ONCE // max(vertices, 1))
-    worst = 0.0
-    for start in range(0, times.size, step):
-        t = times[start : start + step]
-        a, b = (
-            vertex_positions(ref_a, animation, t, stride),
-            vertex_positions(ref_b, animation, t, stride),
-        )
-        worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max()))
-    return worst
+    found = []
+    for animation in animations:
+        times = ref_a.measured_times(animation, per_interval, interval_step)
+        worst = 0.0
+        for start in range(0, times.size, step):
+            t = times[start : start + step]
+            a, b = (
+                vertex_positions(ref_a, animation, t, stride),
+                vertex_positions(ref_b, animation, t, stride),
+            )
+            worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max()))
+        found.append(worst)
+    return found
