@@ -54,9 +54,9 @@ def tools(ratio: float) -> dict[str, list[str]]:
     """Tool label → argv template ({src}, {dst} filled in per run)."""
     r = f"{ratio:g}"
     return {
-        f"gltf-framecull --decimate {r}": [str(peers.FRAMECULL), "{src}", "{dst}", "--decimate", r],
+        f"gltf-framecull --decimate {r}": [*peers.FRAMECULL, "{src}", "{dst}", "--decimate", r],
         "gltf-framecull --preset mobile": [
-            str(peers.FRAMECULL),
+            *peers.FRAMECULL,
             "{src}",
             "{dst}",
             "--preset",
@@ -386,9 +386,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", help="only inputs whose name contains this (development)")
     parser.add_argument("--ratio", type=float, default=RATIO)
     args = parser.parse_args(argv)
-    missing = [
-        str(p) for p in (peers.FRAMECULL, peers.GLTF_TRANSFORM, peers.GLTFPACK) if not p.exists()
-    ]
+    missing = [str(p) for p in (peers.GLTF_TRANSFORM, peers.GLTFPACK) if not p.exists()]
     if missing:
         print(f"bench: missing {', '.join(missing)}; run `make bench`", file=sys.stderr)
         return 2

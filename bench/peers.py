@@ -1,7 +1,7 @@
 """The tools and how each one runs: the peers (glTF Transform's `resample`, gltfpack, from
-bench/node_modules) and gltf-framecull (the venv's), their command lines, the launcher that
-times a process (wall time from spawn to exit, peak resident memory), the inputs under
-../shared, and the machine and versions a run records."""
+bench/node_modules) and gltf-framecull (the package this interpreter imports), their command
+lines, the launcher that times a process (wall time from spawn to exit, peak resident
+memory), the inputs under ../shared, and the machine and versions a run records."""
 
 from __future__ import annotations
 
@@ -18,10 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
+import gltf_framecull
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 NODE_BIN = HERE / "node_modules" / ".bin"
-FRAMECULL = Path(sys.executable).parent / "gltf-framecull"
+# gltf-framecull run by this interpreter, so that the bench runs the very package it measures
+# with (PYTHONPATH first, then the installed one; -P: not the working directory's)
+FRAMECULL = (sys.executable, "-P", "-m", "gltf_framecull")
 GLTF_TRANSFORM = NODE_BIN / "gltf-transform"
 GLTFPACK = NODE_BIN / "gltfpack"
 
@@ -44,11 +48,12 @@ TOOL_ORDER = (
 
 
 def tool_command(tool: str, src: Path, dst: Path, max_error: float | None = None) -> list[str]:
-    """The exact command line of one tool (binaries from the venv and bench/node_modules)."""
+    """The exact command line of one tool (gltf-framecull: FRAMECULL; the peers from
+    bench/node_modules)."""
     commands = {
-        FRAMECULL_DEFAULT: [str(FRAMECULL), str(src), str(dst)],
-        FRAMECULL_KEEP: [str(FRAMECULL), str(src), str(dst), "--keep", "0.5"],
-        FRAMECULL_AT_PEER: [str(FRAMECULL), str(src), str(dst), "--max-error", repr(max_error)],
+        FRAMECULL_DEFAULT: [*FRAMECULL, str(src), str(dst)],
+        FRAMECULL_KEEP: [*FRAMECULL, str(src), str(dst), "--keep", "0.5"],
+        FRAMECULL_AT_PEER: [*FRAMECULL, str(src), str(dst), "--max-error", repr(max_error)],
         RESAMPLE: [str(GLTF_TRANSFORM), "resample", str(src), str(dst)],
         GLTFPACK_DEFAULT: [str(GLTFPACK), "-i", str(src), "-o", str(dst)],
         GLTFPACK_NOQ: [str(GLTFPACK), "-i", str(src), "-o", str(dst), "-noq"],
@@ -138,8 +143,9 @@ def machine() -> list[str]:
         f"- machine: `{platform.machine()}`, {cpu}, {os.cpu_count()} cores (nproc), "
         f"{memory} memory; {platform.platform()}",
         f"- date: {datetime.now(UTC):%Y-%m-%d %H:%M} UTC",
-        f"- gltf-framecull {metadata.version('gltf-framecull')} (Python "
-        f"{platform.python_version()}, numpy {np.__version__})",
+        f"- gltf-framecull {metadata.version('gltf-framecull')} from "
+        f"`{Path(gltf_framecull.__file__).parent}` (Python {platform.python_version()}, "
+        f"numpy {np.__version__})",
         f"- @gltf-transform/cli {_package_version('@gltf-transform/cli')}, gltfpack "
         f"{_package_version('gltfpack')} (npm package, WebAssembly build), node "
         f"{node.stdout.strip() or 'unknown'}",

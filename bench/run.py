@@ -36,7 +36,6 @@ from inputs import Original  # noqa: E402
 from measure import STRICT_CLIP_INTERVAL_STEP, Row, measure  # noqa: E402
 from optimum import Optimality, optimality  # noqa: E402
 from peers import (  # noqa: E402
-    FRAMECULL,
     FRAMECULL_AT_PEER,
     FRAMECULL_DEFAULT,
     FRAMECULL_KEEP,
@@ -109,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-dp", action="store_true")
     parser.add_argument("--no-strict", action="store_true", help="skip the strict error")
     args = parser.parse_args(argv)
-    missing = [str(p) for p in (FRAMECULL, GLTF_TRANSFORM, GLTFPACK) if not p.exists()]
+    missing = [str(p) for p in (GLTF_TRANSFORM, GLTFPACK) if not p.exists()]
     if missing:
         print(f"bench: missing {', '.join(missing)}; run `make bench`", file=sys.stderr)
         return 2
