@@ -9,13 +9,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from inputs import Original, file_bytes, key_count
+from inputs import Original, animation_bytes, file_bytes, key_count
 from mapping import mapped_error
 from peers import ROOT, Process
 
 from gltf_framecull import read_asset
 from gltf_framecull.gltf.document import Asset
-from gltf_framecull.gltf.prune import animation_bytes
 from gltf_framecull.measure.metrics import vertex_error
 
 if str(ROOT / "tests") not in sys.path:  # tests/reference.py, the independent measure
@@ -32,7 +31,7 @@ class Measured:
     """One output file measured against its original."""
 
     keys: int = 0
-    animation_bytes: int = 0
+    animation_bytes: int = 0  # as stored (`inputs.animation_bytes`)
     file_bytes: int = 0
     error: float | None = None  # largest probe distance over the measured animations
     notes: list[str] = field(default_factory=list)

@@ -38,7 +38,8 @@ def log_row(row: Row) -> None:
 def input_table(rows: list[Row]) -> list[str]:
     """The markdown table of one input group."""
     lines = [
-        "| input | tool | keys | keys % | anim bytes % | file bytes % | max error (% of size) "
+        "| input | tool | keys | keys % | anim bytes as stored (%) | file bytes % "
+        "| max error (% of size) "
         "| strict error (% of size) | wall s | peak MiB | notes |",
         "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|---|",
     ]
@@ -66,7 +67,8 @@ def input_table(rows: list[Row]) -> list[str]:
             notes.append(f"strict measure {m.strict_seconds:.1f} s")
         lines.append(
             f"| | {tool} | {m.keys} | {pct(m.keys, o.keys)} | "
-            f"{pct(m.animation_bytes, o.animation_bytes)} | {pct(m.file_bytes, o.file_bytes)} | "
+            f"{m.animation_bytes:,} ({pct(m.animation_bytes, o.animation_bytes)}) | "
+            f"{pct(m.file_bytes, o.file_bytes)} | "
             f"{fmt_error(m.error, o.size)} | {strict} | {timing} | {'; '.join(notes)} |"
         )
     return lines
@@ -75,7 +77,8 @@ def input_table(rows: list[Row]) -> list[str]:
 def summary_table(rows: list[Row]) -> list[str]:
     """Per tool over the rows of one group: totals, worst error, median wall time."""
     lines = [
-        "| tool | files | keys kept (% of original) | anim bytes % | file bytes % "
+        "| tool | files | keys kept (% of original) | anim bytes as stored (% of original) "
+        "| file bytes % "
         "| worst error, % of size (file) | worst error, scene units (file) "
         "| worst strict error, % of size (file) | median wall s | max peak MiB "
         "| failed or error n/a |",
@@ -111,7 +114,7 @@ def summary_table(rows: list[Row]) -> list[str]:
         ]
         lines.append(
             f"| {tool} | {len(mine)} | {keys:,} / {keys_before:,} ({pct(keys, keys_before)}) "
-            f"| {pct(anim, anim_before)} | {pct(size, size_before)} | {worst_rel} "
+            f"| {anim:,} ({pct(anim, anim_before)}) | {pct(size, size_before)} | {worst_rel} "
             f"| {worst_abs} | {worst_strict(done)} | {wall} | {peak:.0f} "
             f"| {', '.join(missing) or '-'} |"
         )
@@ -147,21 +150,26 @@ counted), so that no tool pays for a cold disk cache. The commands, with the bin
   `gltfpack -i IN -o OUT -noq`
 
 Measured per output: **keys** = the input-accessor counts summed over every sampler of every
-animation; **anim bytes** = the bytes of the accessors used as sampler input or output, each
-counted once (count × element size, plus sparse indices and values); **file bytes** = the file
-plus any external buffer file; **wall s** = wall time of the whole process, from spawn to
-exit; **peak MiB** = its peak resident set size (`wait4` rusage), both taken by a bare Python
-launcher, so that the benchmark's own memory is not counted in the child's; **max error** =
-the largest distance of a probe point (skinned vertices, rigid vertices under animated
-nodes, virtual points around bare animated nodes; `gltf_framecull.measure.probes`) between the
-original and the output, at every frame time of the original and every midpoint between
-frames, over all animations, in scene units and as % of the model size (the rest
-bounding-box diagonal); **strict error** (gltf-framecull's default output only) = the same
-error re-measured by independent code, `tests/reference.py`'s `vertex_error` (its own GLB
-and accessor decoding, scipy's Slerp, the spec's Hermite formula, its own forward kinematics,
-morphing and skinning; no gltf_framecull code), on **every vertex** of every mesh node, at 8
-evenly spaced times in every frame interval of the original (¹: in every 4th interval only),
-the largest over the animations, as % of the model size: the number the README quotes.
+animation; **anim bytes** = the animation data as stored: the accessors used as sampler
+input or output, each counted once, and of each accessor, its elements and its sparse
+indices and values: as the **compressed** byteLength of its bufferView's
+EXT_meshopt_compression or KHR_meshopt_compression extension when that bufferView carries
+one (a compressed bufferView shared by several such accessors counted once), otherwise as
+count × element size (the decoded size, as stored uncompressed); **file bytes** = the size of
+the file as written, plus any external buffer file; **wall s** = wall time of the whole
+process, from spawn to exit; **peak MiB** = its peak resident set size (`wait4` rusage), both
+taken by a bare Python launcher, so that the benchmark's own memory is not counted in the
+child's; **max error** = the largest distance of a probe point (skinned vertices, rigid
+vertices under animated nodes, virtual points around bare animated nodes;
+`gltf_framecull.measure.probes`) between the original and the output, at every frame time of
+the original and every midpoint between frames, over all animations, in scene units and as
+% of the model size (the rest bounding-box diagonal); **strict error** (gltf-framecull's
+default output only) = the same error re-measured by independent code,
+`tests/reference.py`'s `vertex_error` (its own GLB and accessor decoding, scipy's Slerp, the
+spec's Hermite formula, its own forward kinematics, morphing and skinning; no gltf_framecull
+code), on **every vertex** of every mesh node, at 8 evenly spaced times in every frame
+interval of the original (¹: in every 4th interval only), the largest over the animations,
+as % of the model size: the number the README quotes.
 
 - gltf-framecull's outputs keep node and animation order and are measured with the library's
   own `metrics.vertex_error`.
@@ -319,7 +327,8 @@ def report(
         "## Summary",
         "",
         "Totals over the files of each group (keys, bytes: sums; % of the same files' sums "
-        "before). E_rs: per file, gltf-transform resample's measured max error on that file.",
+        "before; animation bytes as stored, see the method). E_rs: per file, gltf-transform "
+        "resample's measured max error on that file.",
     ]
     for group in GROUPS:
         mine = [r for r in rows if r.group == group]
