@@ -1,6 +1,7 @@
 """A peer's output mapped back to its original (animations by name; nodes by name and
-nearest named ancestor, then by other rules; morph weights by target count), and its
-animation error posed on the original's skeleton, meshes and probe points."""
+nearest named ancestor, then by other rules; morph weights by target count; a quantized
+mesh's dequantization transform left out), and its animation error posed on the original's
+skeleton, meshes and probe points."""
 
 from __future__ import annotations
 
@@ -145,6 +146,36 @@ def match_morph_nodes(
     return found
 
 
+FLOAT = 5126  # componentType
+
+
+def _trs_animated(gltf: dict[str, Any]) -> set[int]:
+    """Nodes whose translation, rotation or scale some channel animates."""
+    return {
+        c["target"]["node"]
+        for animation in gltf.get("animations", [])
+        for c in animation.get("channels", [])
+        if c["target"].get("path") != "weights" and "node" in c["target"]
+    }
+
+
+def quantized_leaves(output: dict[str, Any]) -> set[int]:
+    """Output nodes whose transform may hold a mesh's dequantization (gltf-transform quantize
+    multiplies it into the matrix of a mesh node that has no children and no animated TRS):
+    such nodes, with a mesh whose positions are integers. Their transform is geometry, not
+    animation: for those the original did not animate either, the original's is kept."""
+    animated = _trs_animated(output)
+    accessors, found = output.get("accessors", []), set()
+    for index, node in enumerate(output.get("nodes", [])):
+        if "mesh" not in node or node.get("children") or index in animated:
+            continue
+        primitives = output["meshes"][node["mesh"]]["primitives"]
+        positions = [p["attributes"].get("POSITION") for p in primitives]
+        if any(i is not None and accessors[i]["componentType"] != FLOAT for i in positions):
+            found.add(index)
+    return found
+
+
 def match_animations(original: dict[str, Any], output: dict[str, Any]) -> dict[int, int]:
     """Original animation → output animation: the k-th of a name to the k-th of that name
     (unnamed ones count as one name)."""
@@ -167,6 +198,23 @@ def _span(asset: Asset, animation: dict[str, Any]) -> tuple[float, float]:
     return float(min(t[0] for t in times)), float(max(t[-1] for t in times))
 
 
+def _posed_rest(
+    original: dict[str, Any], output: dict[str, Any], nodes: dict[int, int]
+) -> LocalTransforms:
+    """The rest transforms the original is posed from: the output's rest values of the
+    matched nodes (except a mesh's dequantization: `quantized_leaves`), the original's of
+    the others."""
+    base, p_rest = rest_transforms(original), rest_transforms(output)
+    dequantizing, o_animated = quantized_leaves(output), _trs_animated(original)
+    for o, p in nodes.items():
+        if p in dequantizing and o not in o_animated:
+            continue
+        base.translation[0, o] = p_rest.translation[0, p]
+        base.rotation[0, o] = p_rest.rotation[0, p]
+        base.scale[0, o] = p_rest.scale[0, p]
+    return base
+
+
 def mapped_error(original: Original, output: Asset, notes: list[str]) -> float | None:
     """The animation error of a file whose nodes and animations may be renumbered: the
     original's skeleton and meshes, posed by the output's local transforms of the nodes with
@@ -177,12 +225,7 @@ def mapped_error(original: Original, output: Asset, notes: list[str]) -> float |
     back = {p: o for o, p in nodes.items()}
     morph_back = match_morph_nodes(o_gltf, p_gltf, nodes)
     animations = match_animations(o_gltf, p_gltf)
-    base = rest_transforms(o_gltf)
-    p_rest = rest_transforms(p_gltf)
-    for o, p in nodes.items():
-        base.translation[0, o] = p_rest.translation[0, p]
-        base.rotation[0, o] = p_rest.rotation[0, p]
-        base.scale[0, o] = p_rest.scale[0, p]
+    base = _posed_rest(o_gltf, p_gltf, nodes)
     o_rest = rest_transforms(o_gltf)
     worst, lost, unmatched, durations = 0.0, [], set(), []
     for index in original.measured:
