@@ -1,9 +1,13 @@
-"""One output measured against its original: keys, bytes, the error by the project's own
-measure (`metrics.vertex_error`, or `mapping.mapped_error` for the peers), and for
-gltf-framecull's default output the strict error, re-measured by tests/reference.py."""
+"""One output measured against its original: keys, bytes (animation bytes as stored), the
+error by the project's own measure (`metrics.vertex_error`, or `mapping.mapped_error` for the
+peers), the error gltf-framecull reports (its --json summary), and for gltf-framecull's
+default and `--compress meshopt` outputs the strict error, re-measured by
+tests/reference.py."""
 
 from __future__ import annotations
 
+import json
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -11,7 +15,7 @@ from pathlib import Path
 
 from inputs import Original, animation_bytes, file_bytes, key_count
 from mapping import mapped_error
-from peers import ROOT, Process
+from peers import FRAMECULL_COMPRESS, FRAMECULL_DEFAULT, ROOT, Process
 
 from gltf_framecull import read_asset
 from gltf_framecull.gltf.document import Asset
@@ -24,6 +28,8 @@ import reference
 
 STRICT_PER_INTERVAL = 8  # the strict error: times per frame interval of the original
 STRICT_CLIP_INTERVAL_STEP = 4  # the large synthetic clip: every 4th frame interval only
+# the outputs measured strictly, and also by `mapped_error` as a check of the mapping
+STRICT_TOOLS = (FRAMECULL_DEFAULT, FRAMECULL_COMPRESS)
 
 
 @dataclass
@@ -36,7 +42,7 @@ class Measured:
     error: float | None = None  # largest probe distance over the measured animations
     notes: list[str] = field(default_factory=list)
     mapped: float | None = None  # gltf-framecull default: the peers' mapped error, as a check
-    strict: float | None = None  # gltf-framecull default: tests/reference.py's vertex error
+    strict: float | None = None  # tests/reference.py's vertex error (STRICT_TOOLS)
     strict_seconds: float = 0.0  # the time the strict measure took (s)
 
 
@@ -51,11 +57,27 @@ class Row:
     process: Process | None = None
     measured: Measured | None = None
     failure: str = ""
-    max_error: float | None = None  # the --max-error given (FRAMECULL_AT_PEER)
+    bound_given: float | None = None  # the --max-error (-rel) given (the tools at a peer's error)
+    reported: float | None = None  # gltf-framecull: the max vertex error it reports
+    bound: float | None = None  # gltf-framecull: the bound it reports (scene units)
 
     @property
     def error(self) -> float | None:
         return None if self.measured is None else self.measured.error
+
+
+def read_report(row: Row) -> None:
+    """The error and bound gltf-framecull reports, from the JSON summary (--json) in its
+    output; left None when there is none."""
+    text = row.process.output if row.process else ""
+    found = re.search(r"^\{", text, re.MULTILINE)
+    try:
+        summary = json.JSONDecoder().raw_decode(text[found.start() :])[0] if found else None
+    except ValueError:
+        summary = None
+    if isinstance(summary, dict):
+        row.reported = summary.get("max_vertex_error")
+        row.bound = summary.get("error_bound")
 
 
 def library_error(original: Original, output: Asset) -> float:

@@ -1,7 +1,8 @@
-"""The tools and how each one runs: the peers (glTF Transform's `resample`, gltfpack, from
-bench/node_modules) and gltf-framecull (the package this interpreter imports), their command
-lines, the launcher that times a process (wall time from spawn to exit, peak resident
-memory), the inputs under ../shared, and the machine and versions a run records."""
+"""The tools and how each one runs: the peers (glTF Transform's `resample`, `quantize` and
+`meshopt`, gltfpack, from bench/node_modules) and gltf-framecull (the package this
+interpreter imports), their command lines, the launcher that times a process (wall time from
+spawn to exit, peak resident memory), the inputs under ../shared, and the machine and
+versions a run records."""
 
 from __future__ import annotations
 
@@ -32,32 +33,50 @@ GLTFPACK = NODE_BIN / "gltfpack"
 FRAMECULL_DEFAULT = "gltf-framecull"
 FRAMECULL_KEEP = "gltf-framecull --keep 0.5"
 FRAMECULL_AT_PEER = "gltf-framecull --max-error E_rs"
+FRAMECULL_COMPRESS = "gltf-framecull --compress meshopt"
+FRAMECULL_COMPRESS_AT_CC = "gltf-framecull --compress meshopt --max-error-rel E_cc/10"
 RESAMPLE = "gltf-transform resample"
+QUANTIZE = "gltf-transform quantize"
+MESHOPT = "gltf-transform meshopt"
 GLTFPACK_DEFAULT = "gltfpack"
 GLTFPACK_NOQ = "gltfpack -noq"
-
+GLTFPACK_CC = "gltfpack -cc"
 
 TOOL_ORDER = (
     FRAMECULL_DEFAULT,
     FRAMECULL_KEEP,
     FRAMECULL_AT_PEER,
+    FRAMECULL_COMPRESS,
+    FRAMECULL_COMPRESS_AT_CC,
     RESAMPLE,
+    QUANTIZE,
+    MESHOPT,
     GLTFPACK_DEFAULT,
     GLTFPACK_NOQ,
+    GLTFPACK_CC,
 )
 
 
-def tool_command(tool: str, src: Path, dst: Path, max_error: float | None = None) -> list[str]:
-    """The exact command line of one tool (gltf-framecull: FRAMECULL; the peers from
-    bench/node_modules)."""
+def tool_command(tool: str, src: Path, dst: Path, bound: float | None = None) -> list[str]:
+    """The exact command line of one tool (peers from bench/node_modules); `bound`: the value
+    of --max-error or --max-error-rel of the AT_PEER tools. gltf-framecull prints its summary
+    as JSON (`--json`), for the error it reports."""
+    framecull = [*FRAMECULL, str(src), str(dst), "--json"]
     commands = {
-        FRAMECULL_DEFAULT: [*FRAMECULL, str(src), str(dst)],
-        FRAMECULL_KEEP: [*FRAMECULL, str(src), str(dst), "--keep", "0.5"],
-        FRAMECULL_AT_PEER: [*FRAMECULL, str(src), str(dst), "--max-error", repr(max_error)],
+        FRAMECULL_DEFAULT: framecull,
+        FRAMECULL_KEEP: [*framecull, "--keep", "0.5"],
+        FRAMECULL_COMPRESS: [*framecull, "--compress", "meshopt"],
         RESAMPLE: [str(GLTF_TRANSFORM), "resample", str(src), str(dst)],
+        QUANTIZE: [str(GLTF_TRANSFORM), "quantize", str(src), str(dst)],
+        MESHOPT: [str(GLTF_TRANSFORM), "meshopt", str(src), str(dst)],
         GLTFPACK_DEFAULT: [str(GLTFPACK), "-i", str(src), "-o", str(dst)],
         GLTFPACK_NOQ: [str(GLTFPACK), "-i", str(src), "-o", str(dst), "-noq"],
+        GLTFPACK_CC: [str(GLTFPACK), "-i", str(src), "-o", str(dst), "-cc"],
     }
+    if tool == FRAMECULL_AT_PEER:
+        return [*framecull, "--max-error", repr(bound)]
+    if tool == FRAMECULL_COMPRESS_AT_CC:
+        return [*framecull, "--compress", "meshopt", "--max-error-rel", repr(bound)]
     return commands[tool]
 
 

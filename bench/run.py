@@ -1,13 +1,14 @@
-"""Benchmark gltf-framecull against glTF Transform's `resample` and gltfpack.
+"""Benchmark gltf-framecull against glTF Transform's `resample`, `quantize` and `meshopt`
+and gltfpack (default, -noq, -cc).
 
 `make bench` installs the peers (bench/package.json) and runs this script with the venv's
 Python. Every tool runs as its own process, one at a time; each output is then measured here:
-keys kept, animation bytes, file bytes, wall time, peak memory, and the largest probe error
-of the project's metric (gltf_framecull.measure.metrics) against the original, and for
-gltf-framecull's default output the "strict" error: every vertex, 8 times per frame interval,
-by the independent tests/reference.py. Also: the exact minimum of shared kept frames (dynamic
-programming) on clips of up to --dp-max-frames frames, against gltf-framecull's shared-frame
-selection. Writes bench/results.md and prints it.
+keys kept, animation bytes as stored, file bytes, wall time, peak memory, and the largest
+probe error of the project's metric (gltf_framecull.measure.metrics) against the original,
+and for gltf-framecull's default and --compress meshopt outputs the "strict" error: every
+vertex, 8 times per frame interval, by the independent tests/reference.py. Also: the exact
+minimum of shared kept frames (dynamic programming) on clips of up to --dp-max-frames frames,
+against gltf-framecull's shared-frame selection. Writes bench/results.md and prints it.
 
 The stages, one module each: peers.py (the tools, running and timing them), synthetic.py (the
 synthetic inputs), inputs.py (what an input holds), mapping.py (a peer's output mapped back,
@@ -33,16 +34,21 @@ if str(HERE) not in sys.path:  # the bench's modules, also when this file is run
     sys.path.insert(0, str(HERE))
 
 from inputs import Original  # noqa: E402
-from measure import STRICT_CLIP_INTERVAL_STEP, Row, measure  # noqa: E402
+from measure import STRICT_CLIP_INTERVAL_STEP, STRICT_TOOLS, Row, measure, read_report  # noqa: E402
 from optimum import Optimality, optimality  # noqa: E402
 from peers import (  # noqa: E402
     FRAMECULL_AT_PEER,
+    FRAMECULL_COMPRESS,
+    FRAMECULL_COMPRESS_AT_CC,
     FRAMECULL_DEFAULT,
     FRAMECULL_KEEP,
     GLTF_TRANSFORM,
     GLTFPACK,
+    GLTFPACK_CC,
     GLTFPACK_DEFAULT,
     GLTFPACK_NOQ,
+    MESHOPT,
+    QUANTIZE,
     RESAMPLE,
     ROOT,
     discover,
@@ -58,39 +64,59 @@ def run_tool(
     original: Original,
     tool: str,
     out_dir: Path,
-    max_error: float | None = None,
+    bound: float | None = None,
     strict: bool = True,
 ) -> Row:
-    """Run one tool on one input (always writing .glb) and measure its output (strict: also
-    gltf-framecull's default output by `strict_error`)."""
-    row = Row(original.group, original.name, tool, original, max_error=max_error)
+    """Run one tool on one input (always writing .glb; `bound`: the value of --max-error or
+    --max-error-rel of a tool at a peer's error) and measure its output (strict: also the
+    STRICT_TOOLS' outputs by `strict_error`)."""
+    row = Row(original.group, original.name, tool, original, bound_given=bound)
     safe = "".join(c if c.isalnum() else "_" for c in f"{original.name}-{tool}")
     dst = out_dir / f"{safe}.glb"
-    row.process = run_process(tool_command(tool, original.path, dst, max_error))
+    row.process = run_process(tool_command(tool, original.path, dst, bound))
     if row.process.returncode != 0 or not dst.exists():
         lines = row.process.output.strip().splitlines() or [""]
         row.failure = f"exit {row.process.returncode}: {lines[-1][:120]}"
         return row
     try:
         same = tool.startswith("gltf-framecull")
-        default = tool == FRAMECULL_DEFAULT
-        row.measured = measure(original, dst, same, check=default, strict=strict and default)
+        if same:
+            read_report(row)
+        checked = tool in STRICT_TOOLS
+        row.measured = measure(original, dst, same, check=checked, strict=strict and checked)
     except Exception as exc:  # a peer output we cannot read is a result too
         row.failure = f"output not measurable: {type(exc).__name__}: {exc}"[:160]
     return row
 
 
 def bench_input(original: Original, out_dir: Path, log: Any, strict: bool = True) -> list[Row]:
-    """Every tool on one input; gltf-framecull also at resample's measured error."""
-    rows = []
-    for tool in (FRAMECULL_DEFAULT, FRAMECULL_KEEP, RESAMPLE, GLTFPACK_DEFAULT, GLTFPACK_NOQ):
-        rows.append(run_tool(original, tool, out_dir, strict=strict))
-        log(rows[-1])
-    resample = rows[2]
-    if resample.error is not None:
-        rows.append(run_tool(original, FRAMECULL_AT_PEER, out_dir, resample.error))
-        log(rows[-1])
-    return rows
+    """Every tool on one input, the peers before the gltf-framecull runs at their measured
+    error: --max-error E_rs (resample's error) and --max-error-rel E_cc/10 (a tenth of
+    gltfpack -cc's error as a fraction of the model size)."""
+    rows: dict[str, Row] = {}
+    for tool in (
+        FRAMECULL_DEFAULT,
+        FRAMECULL_KEEP,
+        FRAMECULL_COMPRESS,
+        RESAMPLE,
+        QUANTIZE,
+        MESHOPT,
+        GLTFPACK_DEFAULT,
+        GLTFPACK_NOQ,
+        GLTFPACK_CC,
+    ):
+        rows[tool] = run_tool(original, tool, out_dir, strict=strict)
+        log(rows[tool])
+    e_cc = rows[GLTFPACK_CC].error
+    at_peer = {
+        FRAMECULL_AT_PEER: rows[RESAMPLE].error,
+        FRAMECULL_COMPRESS_AT_CC: None if e_cc is None else e_cc / original.size / 10,
+    }
+    for tool, bound in at_peer.items():
+        if bound is not None:
+            rows[tool] = run_tool(original, tool, out_dir, bound)
+            log(rows[tool])
+    return list(rows.values())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,7 +179,7 @@ def run_inputs(
     warm = work / "warm"
     warm.mkdir()
     smallest = min(inputs, key=lambda gp: gp[1].stat().st_size)[1]
-    for tool in (FRAMECULL_DEFAULT, RESAMPLE, GLTFPACK_DEFAULT):
+    for tool in (FRAMECULL_DEFAULT, FRAMECULL_COMPRESS, RESAMPLE, MESHOPT, GLTFPACK_CC):
         run_process(tool_command(tool, smallest, warm / "out.glb"))
     rows: list[Row] = []
     found: list[Optimality] = []

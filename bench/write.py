@@ -8,9 +8,17 @@ import statistics
 import sys
 
 from inputs import Original
-from measure import STRICT_CLIP_INTERVAL_STEP, STRICT_PER_INTERVAL, Row, fmt_error, pct
+from measure import (
+    STRICT_CLIP_INTERVAL_STEP,
+    STRICT_PER_INTERVAL,
+    STRICT_TOOLS,
+    Row,
+    fmt_error,
+    pct,
+)
+from method import METHOD
 from optimum import Optimality
-from peers import FRAMECULL_DEFAULT, TOOL_ORDER, machine
+from peers import TOOL_ORDER, machine
 from targets import Verdict
 
 from gltf_framecull import Options
@@ -32,7 +40,7 @@ def log_row(row: Row) -> None:
             f" strict {fmt_error(row.measured.strict, row.original.size)}"
             f" ({row.measured.strict_seconds:.1f} s)"
         )
-    print(f"  {row.tool:<34} {timing}  {what}", file=sys.stderr, flush=True)
+    print(f"  {row.tool:<57} {timing}  {what}", file=sys.stderr, flush=True)
 
 
 def input_table(rows: list[Row]) -> list[str]:
@@ -55,13 +63,15 @@ def input_table(rows: list[Row]) -> list[str]:
                 + " |"
             )
             previous = o.name
-        tool = row.tool if row.max_error is None else f"{row.tool} = {row.max_error:.3g}"
+        tool = row.tool if row.bound_given is None else f"{row.tool} = {row.bound_given:.3g}"
         timing = f"{row.process.wall:.2f} | {row.process.peak_mib:.0f}" if row.process else "|"
         if row.measured is None:
             lines.append(f"| | {tool} | | | | | failed | | {timing} | {row.failure} |")
             continue
         m = row.measured
         strict, notes = "", list(m.notes)
+        if row.reported is not None:
+            notes.append(f"reports {fmt_error(row.reported, o.size)}")
         if m.strict_seconds:
             strict = fmt_error(m.strict, o.size) + _strict_mark(o)
             notes.append(f"strict measure {m.strict_seconds:.1f} s")
@@ -136,69 +146,6 @@ def worst_strict(rows: list[Row]) -> str:
     return f"{100 * r.measured.strict / r.original.size:.3g}%{_strict_mark(r.original)} ({r.input})"
 
 
-METHOD = """\
-Every tool runs as its own process, one after another, on the same input, writing a `.glb`
-(also for `.gltf` inputs, so that no tool is charged for base64 data URIs or credited for
-external files). Before the measured runs each tool ran once on the smallest input (not
-counted), so that no tool pays for a cold disk cache. The commands, with the binaries of
-`.venv/bin` and `bench/node_modules/.bin`:
-
-- `gltf-framecull IN OUT` (default: `--max-error-rel 0.001`), `gltf-framecull IN OUT --keep 0.5`
-- `gltf-framecull IN OUT --max-error E_rs`, where E_rs is the max vertex error measured below
-  on gltf-transform resample's output of the same file (target a)
-- `gltf-transform resample IN OUT` (default tolerance), `gltfpack -i IN -o OUT`,
-  `gltfpack -i IN -o OUT -noq`
-
-Measured per output: **keys** = the input-accessor counts summed over every sampler of every
-animation; **anim bytes** = the animation data as stored: the accessors used as sampler
-input or output, each counted once, and of each accessor, its elements and its sparse
-indices and values: as the **compressed** byteLength of its bufferView's
-EXT_meshopt_compression or KHR_meshopt_compression extension when that bufferView carries
-one (a compressed bufferView shared by several such accessors counted once), otherwise as
-count × element size (the decoded size, as stored uncompressed); **file bytes** = the size of
-the file as written, plus any external buffer file; **wall s** = wall time of the whole
-process, from spawn to exit; **peak MiB** = its peak resident set size (`wait4` rusage), both
-taken by a bare Python launcher, so that the benchmark's own memory is not counted in the
-child's; **max error** = the largest distance of a probe point (skinned vertices, rigid
-vertices under animated nodes, virtual points around bare animated nodes;
-`gltf_framecull.measure.probes`) between the original and the output, at every frame time of
-the original and every midpoint between frames, over all animations, in scene units and as
-% of the model size (the rest bounding-box diagonal); **strict error** (gltf-framecull's
-default output only) = the same error re-measured by independent code,
-`tests/reference.py`'s `vertex_error` (its own GLB and accessor decoding, scipy's Slerp, the
-spec's Hermite formula, its own forward kinematics, morphing and skinning; no gltf_framecull
-code), on **every vertex** of every mesh node, at 8 evenly spaced times in every frame
-interval of the original (¹: in every 4th interval only), the largest over the animations,
-as % of the model size: the number the README quotes.
-
-- gltf-framecull's outputs keep node and animation order and are measured with the library's
-  own `metrics.vertex_error`.
-- The peers may renumber or drop nodes, move meshes, quantize, and resample (gltfpack: 30 Hz,
-  clip ends rounded up to the 30 Hz grid). Their outputs are mapped back: animations by name
-  (k-th of a name to k-th of that name), nodes by name and nearest named ancestor (then by
-  name alone, by position in the skins' joint lists, and by index when the node count is
-  unchanged); the morph weights of a mesh the output moved to a new unnamed node (gltfpack
-  does, for quantized meshes) go to the one original node whose mesh has as many targets.
-  The **original's** skeleton, meshes, weights and inverse bind matrices are then
-  posed by the output's local transforms of those nodes (the output's rest values,
-  overridden by the output's animation channels, sampled with `animation.sample`) and
-  compared with the original's own animation, on the original's probe points, at the
-  original's frame times and midpoints. This is the animation error only: the geometry error
-  of gltfpack's vertex quantization is **not** included. The same mapped measurement applied
-  to gltf-framecull's default output is compared with `vertex_error` below as a check of the
-  mapping.
-- "clip span changed" notes: the output's first/last key time differs from the original's
-  by more than 0.1 ms (the error is still measured over the original's span).
-- STEP samplers jump at their key times, and the error is measured exactly at the original's
-  key times: an output whose STEP key times are a float rounding later (gltfpack writes its
-  30 Hz times k/30 as float32) shows the previous step there, and that counts as a full-step
-  error, although in playback it lasts only that rounding. This is what gltfpack's error on
-  gltf_simple_skin_step.gltf is.
-- Target (b) needs the library's internals (`plan.planner.plan_animation`,
-  `plan.state.Geometry`); if they change, the DP section reports the exception instead of numbers.
-"""
-
-
 def optimality_lines(found: list[Optimality], max_frames: int) -> list[str]:
     """The DP section: per file, then every animation."""
     lines = [
@@ -241,32 +188,31 @@ def optimality_lines(found: list[Optimality], max_frames: int) -> list[str]:
 
 
 def mapping_check(rows: list[Row]) -> str:
-    """How far the peers' mapped measurement is from vertex_error on gltf-framecull's output."""
+    """How far the peers' mapped measurement is from vertex_error on gltf-framecull's default
+    and --compress meshopt outputs."""
     pairs = [
         (abs(r.measured.mapped - r.measured.error), r)
         for r in rows
-        if r.tool == FRAMECULL_DEFAULT and r.measured and r.measured.mapped is not None
+        if r.tool in STRICT_TOOLS and r.measured and r.measured.mapped is not None
     ]
     if not pairs:
         return "Mapping check: not run."
     worst, row = max(pairs, key=lambda p: p[0] / p[1].original.size)
     return (
-        f"Mapping check: on gltf-framecull's default output of {len(pairs)} files, the mapped "
+        f"Mapping check: on {len(pairs)} outputs of "
+        f"{' and '.join(f'`{t}`' for t in STRICT_TOOLS)} (meshopt-compressed and quantized "
+        "ones among them), the mapped "
         f"measurement differs from `metrics.vertex_error` by at most {worst:.3g} scene units "
-        f"({100 * worst / row.original.size:.2g}% of the size of {row.input})."
+        f"({100 * worst / row.original.size:.2g}% of the size of {row.input}, {row.tool})."
     )
 
 
-def strict_check(rows: list[Row]) -> str:
-    """The strict error of gltf-framecull's default output against its bound and against the
-    error the bench's own measure found, and what the strict measure cost."""
-    done = [
-        r
-        for r in rows
-        if r.tool == FRAMECULL_DEFAULT and r.measured and r.measured.strict is not None
-    ]
+def strict_check(rows: list[Row], tool: str) -> str:
+    """The strict error of `tool`'s output (at the default bound) against its bound and
+    against the error the bench's own measure found, and what the strict measure cost."""
+    done = [r for r in rows if r.tool == tool and r.measured and r.measured.strict is not None]
     if not done:
-        return "Strict check: not run."
+        return f"Strict check of `{tool}`: not run."
     bound = Options.make()
     over = [r.input for r in done if r.measured.strict > bound.bound(r.original.size)]
     ratios = [
@@ -277,7 +223,7 @@ def strict_check(rows: list[Row]) -> str:
     seconds = sorted((r.measured.strict_seconds, r.input) for r in done)
     subsampled = [r.input for r in done if r.original.strict_step > 1]
     text = (
-        f"Strict check: gltf-framecull's default output of {len(done)} files re-measured by "
+        f"Strict check: `{tool}`'s output of {len(done)} files re-measured by "
         f"`tests/reference.py`'s `vertex_error` (every vertex, {STRICT_PER_INTERVAL} times per "
         f"frame interval); {len(done) - len(over)} within the bound (0.1% of the size)"
         + (f", over it: {', '.join(over)}" if over else "")
@@ -311,7 +257,7 @@ def report(
 ) -> str:
     """The whole of results.md."""
     lines = [
-        "# Benchmark: gltf-framecull vs gltf-transform resample vs gltfpack",
+        "# Benchmark: gltf-framecull vs glTF Transform (resample, quantize, meshopt) vs gltfpack",
         "",
         f"Written by `make bench` (`bench/run.py`); this run took {seconds:.0f} s. Every "
         "measurement below comes from that run.",
@@ -328,13 +274,17 @@ def report(
         "",
         "Totals over the files of each group (keys, bytes: sums; % of the same files' sums "
         "before; animation bytes as stored, see the method). E_rs: per file, gltf-transform "
-        "resample's measured max error on that file.",
+        "resample's measured max error on that file; E_cc: gltfpack -cc's, as a fraction of "
+        "the model size.",
     ]
     for group in GROUPS:
         mine = [r for r in rows if r.group == group]
         if mine:
             lines += ["", f"### {group}", "", *summary_table(mine)]
-    lines += ["", mapping_check(rows), "", strict_check(rows), "", "## Method", "", METHOD.rstrip()]
+    lines += ["", mapping_check(rows)]
+    for tool in STRICT_TOOLS:
+        lines += ["", strict_check(rows, tool)]
+    lines += ["", "## Method", "", METHOD.rstrip()]
     for group in GROUPS:
         mine = [r for r in rows if r.group == group]
         if mine:

@@ -19,6 +19,7 @@ STAGES = [
     "mapping.py",
     "measure.py",
     "optimum.py",
+    "method.py",
     "targets.py",
     "write.py",
     "run.py",
