@@ -13,7 +13,8 @@ against gltf-framecull's shared-frame selection. Writes bench/results.md and pri
 The stages, one module each: peers.py (the tools, running and timing them), synthetic.py (the
 synthetic inputs), inputs.py (what an input holds), mapping.py (a peer's output mapped back,
 and its error), measure.py (one output measured; the strict error), optimum.py (the DP),
-targets.py (the verdicts), write.py (results.md); this file runs them.
+targets.py, targets_bound.py and targets_size.py (the verdicts), write.py (results.md); this
+file runs them.
 
 Usage: python bench/run.py [--shared DIR] [--results FILE] [--only TEXT...] [--joints N]
 [--frames N] [--dp-max-frames N] [--no-synthetic] [--no-dp] [--no-strict]
@@ -57,6 +58,8 @@ from peers import (  # noqa: E402
 )
 from synthetic import synthetic_inputs, wanted  # noqa: E402
 from targets import target_keys, target_large, target_optimum, target_time  # noqa: E402
+from targets_bound import bound_targets  # noqa: E402
+from targets_size import size_targets  # noqa: E402
 from write import log_row, report  # noqa: E402
 
 
@@ -162,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         target_optimum(found),
         target_time(rows),
         target_large(rows, clip),
+        *bound_targets(rows, clip),
+        *size_targets(rows),
     ]
     text = report(rows, found, verdicts, notes, args, time.perf_counter() - started)
     args.results.write_text(text)

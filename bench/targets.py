@@ -1,6 +1,7 @@
-"""The four targets a run checks: (a) keys at resample's error, (b) the selection against
-the DP optimum, (c) time per real file against resample's, (d) the large clip's time and
-memory; each a PASS/FAIL verdict with its numbers."""
+"""The first four targets a run checks: (a) keys at resample's error, (b) the selection
+against the DP optimum, (c) time per real file against resample's, (d) the large clip's time
+and memory; each a PASS/FAIL verdict with its numbers (`Verdict`; the others:
+targets_bound.py, targets_size.py)."""
 
 from __future__ import annotations
 
@@ -19,25 +20,30 @@ TARGET_PEAK_MIB = 2048.0  # (d)
 
 @dataclass
 class Verdict:
-    """One of the issue's targets: PASS/FAIL (None: not evaluated), a summary, a table."""
+    """One target: PASS/FAIL (None: not evaluated), a summary, a table; `info`: a number
+    reported, not a target (labelled INFO)."""
 
     name: str
     passed: bool | None
     detail: str
     table: list[str] = field(default_factory=list)
+    info: bool = False
 
     @property
     def label(self) -> str:
+        if self.info:
+            return "INFO"
         return {True: "PASS", False: "FAIL", None: "NOT EVALUATED"}[self.passed]
 
 
-def _by(rows: list[Row], tool: str) -> dict[str, Row]:
+def by_tool(rows: list[Row], tool: str) -> dict[str, Row]:
+    """Input name → the row of `tool` on it."""
     return {r.input: r for r in rows if r.tool == tool}
 
 
 def target_keys(rows: list[Row]) -> Verdict:
     """(a) at resample's measured error on the same file, ≤ 70% of resample's keys."""
-    resample, ours = _by(rows, RESAMPLE), _by(rows, FRAMECULL_AT_PEER)
+    resample, ours = by_tool(rows, RESAMPLE), by_tool(rows, FRAMECULL_AT_PEER)
     table = [
         "| input | E_rs: resample's max error (% of size) | resample keys "
         "| gltf-framecull --max-error E_rs keys | share | its measured error | ≤ 70% |",
@@ -95,7 +101,7 @@ def target_optimum(found: list[Optimality]) -> Verdict:
 def target_time(rows: list[Row]) -> Verdict:
     """(c) whole-process time per real fixture no slower than resample."""
     name = "(c) time per real fixture ≤ gltf-transform resample's"
-    ours, resample = _by(rows, FRAMECULL_DEFAULT), _by(rows, RESAMPLE)
+    ours, resample = by_tool(rows, FRAMECULL_DEFAULT), by_tool(rows, RESAMPLE)
     table = [
         "| real input | gltf-framecull s | gltf-transform resample s | ratio |",
         "|---|--:|--:|--:|",

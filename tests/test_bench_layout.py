@@ -21,6 +21,8 @@ STAGES = [
     "optimum.py",
     "method.py",
     "targets.py",
+    "targets_bound.py",
+    "targets_size.py",
     "write.py",
     "run.py",
 ]
