@@ -19,7 +19,10 @@ STAGES = [
     "mapping.py",
     "measure.py",
     "optimum.py",
+    "method.py",
     "targets.py",
+    "targets_bound.py",
+    "targets_size.py",
     "write.py",
     "run.py",
 ]
