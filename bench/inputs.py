@@ -16,8 +16,7 @@ from gltf_framecull.anim.pose import world_matrices
 from gltf_framecull.anim.sample import frame_grid, read_samplers
 from gltf_framecull.anim.stack import rest_transforms
 from gltf_framecull.gltf.document import Asset
-from gltf_framecull.gltf.layout import COMPONENT_DTYPES, element_size
-from gltf_framecull.gltf.meshopt import extension as meshopt_extension
+from gltf_framecull.gltf.prune import animation_bytes
 from gltf_framecull.gltf.scene import node_parents
 from gltf_framecull.measure.probes import Probes, build_probes, model_size
 from gltf_framecull.plan import state as plan_state
@@ -31,40 +30,6 @@ def key_count(gltf: dict[str, Any]) -> int:
         for animation in gltf.get("animations", [])
         for s in animation.get("samplers", [])
     )
-
-
-def animation_bytes(gltf: dict[str, Any]) -> int:
-    """Animation bytes as stored: the data of the accessors used as sampler input or output,
-    each accessor once; a part of an accessor (its elements, its sparse indices or values)
-    in a bufferView compressed with EXT_/KHR_meshopt_compression counts as that bufferView's
-    compressed byteLength, each such bufferView once however many accessors share it; any
-    other part as its decoded size (count × element size)."""
-    accessors, views = gltf.get("accessors", []), gltf.get("bufferViews", [])
-    used = {
-        sampler[key]
-        for animation in gltf.get("animations", [])
-        for sampler in animation.get("samplers", [])
-        for key in ("input", "output")
-    }
-    total, compressed = 0, set()
-    for index in sorted(used):
-        accessor = accessors[index]
-        parts = []  # (bufferView, decoded bytes); no bufferView: zeros, nothing stored
-        if "bufferView" in accessor:
-            parts.append((accessor["bufferView"], element_size(accessor) * accessor["count"]))
-        sparse = accessor.get("sparse")
-        if sparse:
-            index_size = COMPONENT_DTYPES[sparse["indices"]["componentType"]].itemsize
-            parts.append((sparse["indices"]["bufferView"], sparse["count"] * index_size))
-            parts.append((sparse["values"]["bufferView"], sparse["count"] * element_size(accessor)))
-        for view, size in parts:
-            found = meshopt_extension(views[view])
-            if found is None:
-                total += size
-            elif view not in compressed:
-                compressed.add(view)
-                total += found[1]["byteLength"]
-    return total
 
 
 def file_bytes(asset: Asset) -> int:

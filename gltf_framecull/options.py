@@ -147,8 +147,9 @@ class Options:
         "none",
         kind="choice",
         choices=COMPRESS_MODES,
-        help="meshopt: write the bufferViews with EXT_meshopt_compression, losslessly (the "
-        "extension required; runtimes need a meshopt decoder). none (the default) compresses "
+        help="meshopt: write the bufferViews with EXT_meshopt_compression (the extension "
+        "required; runtimes need a meshopt decoder): mesh data losslessly, animation keys "
+        "with the meshopt filters within the bound. none (the default) compresses "
         "nothing the input did not: compressed mesh data stays as it came, and animation data "
         "is written compressed when the input's was",
     )

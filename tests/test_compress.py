@@ -391,3 +391,43 @@ def test_filters_shrink_the_keys_within_the_bound(
         assert distance.max() <= report.error_bound + 1e-5 * report.model_size
     assert_valid_output(source, out)
     assert cull(out, tmp_path / "again.glb", compress="meshopt").status == "already processed"
+
+
+def test_animation_bytes_count_what_is_stored() -> None:
+    """A sampler accessor's part in a meshopt-compressed bufferView counts as that view's
+    compressed byteLength, once for every accessor in it; other parts by their decoded
+    size: 10 float times (40) + one compressed view of 37 bytes holding two outputs + a
+    sparse output of 3 UNSIGNED_SHORT indices and 3 float VEC3 values (6 + 36), 119."""
+    from gltf_framecull.gltf.prune import animation_bytes
+
+    meshopt_view = {"buffer": 0, "byteLength": 80, "extensions": {EXT: {"byteLength": 37}}}
+    doc = {
+        "bufferViews": [{"buffer": 0, "byteLength": 40}, meshopt_view, {"buffer": 0}, {}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 10, "type": "SCALAR"},
+            {"bufferView": 1, "componentType": 5122, "count": 5, "type": "VEC4"},
+            {"bufferView": 1, "componentType": 5122, "count": 5, "type": "VEC4"},
+            {
+                "componentType": 5126,
+                "count": 10,
+                "type": "VEC3",
+                "sparse": {
+                    "count": 3,
+                    "indices": {"bufferView": 2, "componentType": 5123},
+                    "values": {"bufferView": 3},
+                },
+            },
+        ],
+        "animations": [
+            {
+                "samplers": [
+                    {"input": 0, "output": 1},
+                    {"input": 0, "output": 2},
+                    {"input": 0, "output": 3},
+                ]
+            }
+        ],
+    }
+    assert animation_bytes(doc) == 40 + 37 + 6 + 36
+    del meshopt_view["extensions"]
+    assert animation_bytes(doc) == 40 + 2 * 5 * 8 + 6 + 36

@@ -275,11 +275,16 @@ class AccessorWriter:
         return bytes(self.data)
 
 
-def data_bytes(accessor: dict[str, Any]) -> int:
-    """Bytes an accessor's data occupies (packed elements plus sparse indices and values)."""
-    total = element_size(accessor) * accessor["count"] if "bufferView" in accessor else 0
+def stored_parts(accessor: dict[str, Any]) -> list[tuple[int, int]]:
+    """(bufferView, decoded bytes) of each stored part of an accessor: its packed elements,
+    its sparse indices and its sparse values (an accessor without a bufferView stores no
+    elements: they are zeros)."""
+    parts = []
+    if "bufferView" in accessor:
+        parts.append((accessor["bufferView"], element_size(accessor) * accessor["count"]))
     sparse = accessor.get("sparse")
     if sparse:
         index_size = COMPONENT_DTYPES[sparse["indices"]["componentType"]].itemsize
-        total += sparse["count"] * (index_size + element_size(accessor))
-    return total
+        parts.append((sparse["indices"]["bufferView"], sparse["count"] * index_size))
+        parts.append((sparse["values"]["bufferView"], sparse["count"] * element_size(accessor)))
+    return parts

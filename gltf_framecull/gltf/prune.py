@@ -27,7 +27,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from . import compress, draco, meshopt
-from .accessors import data_bytes
+from .accessors import stored_parts
 from .compress import Compression
 from .strict import COMPRESSED, KEEPABLE_EXTENSIONS
 
@@ -245,11 +245,26 @@ def _drop_unused_compression(doc: dict[str, Any]) -> None:
 
 
 def animation_bytes(doc: dict[str, Any]) -> int:
-    """Bytes of accessor data that animation samplers use (each accessor counted once)."""
+    """Bytes of accessor data that animation samplers use, as stored: each accessor once;
+    a part of one (its elements, its sparse indices or values) in a bufferView compressed
+    with EXT_/KHR_meshopt_compression counts as that bufferView's compressed byteLength,
+    each such bufferView once however many accessors share it; any other part its decoded
+    size (count × element size)."""
+    accessors, views = doc.get("accessors", []), doc.get("bufferViews", [])
     used = {
         sampler[key]
         for animation in doc.get("animations", [])
         for sampler in animation.get("samplers", [])
         for key in ("input", "output")
     }
-    return sum(data_bytes(doc["accessors"][i]) for i in used)
+    total, compressed = 0, set()
+    for index in sorted(used):
+        for view, size in stored_parts(accessors[index]):
+            found = meshopt.extension(views[view])
+            if found is None:
+                total += size
+            elif view not in compressed:
+                compressed.add(view)
+                total += found[1]["byteLength"]
+    return total
+
