@@ -48,8 +48,11 @@ independent code, `tests/reference.py`'s `vertex_error` (its own GLB and accesso
 meshoptimizer's decoder for compressed bufferViews, scipy's Slerp, the spec's Hermite formula,
 its own forward kinematics, morphing and skinning; no gltf_framecull code), on **every
 vertex** of every mesh node, at 8 evenly spaced times in every frame interval of the
-original (¹: in every 4th interval only), the largest over the animations, as % of the model
-size: the number the README quotes.
+original (¹: in every 4th interval only), played both as the spec says and, where rotation
+keys are not unit (16-bit keys), as three.js plays them (its slerpFlat and Matrix4.compose
+of the keys as stored, written from three.js's source and checked against three.js), the
+larger; the largest over the animations, as % of the model size: the number the README
+quotes.
 
 - Every output is read by gltf-framecull's reader, which decodes meshopt-compressed
   bufferViews (meshoptimizer's decoder, its filters included) and dequantizes normalized

@@ -4,6 +4,10 @@ It shares no code with gltf_framecull: the GLB container and accessors are decod
 from the raw bytes, LINEAR translation/scale/weights use numpy.interp, LINEAR rotations use
 scipy's Slerp (shortest arc, as glTF says), CUBICSPLINE is the spec's Hermite formula written
 out per component, and world transforms are composed node by node with scipy rotations.
+With `threejs=True` a file plays as three.js plays it, which does not renormalize
+quaternions: LINEAR rotations through `Quaternion.slerpFlat`'s formulas on the keys as
+stored, STEP keys as stored, and node matrices by `Matrix4.compose`'s formula from the
+quaternion as it is (written here from three.js's source, `threejs_slerp`, `compose_threejs`).
 Compressed data is handed to the codecs' own libraries here, as a loader would: a meshopt
 bufferView to meshoptimizer's decoder, a Draco primitive's attributes to Draco's.
 """
@@ -11,6 +15,7 @@ bufferView to meshoptimizer's decoder, a Draco primitive's attributes to Draco's
 from __future__ import annotations
 
 import base64
+import copy
 import json
 import struct
 from pathlib import Path
@@ -57,11 +62,47 @@ def load_document(path: Path) -> tuple[dict, bytes | None]:
     return doc, binary
 
 
-class Reference:
-    """A glTF file evaluated without gltf_framecull."""
+def threejs_slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """three.js's `Quaternion.slerpFlat` [T, 4] between keys q0, q1 [T, 4] as stored, at
+    fractions u [T]: keys equal component by component give q0; otherwise q1 flipped to a
+    non-negative dot d; below d = 0.9995 the slerp weights sin((1 − u)θ)/sin θ and
+    sin(uθ)/sin θ (θ = acos d), not normalized; from 0.9995 a lerp, then normalized."""
+    same = np.all(q0 == q1, axis=1)
+    d = np.sum(q0 * q1, axis=1)
+    b = np.where(d[:, None] < 0, -q1, q1)
+    d = np.abs(d)
+    theta = np.arccos(np.minimum(d, 0.9995))
+    u = u[:, None]
+    slerped = (np.sin((1 - u) * theta[:, None]) * q0 + np.sin(u * theta[:, None]) * b) / np.sin(
+        theta
+    )[:, None]
+    mixed = (1 - u) * q0 + u * b
+    lerped = mixed / np.sqrt(np.sum(mixed * mixed, axis=1, keepdims=True))
+    result = np.where((d < 0.9995)[:, None], slerped, lerped)
+    return np.where(same[:, None], q0, result)
 
-    def __init__(self, path: Path) -> None:
-        self.path = Path(path)
+
+def compose_threejs(q: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The 3 × 3 part [T, 3, 3] of three.js's `Matrix4.compose` from quaternions q [T, 4]
+    as they are (x, y, z, w) and scales [T, 3] (column c times scale c)."""
+    x, y, z, w = q.T
+    x2, y2, z2 = x + x, y + y, z + z
+    xx, xy, xz, yy, yz, zz = x * x2, x * y2, x * z2, y * y2, y * z2, z * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    columns = [
+        [1 - (yy + zz), xy + wz, xz - wy],
+        [xy - wz, 1 - (xx + zz), yz + wx],
+        [xz + wy, yz - wx, 1 - (xx + yy)],
+    ]
+    m = np.stack([np.stack(c, axis=1) for c in columns], axis=2)  # [T, row, column]
+    return m * scale[:, None, :]
+
+
+class Reference:
+    """A glTF file evaluated without gltf_framecull (threejs: as three.js plays it)."""
+
+    def __init__(self, path: Path, threejs: bool = False) -> None:
+        self.path, self.threejs = Path(path), threejs
         doc, self.binary = load_document(self.path)
         self.gltf = _namespace(doc)
         self.buffers = [self._buffer(b) for b in self.gltf.buffers or []]
@@ -164,6 +205,10 @@ class Reference:
         if interp == "STEP":
             return out[np.searchsorted(keys, t, side="right") - 1]
         if interp == "LINEAR":
+            if path == "rotation" and self.threejs:
+                k = np.clip(np.searchsorted(keys, t, side="right") - 1, 0, n - 2)
+                u = np.clip((t - keys[k]) / (keys[k + 1] - keys[k]), 0.0, 1.0)
+                return threejs_slerp(out[k], out[k + 1], u)
             if path == "rotation":  # the keys bracketing `times` (Slerp is local to a span)
                 first = max(int(np.searchsorted(keys, t.min(), side="left")) - 1, 0)
                 last = min(int(np.searchsorted(keys, t.max(), side="right")) + 1, n)
@@ -213,6 +258,8 @@ class Reference:
                 m = np.array(nodes[i].matrix).reshape(4, 4).T
                 lin = np.tile(m[:3, :3], (times.size, 1, 1))
                 off = np.tile(m[:3, 3], (times.size, 1))
+            elif self.threejs:
+                lin, off = compose_threejs(local_r[i], local_s[i]), local_t[i]
             else:
                 lin = Rotation.from_quat(local_r[i]).as_matrix() * local_s[i][:, None, :]
                 off = local_t[i]
@@ -229,6 +276,23 @@ class Reference:
                 m[:, :3, :3], m[:, :3, 3], m[:, 3, 3] = linear[i], offset[i], 1.0
                 matrices[i] = m
         return positions
+
+    def unit_rotations(self, animation: int, tolerance: float = 1e-6) -> bool:
+        """Every rotation key of the animation is unit to `tolerance` (then three.js plays
+        it as the spec does)."""
+        spec = self.gltf.animations[animation]
+        for ch in spec.channels:
+            if ch.target.path == "rotation":
+                keys = self.accessor(spec.samplers[ch.sampler].output)
+                if np.abs(np.linalg.norm(keys, axis=1) - 1.0).max() > tolerance:
+                    return False
+        return True
+
+    def as_threejs(self) -> Reference:
+        """The same file (its decoded buffers shared) played as three.js plays it."""
+        played = copy.copy(self)
+        played.threejs = True
+        return played
 
     def frame_times(self, animation: int) -> np.ndarray:
         """Sorted union of the animation's sampler key times."""
@@ -345,7 +409,9 @@ def vertex_errors(
     interval_step: int = 1,
 ) -> list[float]:
     """`vertex_error` of each of `animations`, each file read once (a file of many
-    animations takes longer to read than to pose)."""
+    animations takes longer to read than to pose). Where either file's rotation keys are
+    not unit (quantized keys), both are also played as three.js plays them, and the larger
+    error is kept."""
     ref_a, ref_b = Reference(original), Reference(result)
     gltf = ref_a.gltf
     vertices = sum(
@@ -358,13 +424,17 @@ def vertex_errors(
     found = []
     for animation in animations:
         times = ref_a.measured_times(animation, per_interval, interval_step)
+        pairs = [(ref_a, ref_b)]
+        if not (ref_a.unit_rotations(animation) and ref_b.unit_rotations(animation)):
+            pairs.append((ref_a.as_threejs(), ref_b.as_threejs()))
         worst = 0.0
         for start in range(0, times.size, step):
             t = times[start : start + step]
-            a, b = (
-                vertex_positions(ref_a, animation, t, stride),
-                vertex_positions(ref_b, animation, t, stride),
-            )
-            worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max()))
+            for first, second in pairs:
+                a, b = (
+                    vertex_positions(first, animation, t, stride),
+                    vertex_positions(second, animation, t, stride),
+                )
+                worst = max(worst, float(np.linalg.norm(a - b, axis=-1).max()))
         found.append(worst)
     return found

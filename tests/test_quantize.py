@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import JS_DIR, assert_valid_output
-from reference import load_document, vertex_error
+from reference import compose_threejs, load_document, threejs_slerp, vertex_error
 
 from gltf_framecull import cull
 from gltf_framecull.anim.quantize import (
@@ -53,8 +53,9 @@ def test_weights_take_the_type_of_their_range() -> None:
     reason="needs node and three (make test installs them)",
 )
 def test_threejs_slerp_model_matches_threejs() -> None:
-    """slerp_as_threejs against three.js's own Quaternion.slerpFlat, on decoded 16-bit keys
-    (not unit), near and far apart, equal, and at u = 0 and 1."""
+    """slerp_as_threejs and the reference's threejs_slerp against three.js's own
+    Quaternion.slerpFlat, on decoded 16-bit keys (not unit), near and far apart, equal, and
+    at u = 0 and 1; the reference's compose_threejs against Matrix4.compose of such keys."""
     rng = np.random.default_rng(9)
     q0 = quantized(rng.normal(size=(300, 4)))
     near = quantized(q0[150:] + rng.normal(size=(150, 4)) * 1e-3)
@@ -62,13 +63,21 @@ def test_threejs_slerp_model_matches_threejs() -> None:
     q1[:10] = q0[:10]  # equal keys
     u = rng.uniform(0, 1, 300)
     u[10:20], u[20:30] = 0.0, 1.0
-    request = json.dumps({"q0": q0.tolist(), "q1": q1.tolist(), "u": u.tolist()})
+    scale = rng.uniform(0.5, 2.0, (300, 3))
+    request = json.dumps(
+        {"q0": q0.tolist(), "q1": q1.tolist(), "u": u.tolist(), "s": scale.tolist()}
+    )
     done = subprocess.run(
         ["node", str(JS_DIR / "three_slerp.mjs")], input=request, capture_output=True,
         text=True, check=True, cwd=JS_DIR,
     )
-    three = np.array(json.loads(done.stdout))
-    np.testing.assert_allclose(slerp_as_threejs(q0, q1, u), three, atol=1e-12)
+    three = json.loads(done.stdout)
+    slerped = np.array(three["slerp"])
+    np.testing.assert_allclose(slerp_as_threejs(q0, q1, u), slerped, atol=1e-12)
+    # the test oracle's own model of three.js (tests/reference.py), checked the same way
+    np.testing.assert_allclose(threejs_slerp(q0, q1, u), slerped, atol=1e-12)
+    composed = np.array(three["compose"]).reshape(-1, 4, 4).transpose(0, 2, 1)[:, :3, :3]
+    np.testing.assert_allclose(compose_threejs(q0, scale), composed, atol=1e-12)
 
 
 def _outputs(path: Path, path_kind: str) -> list[tuple[int, bool]]:
