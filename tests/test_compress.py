@@ -431,3 +431,29 @@ def test_animation_bytes_count_what_is_stored() -> None:
     assert animation_bytes(doc) == 40 + 37 + 6 + 36
     del meshopt_view["extensions"]
     assert animation_bytes(doc) == 40 + 2 * 5 * 8 + 6 + 36
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])
+def test_filters_get_the_share_of_the_bound_that_writes_the_smallest_file(
+    name: str, synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With meshopt filters, the frames are chosen at each share of the bound in
+    FRAME_SHARES and the smallest file wins: no larger than with the frames given the whole
+    bound, the same as the smallest of the shares run one by one, and within the bound as
+    the reference measures it (every vertex, 8 times per frame interval)."""
+    from gltf_framecull.pipeline import steps
+
+    source = synthetic / name
+    sizes = {}
+    for share in steps.FRAME_SHARES:
+        monkeypatch.setattr(steps, "FRAME_SHARES", (share,))
+        sizes[share] = cull(source, tmp_path / f"{share}.glb", compress="meshopt").file_bytes_after
+    monkeypatch.undo()
+    out = tmp_path / "best.glb"
+    report = cull(source, out, compress="meshopt")
+    assert report.file_bytes_after == min(sizes.values()) <= sizes[1.0]
+    assert report.max_vertex_error <= report.error_bound
+    animations = len(document(out)["animations"])
+    strict = max(vertex_error(source, out, a, per_interval=8) for a in range(animations))
+    assert strict <= report.error_bound
+    assert_valid_output(source, out)

@@ -69,9 +69,7 @@ def transform(asset: Asset, options: Options | None = None, **given: Any) -> Res
     quiet = np.errstate(all="ignore")  # degenerate transforms: no RuntimeWarning on stderr
     with decoded_once(asset), quiet:  # mesh and key data are decoded once for every step
         steps.prepare(run)
-        steps.plan(run)
-        steps.decimate(run)
-        steps.measure_and_repair(run)
+        run = steps.plan_and_measure(run)  # plan → decimate → measure_and_repair
         summary = steps.summarize(run)
     return Result(run.built.asset, summary, run.plans, run.errors, run.readback, run.glb)
 

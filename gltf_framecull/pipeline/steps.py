@@ -1,5 +1,6 @@
 """The steps of `transform`, in order: prepare → plan → decimate → measure_and_repair
-(build, write in memory, measure, restore frames) → summarize.
+(build, write in memory, measure, restore frames) → summarize; `plan_and_measure` runs the
+middle three, once, or with meshopt filters once per share of the bound the frames take.
 
 Each step reads and fills one `Run`; each is short enough to read beside the pipeline.
 """
@@ -8,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..anim.pose import world_matrices
@@ -34,6 +35,9 @@ from .magnitude import check_measurable
 from .passthrough import input_bytes
 
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
+# With meshopt filters on the keys: the shares of the bound the frame selection is given
+# (the rest is left to the filters' bits); the smallest file measured within the bound wins.
+FRAME_SHARES = (1.0, 0.85, 0.7)
 
 
 @dataclass
@@ -48,6 +52,7 @@ class Run:
     geometry: Geometry | None = None
     size: float = 0.0  # the model's rest bounding-box diagonal (scene units)
     bound: float | None = None  # scene units; None: no bound (the paper's modes)
+    frame_share: float = 1.0  # of the bound, what the frame selection may use
     plans: list[AnimationPlan] = field(default_factory=list)
     reports: list[AnimationReport] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -98,9 +103,8 @@ def plan(run: Run) -> None:
             try:
                 _matrix_targets(original, index)
                 check_measurable(original, run.geometry.parents, run.geometry.probes, index)
-                run.plans.append(
-                    plan_animation(original, index, run.options, run.geometry, run.bound)
-                )
+                bound = None if run.bound is None else run.bound * run.frame_share
+                run.plans.append(plan_animation(original, index, run.options, run.geometry, bound))
             except AssetError as exc:
                 if not run.options.keep_invalid:
                     raise
@@ -109,6 +113,31 @@ def plan(run: Run) -> None:
             run.warnings.append(f"animation {name!r} {reason}; left unchanged")
         status = AnimationStatus.UNCHANGED if reason else AnimationStatus.CULLED
         run.reports.append(AnimationReport(index, name, status, 0, 0, 0, 0, note=reason))
+
+
+def plan_and_measure(run: Run) -> Run:
+    """plan → decimate → measure_and_repair. When meshopt filters will be searched (the
+    keys compressed, in the error-bounded mode, quantization allowed), once per share of
+    FRAME_SHARES: fewer frames leave less of the bound to the filters' bits, and which
+    writes the smaller file depends on the keys; the run of the smallest GLB is returned
+    (each measured within the bound by its own final measure)."""
+    filtered = (
+        run.bound is not None
+        and not run.options.no_quantize
+        and compression_for(run.original.gltf, run.options) is not None
+    )
+    best: Run | None = None
+    for share in FRAME_SHARES if filtered else (1.0,):
+        attempt = replace(run, frame_share=share, plans=[], reports=[], warnings=[*run.warnings])
+        plan(attempt)
+        if best is None:
+            decimate(attempt)
+        else:
+            attempt.decimation = best.decimation  # the same meshes whatever the frames
+        measure_and_repair(attempt)
+        if best is None or len(attempt.glb) < len(best.glb):
+            best = attempt
+    return best
 
 
 def decimate(run: Run) -> None:
