@@ -362,12 +362,16 @@ def assert_filters_follow_the_paths(doc: dict) -> None:
 
 @pytest.mark.parametrize("name", ["chain.glb", "multi.glb", "Fox.glb"])
 def test_filters_shrink_the_keys_within_the_bound(
-    name: str, synthetic: Path, tmp_path: Path
+    name: str, synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """QUATERNION on 16-bit rotations and EXPONENTIAL on float translations, scales and
     weights, with the bits the final measure allows: fewer animation bytes than lossless
-    compression of the same frames, the bound held by the report, by the reference's
-    every-vertex measure, and as three.js (its own MeshoptDecoder) poses the file."""
+    compression of the same frames (the frames given the whole bound, the first share of
+    steps.FRAME_SHARES), the bound held by the report, by the reference's every-vertex
+    measure, and as three.js (its own MeshoptDecoder) poses the file."""
+    from gltf_framecull.pipeline import steps
+
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
     source = real_asset(name) if name == "Fox.glb" else synthetic / name
     lossless = tmp_path / "lossless.glb"
     cull(source, lossless, compress="meshopt", no_quantize=True)

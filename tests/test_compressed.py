@@ -27,11 +27,16 @@ rng = np.random.default_rng(13)
 
 @pytest.mark.parametrize(("name", "version"), [(EXT, 0), (KHR, 1)])
 def test_a_meshopt_file_is_culled_as_its_uncompressed_self(
-    synthetic: Path, tmp_path: Path, name: str, version: int
+    synthetic: Path, tmp_path: Path, name: str, version: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Every bufferView compressed losslessly: the same model size, frames and errors as
     the plain file (errors: without the meshopt filters its compressed keys now get,
-    test_compress.py); the mesh data written back compressed, byte for byte."""
+    test_compress.py; frames: with the whole bound given to them, as for the plain file,
+    not the other shares of steps.FRAME_SHARES); the mesh data written back compressed,
+    byte for byte."""
+    from gltf_framecull.pipeline import steps
+
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
     plain = synthetic / "chain.glb"
     packed = meshopt_encoded(plain, tmp_path / "in.glb", name, version)
     expected = cull(plain, tmp_path / "plain.glb")

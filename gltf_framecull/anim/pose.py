@@ -118,29 +118,48 @@ def blend_matrices(
     return np.einsum("vk,pvkij->pvij", weights, joint_matrices[:, joints, :3, :])
 
 
+DENSE_JOINTS = 8  # skin_vertices: up to this many joints, blend the matrices per vertex
+
+
 def skin_vertices(
     vertices: np.ndarray, joints: np.ndarray, weights: np.ndarray, joint_matrices: np.ndarray
 ) -> np.ndarray:
     """Linear blend skinning [T, V, 3] of vertices [T, V, 3] (or [1, V, 3]) with joint
-    matrices [T, J, 4, 4] and influences joints, weights [V, K]: joint by joint, the vertices
-    it weighs are moved by its matrix (one batched product over the times) and added with
-    their weight (a joint listed twice for a vertex adds both weights)."""
+    matrices [T, J, 4, 4] and influences joints, weights [V, K] (a joint listed twice for a
+    vertex adds both weights). With at most DENSE_JOINTS joints used, each vertex's matrix
+    Σ_k w_k M_k is one [V, J] × [J, 12] product per time and moves the vertex; otherwise joint by
+    joint, the vertices it weighs are moved by its matrix (one batched product over the
+    times) and added with their weight."""
     times, count = joint_matrices.shape[0], joints.shape[0]
     vertices = np.broadcast_to(vertices, (max(times, vertices.shape[0]), count, 3))
-    result = np.zeros((times, count, 3))
     rows, slots = np.nonzero(weights > 0)
     owners = joints[rows, slots]
+    used, column = np.unique(owners, return_inverse=True)
+    if 0 < used.size <= DENSE_JOINTS:  # few joints: each vertex's matrix blended by one product
+        blend = np.zeros((count, used.size))
+        np.add.at(blend, (rows, column), weights[rows, slots])
+        stacked = joint_matrices[:, used, :3, :].reshape(times, used.size, 12)
+        blended = np.matmul(blend[None], stacked).reshape(times, count, 3, 4)
+        return transform_points(blended, vertices)
+    result = np.zeros((times, count, 3))
     order = np.argsort(owners, kind="stable")
     rows, owners, amounts = rows[order], owners[order], weights[rows, slots][order]
     starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
     for start, end in zip(starts, [*starts[1:], owners.size], strict=True):
         members, slot_of = np.unique(rows[start:end], return_inverse=True)
         weight = np.bincount(slot_of, weights=amounts[start:end])
-        matrix = joint_matrices[:, owners[start], None, :3, :]  # [T, 1, 3, 4]
+        matrix = joint_matrices[:, owners[start], :3, :]  # [T, 3, 4]
+        linear, offset = np.swapaxes(matrix[..., :3], 1, 2), matrix[:, None, :, 3]
         if members.size == count:  # every vertex: no gather, no scatter
-            result += weight[:, None] * transform_points(matrix, vertices)
+            moved = vertices @ linear  # one batched product per joint over the times
+            moved += offset
+            moved *= weight[:, None]
+            result += moved
         else:
-            result[:, members] += weight[:, None] * transform_points(matrix, vertices[:, members])
+            moved = vertices[:, members] @ linear
+            moved += offset
+            moved *= weight[:, None]
+            result[:, members] += moved
     return result
 
 

@@ -146,8 +146,9 @@ def pose_errors(
     `limit`: rows within it may report a bound ≤ limit, bones.largest_errors)."""
     error = largest_errors(bones, reference.bones, posed.bones, limit)
     if posed.points.shape[1]:
-        moved = np.linalg.norm(posed.points - reference.points, axis=-1).max(axis=1)
-        error = np.maximum(error, moved)
+        change = posed.points - reference.points
+        moved = np.einsum("rpi,rpi->rp", change, change).max(axis=1)  # squared: one sqrt a row
+        error = np.maximum(error, np.sqrt(moved))
     return error
 
 
