@@ -14,6 +14,7 @@ import meshopt
 import numpy as np
 import pytest
 from conftest import JS_DIR
+from reference import load_document
 from strict_cases import glb_parts, write_glb
 
 EXT, KHR = "EXT_meshopt_compression", "KHR_meshopt_compression"
@@ -24,6 +25,17 @@ TOOLS = {
     "packed": ("gltfpack", "-i", "{src}", "-o", "{out}", "-noq"),  # the same, uncompressed
     "draco": ("gltf-transform", "draco", "{src}", "{out}"),
 }
+
+
+def document(path: Path) -> dict:
+    """The JSON document of a .glb or .gltf file."""
+    return load_document(path)[0]
+
+
+def compressed_views(doc: dict) -> dict[int, dict]:
+    """The EXT_meshopt_compression objects of a document's bufferViews, by view index."""
+    views = enumerate(doc.get("bufferViews", []))
+    return {i: v["extensions"][EXT] for i, v in views if EXT in v.get("extensions", {})}
 
 
 def made_with(kind: str, source: Path, out: Path) -> Path:

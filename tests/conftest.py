@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,6 +47,37 @@ ANIMATED_SYNTHETIC = [
 
 REAL_ASSETS = asset_params(REAL_DIR)
 MOCAP_ASSETS = asset_params(MOCAP_DIR)
+
+
+def real_asset(name: str) -> Path:
+    """The shared real asset of that file name (the test is skipped without it)."""
+    found = [
+        p.values[0] for p in REAL_ASSETS if p.values[0] is not None and p.values[0].name == name
+    ]
+    if not found:
+        pytest.skip(f"{name} is not among the shared assets")
+    return found[0]
+
+
+def three_meshes(path: Path, animation: int, time: float) -> list[dict]:
+    """Every mesh as three.js (GLTFLoader, with its MeshoptDecoder) poses it at `time` of
+    `animation` (js/three_mesh.mjs): its JSON objects, one per mesh."""
+    node = shutil.which("node")
+    if node is None or not (JS_DIR / "node_modules" / "three").is_dir():
+        pytest.fail("node or three.js (tests/js/node_modules) is missing: run `make test`")
+    done = subprocess.run(
+        [node, str(JS_DIR / "three_mesh.mjs"), str(path), str(animation), repr(time)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+def three_posed(path: Path, animation: int, time: float) -> np.ndarray:
+    """Every vertex [V, 3] as three.js poses it (`three_meshes`), all meshes together."""
+    return np.concatenate([np.array(m["posed"]) for m in three_meshes(path, animation, time)])
 
 
 @pytest.fixture(scope="session")

@@ -13,15 +13,13 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import shutil
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
-from conftest import JS_DIR, REAL_ASSETS, ROOT, error_codes, validate
+from conftest import REAL_ASSETS, ROOT, error_codes, real_asset, three_meshes, validate
 from reference import Reference
 from scipy.spatial import cKDTree
 from surfaces import two_sided
@@ -513,16 +511,6 @@ def test_decimate_error_stops_earlier(source, tmp_path, synthetic) -> None:
             assert two_sided(a, b) <= 1.05 * bound * diagonal  # and every morph target
 
 
-def real_asset(name: str) -> Path:
-    """The shared real asset of that file name (the test is skipped without it)."""
-    found = [
-        p.values[0] for p in REAL_ASSETS if p.values[0] is not None and p.values[0].name == name
-    ]
-    if not found:
-        pytest.skip(f"{name} is not among the shared assets")
-    return found[0]
-
-
 # --------------------------------------------------------------------------------------------
 # validator, three.js, options
 
@@ -536,20 +524,6 @@ def test_outputs_have_no_validator_error(decimated) -> None:
             assert after["errors"] == 0, (run.source.name, after["messages"][:5])
         for code, count in error_codes(after).items():
             assert count <= error_codes(before).get(code, 0), (run.source.name, code, count)
-
-
-def three_meshes(path: Path, animation: int, time: float) -> list[dict]:
-    node = shutil.which("node")
-    if node is None or not (JS_DIR / "node_modules" / "three").is_dir():
-        pytest.fail("node or three.js (tests/js/node_modules) is missing: run `make test`")
-    done = subprocess.run(
-        [node, str(JS_DIR / "three_mesh.mjs"), str(path), str(animation), repr(time)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    return json.loads(done.stdout)
 
 
 @pytest.mark.parametrize("name", THREE_FILES)

@@ -1,0 +1,148 @@
+"""Issue 13, `--compress meshopt` with the meshopt filters on animation keys (QUATERNION on
+16-bit rotations, EXPONENTIAL on float translations, scales and weights): the bits the
+final measure allows, the share of the bound the frames leave them (steps.FRAME_SHARES),
+the bound as the reference and three.js pose the file; and animation bytes counted as
+stored. The lossless compression itself: test_compress.py."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from compressed_inputs import EXT, compressed_views, document
+from conftest import assert_valid_output, real_asset, three_posed
+from reference import Reference, vertex_error
+
+from gltf_framecull import cull
+
+
+def filtered_views(doc: dict) -> dict[str, int]:
+    """How many compressed bufferViews use each filter."""
+    counts: dict[str, int] = {}
+    for ext in compressed_views(doc).values():
+        if "filter" in ext:
+            counts[ext["filter"]] = counts.get(ext["filter"], 0) + 1
+    return counts
+
+
+def assert_filters_follow_the_paths(doc: dict) -> None:
+    """QUATERNION views hold rotation outputs (normalized SHORT VEC4, 8 bytes), EXPONENTIAL
+    ones float translation, scale or weight outputs; no view mixes the two."""
+    paths: dict[int, set[str]] = {}
+    for animation in doc["animations"]:
+        for channel in animation["channels"]:
+            output = animation["samplers"][channel["sampler"]]["output"]
+            paths.setdefault(output, set()).add(channel["target"]["path"])
+    filters = {i: e["filter"] for i, e in compressed_views(doc).items() if "filter" in e}
+    for index, accessor in enumerate(doc["accessors"]):
+        kind = filters.get(accessor.get("bufferView"))
+        if kind == "QUATERNION":
+            assert paths[index] == {"rotation"} and accessor["componentType"] == 5122
+            assert accessor["normalized"] and accessor["type"] == "VEC4"
+        elif kind == "EXPONENTIAL":
+            assert paths[index] <= {"translation", "scale", "weights"}
+            assert accessor["componentType"] == 5126
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb", "Fox.glb"])
+def test_filters_shrink_the_keys_within_the_bound(
+    name: str, synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """QUATERNION on 16-bit rotations and EXPONENTIAL on float translations, scales and
+    weights, with the bits the final measure allows: fewer animation bytes than lossless
+    compression of the same frames (the frames given the whole bound, the first share of
+    steps.FRAME_SHARES), the bound held by the report, by the reference's every-vertex
+    measure, and as three.js (its own MeshoptDecoder) poses the file."""
+    from gltf_framecull.pipeline import steps
+
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
+    source = real_asset(name) if name == "Fox.glb" else synthetic / name
+    lossless = tmp_path / "lossless.glb"
+    cull(source, lossless, compress="meshopt", no_quantize=True)
+    assert not filtered_views(document(lossless))  # --no-quantize: nothing lossy
+    out = tmp_path / "filtered.glb"
+    report = cull(source, out, compress="meshopt")
+    doc = document(out)
+    assert "QUATERNION" in filtered_views(doc)
+    assert_filters_follow_the_paths(doc)
+    plain = cull(source, tmp_path / "plain.glb")  # the same frames, stored uncompressed
+    assert [a.keys_after for a in plain.animations] == [a.keys_after for a in report.animations]
+    assert report.file_bytes_after < plain.file_bytes_after
+    assert report.max_vertex_error <= report.error_bound
+    worst = max(report.animations, key=lambda a: a.max_vertex_error)
+    for animation in report.animations if name != "Fox.glb" else [worst]:  # (Fox: seconds)
+        assert vertex_error(source, out, animation.index) <= report.error_bound
+    times = Reference(source).measured_times(worst.index)
+    for time in times[np.linspace(0, times.size - 1, 2).astype(int)]:
+        posed = three_posed(out, worst.index, float(time))
+        distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
+        assert distance.max() <= report.error_bound + 1e-5 * report.model_size
+    assert_valid_output(source, out)
+    assert cull(out, tmp_path / "again.glb", compress="meshopt").status == "already processed"
+
+
+def test_animation_bytes_count_what_is_stored() -> None:
+    """A sampler accessor's part in a meshopt-compressed bufferView counts as that view's
+    compressed byteLength, once for every accessor in it; other parts by their decoded
+    size: 10 float times (40) + one compressed view of 37 bytes holding two outputs + a
+    sparse output of 3 UNSIGNED_SHORT indices and 3 float VEC3 values (6 + 36), 119."""
+    from gltf_framecull.gltf.prune import animation_bytes
+
+    meshopt_view = {"buffer": 0, "byteLength": 80, "extensions": {EXT: {"byteLength": 37}}}
+    doc = {
+        "bufferViews": [{"buffer": 0, "byteLength": 40}, meshopt_view, {"buffer": 0}, {}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 10, "type": "SCALAR"},
+            {"bufferView": 1, "componentType": 5122, "count": 5, "type": "VEC4"},
+            {"bufferView": 1, "componentType": 5122, "count": 5, "type": "VEC4"},
+            {
+                "componentType": 5126,
+                "count": 10,
+                "type": "VEC3",
+                "sparse": {
+                    "count": 3,
+                    "indices": {"bufferView": 2, "componentType": 5123},
+                    "values": {"bufferView": 3},
+                },
+            },
+        ],
+        "animations": [
+            {
+                "samplers": [
+                    {"input": 0, "output": 1},
+                    {"input": 0, "output": 2},
+                    {"input": 0, "output": 3},
+                ]
+            }
+        ],
+    }
+    assert animation_bytes(doc) == 40 + 37 + 6 + 36
+    del meshopt_view["extensions"]
+    assert animation_bytes(doc) == 40 + 2 * 5 * 8 + 6 + 36
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])
+def test_filters_get_the_share_of_the_bound_that_writes_the_smallest_file(
+    name: str, synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With meshopt filters, the frames are chosen at each share of the bound in
+    FRAME_SHARES and the smallest file wins: no larger than with the frames given the whole
+    bound, the same as the smallest of the shares run one by one, and within the bound as
+    the reference measures it (every vertex, 8 times per frame interval)."""
+    from gltf_framecull.pipeline import steps
+
+    source = synthetic / name
+    sizes = {}
+    for share in steps.FRAME_SHARES:
+        monkeypatch.setattr(steps, "FRAME_SHARES", (share,))
+        sizes[share] = cull(source, tmp_path / f"{share}.glb", compress="meshopt").file_bytes_after
+    monkeypatch.undo()
+    out = tmp_path / "best.glb"
+    report = cull(source, out, compress="meshopt")
+    assert report.file_bytes_after == min(sizes.values()) <= sizes[1.0]
+    assert report.max_vertex_error <= report.error_bound
+    animations = len(document(out)["animations"])
+    strict = max(vertex_error(source, out, a, per_interval=8) for a in range(animations))
+    assert strict <= report.error_bound
+    assert_valid_output(source, out)
