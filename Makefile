@@ -19,7 +19,8 @@ $(NODE_TOOLS): tests/js/package.json tests/js/package-lock.json
 	cd tests/js && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
 
-$(FIXTURES): fixtures/generate.py fixtures/faces.py fixtures/gltfmath.py fixtures/gltfwriter.py $(STAMP)
+$(FIXTURES): fixtures/generate.py fixtures/faces.py fixtures/layouts.py fixtures/textured.py \
+		fixtures/gltfmath.py fixtures/gltfwriter.py $(STAMP)
 	$(BIN)/python fixtures/generate.py fixtures
 
 fixtures: $(FIXTURES)
