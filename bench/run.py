@@ -42,16 +42,13 @@ from peers import (  # noqa: E402
     FRAMECULL_COMPRESS,
     FRAMECULL_COMPRESS_AT_CC,
     FRAMECULL_DEFAULT,
-    FRAMECULL_KEEP,
     GLTF_TRANSFORM,
     GLTFPACK,
     GLTFPACK_CC,
-    GLTFPACK_DEFAULT,
-    GLTFPACK_NOQ,
     MESHOPT,
-    QUANTIZE,
     RESAMPLE,
     ROOT,
+    TOOL_ORDER,
     discover,
     run_process,
     tool_command,
@@ -97,17 +94,8 @@ def bench_input(original: Original, out_dir: Path, log: Any, strict: bool = True
     error: --max-error E_rs (resample's error) and --max-error-rel E_cc/10 (a tenth of
     gltfpack -cc's error as a fraction of the model size)."""
     rows: dict[str, Row] = {}
-    for tool in (
-        FRAMECULL_DEFAULT,
-        FRAMECULL_KEEP,
-        FRAMECULL_COMPRESS,
-        RESAMPLE,
-        QUANTIZE,
-        MESHOPT,
-        GLTFPACK_DEFAULT,
-        GLTFPACK_NOQ,
-        GLTFPACK_CC,
-    ):
+    at_peer_tools = (FRAMECULL_AT_PEER, FRAMECULL_COMPRESS_AT_CC)
+    for tool in (t for t in TOOL_ORDER if t not in at_peer_tools):
         rows[tool] = run_tool(original, tool, out_dir, strict=strict)
         log(rows[tool])
     e_cc = rows[GLTFPACK_CC].error
