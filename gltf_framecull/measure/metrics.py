@@ -108,18 +108,23 @@ class Poser:
         position_floats = position_probes(self.probes).count * 3
         return rows * (self.bones.size * 12 + position_floats) * 8 <= CACHE_BYTES
 
-    def poses_at(self, times: np.ndarray, renormalize: bool = True) -> Posed | None:
+    def poses_at(
+        self, times: np.ndarray, renormalize: bool = True, values: Stacked | None = None
+    ) -> Posed | None:
         """The poses of this animation's own samplers at times [T] (s), computed once per
         asset, animation, probes and times (kept in `Asset.decoded[POSES_KEY]`: the
         selection and every re-measure of a written file pose the original at the same
-        times); None when they do not fit CACHE_BYTES."""
+        times); None when they do not fit CACHE_BYTES. `values`: the samplers already
+        sampled at those times, when the caller has them."""
         if not self.fits_cache(times.size):
             return None
         cache = self.asset.decoded.setdefault(POSES_KEY, {})
         hit = cache.get((self.index, renormalize))
         if hit is not None and hit[1] is self.probes and np.array_equal(hit[0], times):
             return hit[2]
-        whole = self.pose_all(self.stack.sample(self.samplers, times, renormalize), renormalize)
+        if values is None:
+            values = self.stack.sample(self.samplers, times, renormalize)
+        whole = self.pose_all(values, renormalize)
         cache[(self.index, renormalize)] = (times.copy(), self.probes, whole)
         return whole
 
@@ -282,7 +287,7 @@ class AnimationEvaluator(Poser):
                     block = self._frame_other[:, start : start + width]
                     block[...] = stored_values("weights", block, quantized[index])
                 start += width
-        self._target = self.poses_at(self.times) if own else None
+        self._target = self.poses_at(self.times, values=self.eval_values) if own else None
         if self._target is None and self.fits_cache(self.times.size):
             self._target = self.pose_all(self.eval_values)
 

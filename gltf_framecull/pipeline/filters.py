@@ -18,18 +18,25 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
+from ..gltf.compress import compression_for
 from ..gltf.filters import filter_kinds
 
 # (QUATERNION bits, EXPONENTIAL mantissa bits), coarse to fine
 LEVELS = ((8, 8), (9, 10), (10, 12), (11, 14), (12, 16), (13, 18), (14, 20), (16, 23))
 
 
+def searches_filters(run: Any) -> bool:
+    """The filter bits of `run` (a steps.Run) will be searched: in the error-bounded mode,
+    with the keys compressed and quantization allowed."""
+    compressed = compression_for(run.original.gltf, run.options) is not None
+    return compressed and run.bound is not None and not run.options.no_quantize
+
+
 def choose_filters(run: Any, build_and_measure: Callable[[Any], None]) -> None:
     """Search the filter bits of `run` (a steps.Run, built and measured without filters)
-    and leave it built and measured with the bits chosen. Only in the error-bounded mode,
-    with compression on and quantization allowed."""
+    and leave it built and measured with the bits chosen (only where `searches_filters`)."""
     base = run.compression
-    if base is None or run.bound is None or run.options.no_quantize:
+    if base is None or not searches_filters(run):
         return
     animations = {animation for animation, _ in filter_kinds(run.built.asset.gltf).values()}
     ranges = {a: (0, len(LEVELS) - 1) for a in animations if _holds(run, a)}

@@ -30,7 +30,7 @@ from ..plan.planner import plan_animation
 from ..plan.state import AnimationPlan, Geometry, frames_to_restore, unprocessable
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
-from .filters import choose_filters
+from .filters import choose_filters, searches_filters
 from .magnitude import check_measurable
 from .passthrough import input_bytes
 
@@ -121,13 +121,8 @@ def plan_and_measure(run: Run) -> Run:
     FRAME_SHARES: fewer frames leave less of the bound to the filters' bits, and which
     writes the smaller file depends on the keys; the run of the smallest GLB is returned
     (each measured within the bound by its own final measure)."""
-    filtered = (
-        run.bound is not None
-        and not run.options.no_quantize
-        and compression_for(run.original.gltf, run.options) is not None
-    )
     best: Run | None = None
-    for share in FRAME_SHARES if filtered else (1.0,):
+    for share in FRAME_SHARES if searches_filters(run) else (1.0,):
         attempt = replace(run, frame_share=share, plans=[], reports=[], warnings=[*run.warnings])
         plan(attempt)
         if best is None:

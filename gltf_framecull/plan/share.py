@@ -97,8 +97,11 @@ class ShareSearch:
     beat_bytes: int | None
     lossless: dict[int, NewSampler]
 
-    def attempt(self, factor: float, bytes_first: bool) -> tuple[dict[int, NewSampler], float]:
-        """The samplers at `factor` × target and their re-measured error. When they do
+    def attempt(
+        self, factor: float, bytes_first: bool
+    ) -> tuple[dict[int, NewSampler], float, bool]:
+        """The samplers at `factor` × target, their re-measured error, and whether they
+        write at least `beat_bytes` bytes (`loses`). When they do
         not beat `beat_bytes`: with `bytes_first` not measured (NaN); otherwise measured
         only as far as `target / SHARE_STEP` (above it a larger share is not tried, so no
         share up to this one can win: the search ends, `per_channel_samplers`)."""
@@ -108,12 +111,12 @@ class ShareSearch:
         new = stored_as(new, self.plan.quantized)
         loses = self.loses(new)
         if bytes_first and loses:
-            return new, np.nan
+            return new, np.nan, loses
         evaluator = self.evaluator
         rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
         values = evaluator.stack.sample(rebuilt, evaluator.times)
         stop = self.target / SHARE_STEP if loses else self.target
-        return new, evaluator.error_of(values, stop_above=stop)
+        return new, evaluator.error_of(values, stop_above=stop), loses
 
     def loses(self, new: dict[int, NewSampler]) -> bool:
         """These samplers write at least `beat_bytes` bytes."""
@@ -141,11 +144,11 @@ def per_channel_samplers(
     factor, best = SHARE_START, None
     low, high = 0.0, np.inf  # largest share that passed or cannot win; smallest that failed
     for _ in range(SHARE_ATTEMPTS):
-        new, error = search.attempt(factor, bytes_first=high < np.inf)
+        new, error, loses = search.attempt(factor, bytes_first=high < np.inf)
         if np.isnan(error):  # too many bytes here: only a share above this one can win
             low = factor
             break
-        if error > target / SHARE_STEP and search.loses(new):
+        if error > target / SHARE_STEP and loses:
             return best  # neither this share nor a smaller one writes fewer bytes
         if error <= target:
             best, low = new, factor
@@ -158,7 +161,7 @@ def per_channel_samplers(
                 break
             factor /= SHARE_STEP
     if low > 0 and high < np.inf:
-        new, error = search.attempt(float(np.sqrt(low * high)), bytes_first=True)
+        new, error, _ = search.attempt(float(np.sqrt(low * high)), bytes_first=True)
         if error <= target:
             best = new
     return best
