@@ -43,6 +43,7 @@ chromium:
 		echo "chromium is not installed (needs root and apt-get): the report's browser test skips"
 
 test: $(STAMP) $(NODE_TOOLS) $(FIXTURES) chromium
+	$(BIN)/python -m compileall -q gltf_framecull >/dev/null
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -n auto --dist loadfile

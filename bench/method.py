@@ -8,7 +8,8 @@ Every tool runs as its own process, one after another, on the same input, writin
 (also for `.gltf` inputs, so that no tool is charged for base64 data URIs or credited for
 external files). Before the measured runs each tool ran once on the smallest input (not
 counted), so that no tool pays for a cold disk cache. The commands, gltf-framecull run by
-the bench's own Python (`python -P -m gltf_framecull`, the package the bench measures with;
+the bench's own Python (`python -P -m gltf_framecull`, the package the bench measures with,
+byte-compiled first as a wheel install does;
 each with `--json`, whose summary gives the error it reports), the peers from
 `bench/node_modules/.bin`:
 

@@ -23,6 +23,7 @@ Usage: python bench/run.py [--shared DIR] [--results FILE] [--only TEXT...] [--j
 from __future__ import annotations
 
 import argparse
+import compileall
 import shutil
 import sys
 import tempfile
@@ -130,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench: missing {', '.join(missing)}; run `make bench`", file=sys.stderr)
         return 2
     started = time.perf_counter()
+    # As a wheel install does: the package's bytecode written once, so that no run pays to
+    # compile it (PYTHONDONTWRITEBYTECODE would otherwise make every process recompile).
+    compileall.compile_dir(ROOT / "gltf_framecull", quiet=1)
     notes = []
     inputs = discover(args.shared)
     if not inputs:

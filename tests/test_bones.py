@@ -30,11 +30,33 @@ def test_largest_errors_match_moving_every_point(offset: float) -> None:
     scales = rng.uniform(0.5, 1.0, count)
     a = rng.normal(size=(rows, bone_count, 3, 4))
     b = a + rng.normal(scale=1e-4, size=a.shape)
-    distinct, centroids, forms, _ = group_points(bones, points, scales)
-    grouped = BonePoints(distinct, centroids, forms, count)
-    got = largest_errors(grouped, a[:, distinct], b[:, distinct])
+    grouped = group_points(bones, points, scales)
+    every_point = BonePoints(grouped.nodes, grouped.centroids, grouped.forms, count)
     expected = _direct(bones, points, scales, a, b)
-    np.testing.assert_allclose(got, expected, rtol=1e-7)
+    distinct = grouped.nodes
+    for measured in (grouped, every_point):  # branch and bound, and every point of every bone
+        got = largest_errors(measured, a[:, distinct], b[:, distinct])
+        np.testing.assert_allclose(got, expected, rtol=1e-7)
+
+
+def test_branch_and_bound_is_exact_where_bones_compete() -> None:
+    """Bones of very different sizes and changes, so that the worst bone changes from row to
+    row and most bones are skipped: the exact maxima still, row by row."""
+    rng = np.random.default_rng(5)
+    count, bone_count, rows = 600, 12, 50
+    bones = rng.integers(0, bone_count, count)
+    points = rng.normal(size=(count, 3)) * rng.uniform(0.01, 2.0, (bone_count, 3))[bones]
+    scales = rng.uniform(0.2, 1.0, count)
+    a = rng.normal(size=(rows, bone_count, 3, 4))
+    b = a + rng.normal(scale=1e-3, size=a.shape) * rng.uniform(0, 1, (rows, bone_count, 1, 1))
+    grouped = group_points(bones, points, scales)
+    expected = _direct(bones, points, scales, a, b)
+    got = largest_errors(grouped, a[:, grouped.nodes], b[:, grouped.nodes])
+    np.testing.assert_allclose(got, expected, rtol=1e-9)
+    worst_bone = np.argmax(
+        [[_direct(bones[bones == k], points[bones == k], scales[bones == k], a[r:r + 1],
+                  b[r:r + 1])[0] for k in range(bone_count)] for r in range(rows)], axis=1)
+    assert np.unique(worst_bone).size > 3  # the maximum moves between bones
 
 
 def test_hulls_and_distinct_points_give_the_same_bound(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -69,8 +91,8 @@ def test_with_a_limit_the_pass_or_fail_answer_is_exact() -> None:
     scales = np.ones(count)
     a = rng.normal(size=(rows, bone_count, 3, 4))
     b = a + rng.normal(scale=1e-3, size=a.shape) * rng.uniform(0, 1, (rows, 1, 1, 1))
-    distinct, centroids, forms, corners = group_points(bones, points, scales)
-    grouped = BonePoints(distinct, centroids, forms, count, corners)
+    grouped = group_points(bones, points, scales)
+    distinct = grouped.nodes
     exact = _direct(bones, points, scales, a, b)
     limit = float(np.median(exact))
     got = largest_errors(grouped, a[:, distinct], b[:, distinct], limit)

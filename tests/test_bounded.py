@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,12 @@ from conftest import MOCAP_ASSETS, REAL_ASSETS, assert_valid_output
 from reference import load_document, vertex_error
 
 from gltf_framecull import cull
+from gltf_framecull.anim.sample import frame_grid, read_samplers
 from gltf_framecull.anim.select import select_within_bound
+from gltf_framecull.gltf.document import read_asset
+from gltf_framecull.measure.metrics import AnimationEvaluator
+from gltf_framecull.options import Options
+from gltf_framecull.pipeline import steps
 
 SYNTHETIC = [
     "chain.glb",
@@ -94,3 +100,30 @@ def test_selection_removes_in_rank_order_while_the_span_passes() -> None:
     np.testing.assert_array_equal(np.flatnonzero(kept), [0, 6, 10])
     loose = select_within_bound(np.arange(11), span_error, 10.0)
     np.testing.assert_array_equal(np.flatnonzero(loose), [0, 10])
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])
+def test_span_error_answers_pass_or_fail_as_the_whole_span_does(synthetic: Path, name: str) -> None:
+    """The selection's span_error measures a candidate at its own frame first and over its
+    span only when that passes: for random candidates and neighbours, the same answer to
+    "within the limit?" as the largest error over every row of the span, a value above the
+    limit for each that fails and one at least the exact error for each that passes."""
+    asset = read_asset(synthetic / name)
+    run = steps.Run(asset, Options(), {}, "", time.perf_counter())
+    steps.prepare(run)
+    samplers = read_samplers(asset, asset.gltf["animations"][0])
+    frames = frame_grid([s.times for s in samplers.values()])
+    evaluator = AnimationEvaluator(
+        asset, 0, run.geometry.parents, run.geometry.probes, samplers, frames, set(samplers)
+    )
+    rng = np.random.default_rng(2)
+    candidates = rng.integers(1, frames.size - 1, 200)
+    before = np.array([rng.integers(0, c) for c in candidates])
+    after = np.array([rng.integers(c + 1, frames.size) for c in candidates])
+    exact = evaluator.interval_error(before, after)
+    evaluator.limit = float(np.quantile(exact, 0.4))
+    answered = evaluator.span_error(candidates, before, after)
+    fails = exact > evaluator.limit
+    assert fails.any() and (~fails).any()
+    np.testing.assert_array_equal(answered > evaluator.limit, fails)
+    assert np.all(answered[~fails] >= exact[~fails] * (1 - 1e-9))

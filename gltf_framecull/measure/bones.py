@@ -17,12 +17,15 @@ computed. The points are centred on their bone's centroid c_b first (the transla
 of D_b becomes D_b c̃_b), so the form's terms are of the size of the error, not of the
 model's offset from its origin: the product is exact to float64 rounding of the error itself.
 
-When only "is the error within a limit?" is asked (the selection), each bone is first
-checked on the 8 corners of its points' oriented box (`box_corners`), moved by D_b
-directly: the box holds every point and |D q̃| is convex, so the largest corner value
-bounds every point's; a bone whose corners are within the limit needs no more, only the
-others are evaluated point by point. The answer is the same as point by point; only values
-at or below the limit may be larger.
+Each bone is first bounded on the 8 corners of its points' oriented box (`box_corners`),
+moved by D_b directly: the box holds every point and |D q̃| is convex, so the largest corner
+value bounds every point's. When only "is the error within a limit?" is asked (the
+selection), a bone whose corners are within the limit needs no more. When the largest error
+itself is asked (the final measure), the same bound is a branch and bound: the 6 points of a
+bone that lie furthest along its box axes (`extreme_points`, real points of the set) give
+each row a value that some point reaches, and only the bones whose corners exceed that
+value are evaluated point by point; the others cannot hold the row's maximum. Both answers
+are the same as point by point; in the first, values at or below the limit may be larger.
 """
 
 from __future__ import annotations
@@ -39,13 +42,15 @@ class BonePoints:
 
     nodes [B]: the node whose world matrix a bone follows; centroids [B, 3]; forms: per bone
     [n_b, 10] the monomials of its points (centred) times S²; count: the points in all;
-    corners: [B, 4, 8] each bone's box corners (homogeneous, columns) times its largest S."""
+    corners: [B, 4, 8] each bone's box corners (homogeneous, columns) times its largest S;
+    extremes: [B, 4, 6] each bone's `extreme_points` (homogeneous, columns) times their S."""
 
     nodes: np.ndarray
     centroids: np.ndarray
     forms: list[np.ndarray]
     count: int
     corners: np.ndarray | None = None
+    extremes: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -63,23 +68,34 @@ def monomials(points: np.ndarray) -> np.ndarray:
     return np.stack([x * x, y * y, z * z, x * y, x * z, y * z, x, y, z, ones], axis=1)
 
 
-def box_corners(points: np.ndarray) -> np.ndarray:
-    """[8, 3] the corners of a box that holds points [P, 3]: along their principal axes."""
+def _principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(axes [3, 3] as rows, the points' coordinates along them [P, 3]), about the mean."""
     centred = points - points.mean(axis=0)
     _, _, axes = np.linalg.svd(centred, full_matrices=False)
     axes = np.vstack([axes, np.zeros((3 - axes.shape[0], 3))]) if axes.shape[0] < 3 else axes
-    along = centred @ axes.T  # [P, 3]
+    return axes, centred @ axes.T
+
+
+def box_corners(points: np.ndarray) -> np.ndarray:
+    """[8, 3] the corners of a box that holds points [P, 3]: along their principal axes."""
+    axes, along = _principal_axes(points)
     low, high = along.min(axis=0), along.max(axis=0)
     pick = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], dtype=bool)
     return points.mean(axis=0) + np.where(pick, high, low) @ axes
 
 
-def group_points(
-    bones: np.ndarray, points: np.ndarray, scales: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], np.ndarray]:
-    """Points [P, 3] on bone ids [P] (any integers) with weight sums S [P] → the distinct
-    bones [B], each bone's centroid [B, 3], its forms [n_b, 10] (monomials × S²) and its box
-    corners [B, 4, 8] (homogeneous columns × the bone's largest S)."""
+def extreme_points(points: np.ndarray) -> np.ndarray:
+    """[6] indices of the points [P, 3] lowest and highest along each principal axis (the
+    points that touch `box_corners`' box; repeated when fewer)."""
+    _, along = _principal_axes(points)
+    return np.concatenate([along.argmin(axis=0), along.argmax(axis=0)])
+
+
+def group_points(bones: np.ndarray, points: np.ndarray, scales: np.ndarray) -> BonePoints:
+    """Points [P, 3] on bone ids [P] (any integers) with weight sums S [P] → `BonePoints`:
+    the distinct bones [B], each bone's centroid [B, 3], its forms [n_b, 10] (monomials ×
+    S²), its box corners [B, 4, 8] (homogeneous columns × the bone's largest S) and its
+    extreme points [B, 4, 6] (homogeneous columns × their S)."""
     order = np.argsort(bones, kind="stable")
     bones, points, scales = bones[order], points[order], scales[order]
     distinct, starts = np.unique(bones, return_index=True)
@@ -97,16 +113,22 @@ def group_points(
             for a, b in zip(starts, ends, strict=True)
         ]
     ).reshape(-1, 4, 8)
-    return distinct, centroids, forms, corners
+    extremes = []
+    for a, b in zip(starts, ends, strict=True):
+        picked = a + extreme_points(points[a:b])
+        extremes.append(np.c_[points[picked], np.ones(6)].T * scales[picked])
+    extremes = np.array(extremes).reshape(-1, 4, 6)
+    return BonePoints(distinct, centroids, forms, points.shape[0], corners, extremes)
 
 
 def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
-    """[R, B, 10] the coefficients of |D q̃|² in the monomials of q = p − c, for matrix
-    changes D [R, B, 3, 4] and centroids c [B, 3]; in the order of `monomials`."""
+    """[..., 10] the coefficients of |D q̃|² in the monomials of q = p − c, for matrix
+    changes D [..., 3, 4] and centroids c [..., 3] (broadcast, e.g. [R, B, 3, 4] with
+    [B, 3]); in the order of `monomials`."""
     linear = change[..., :3]
-    offset = change[..., 3] + np.einsum("rbij,bj->rbi", linear, centroids)
-    gram = np.swapaxes(linear, -1, -2) @ linear  # [R, B, 3, 3]
-    cross = np.einsum("rbki,rbk->rbi", linear, offset)  # [R, B, 3]
+    offset = change[..., 3] + np.einsum("...ij,...j->...i", linear, centroids)
+    gram = np.swapaxes(linear, -1, -2) @ linear  # [..., 3, 3]
+    cross = np.einsum("...ki,...k->...i", linear, offset)  # [..., 3]
     return np.concatenate(
         [
             gram[..., [0, 1, 2], [0, 1, 2]],
@@ -128,19 +150,46 @@ def largest_errors(
     if bones.size == 0:
         return np.zeros(rows)
     change = posed - reference  # [R, B, 3, 4]
-    if limit is None or bones.corners is None:
+    if bones.corners is None or bones.extremes is None:
         coefficients = form_coefficients(change, bones.centroids)  # [R, B, 10]
         worst = np.stack(
             [(form @ coefficients[:, b].T).max(axis=0) for b, form in enumerate(bones.forms)]
         )
         return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
-    moved = change @ bones.corners  # [R, B, 3, 8]
-    worst = np.einsum("rbic,rbic->brc", moved, moved).max(axis=2)  # [B, R]
-    need = worst > limit * limit
-    for bone in np.flatnonzero(need.any(axis=1)).tolist():
-        rows_needed = np.flatnonzero(need[bone])
-        coefficients = form_coefficients(
-            change[rows_needed, bone][:, None], bones.centroids[bone][None]
-        )[:, 0]
-        worst[bone, rows_needed] = (bones.forms[bone] @ coefficients.T).max(axis=0)
+    upper = _squared_reach(change, bones.corners)  # [B, R] ≥ every point's
+    if limit is None:
+        worst = _squared_reach(change, bones.extremes)  # [B, R] reached by real points
+        need = upper > worst.max(axis=0)
+    else:
+        worst, need = upper, upper > limit * limit
+    _exact_where(bones, change, need, worst)
     return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
+
+
+def _squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, k] of each bone, for
+    matrix changes D [R, B, 3, 4]: one [3R, 4] × [4, k] product per bone."""
+    rows, count = change.shape[:2]
+    by_bone = np.ascontiguousarray(change.transpose(1, 0, 2, 3)).reshape(count, 3 * rows, 4)
+    moved = by_bone @ columns  # [B, 3R, k]
+    moved *= moved
+    squared = moved.reshape(count, rows, 3, -1)
+    return (squared[:, :, 0] + squared[:, :, 1] + squared[:, :, 2]).max(axis=2)
+
+
+def _exact_where(
+    bones: BonePoints, change: np.ndarray, need: np.ndarray, worst: np.ndarray
+) -> None:
+    """Set worst[b, r] [B, R] to the exact largest squared error of bone b's points at row r
+    wherever need[b, r]: one coefficient computation for all those pairs, one product per
+    bone."""
+    bone_of, row_of = np.nonzero(need)  # bone-major
+    if bone_of.size == 0:
+        return
+    coefficients = form_coefficients(change[row_of, bone_of], bones.centroids[bone_of])
+    starts = np.flatnonzero(np.r_[True, bone_of[1:] != bone_of[:-1]])
+    ends = np.r_[starts[1:], bone_of.size]
+    for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
+        bone = int(bone_of[start])
+        values = bones.forms[bone] @ coefficients[start:end].T  # [n_b, pairs]
+        worst[bone, row_of[start:end]] = values.max(axis=0)

@@ -48,11 +48,9 @@ def bone_points(probes: Probes) -> BonePoints:
     if not nodes:
         probes._bones = BonePoints(np.zeros(0, np.int64), np.zeros((0, 3)), [], 0)
         return probes._bones
-    distinct, centroids, forms, corners = group_points(
+    probes._bones = group_points(
         np.concatenate(nodes).astype(np.int64), np.concatenate(points), np.concatenate(scales)
     )
-    count = sum(f.shape[0] for f in forms)
-    probes._bones = BonePoints(distinct, centroids, forms, count, corners)
     return probes._bones
 
 

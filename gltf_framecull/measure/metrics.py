@@ -340,9 +340,20 @@ class AnimationEvaluator(Poser):
 
     def span_error(self, frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """For each candidate frame, the largest probe error over the evaluation times
-        strictly between its neighbours `before` and `after` once it is removed; exact where
-        it exceeds `self.limit` (the selection's bound), a bound ≤ it elsewhere."""
-        return self.interval_error(before, after, self.limit)
+        strictly between its neighbours `before` and `after` once it is removed; with
+        `self.limit` (the selection's bound) only the answer to "within it?" is exact: a
+        candidate that fails reports a value above the limit, one that passes a bound ≤ it.
+
+        Most candidates that fail do so at their own frame, where the interpolation is
+        furthest from the key it drops: every candidate is measured there first, and only
+        those within the limit there are measured over their whole span."""
+        if self.limit is None:
+            return self.interval_error(before, after)
+        error = self._row_errors(self.parts * frames, before, after, self.limit)
+        within = error <= self.limit
+        if within.any():
+            error[within] = self.interval_error(before[within], after[within], self.limit)
+        return error
 
     def interval_error(
         self, before: np.ndarray, after: np.ndarray, limit: float | None = None
@@ -351,8 +362,16 @@ class AnimationEvaluator(Poser):
         the dense samplers are interpolated linearly from those two frames (with `limit`:
         exact above it, a bound ≤ limit at or below it)."""
         rows, owner, offsets = span_rows(before, after, self.parts)
+        distance = self._row_errors(rows, before[owner], after[owner], limit)
+        return np.maximum.reduceat(distance, offsets)
+
+    def _row_errors(
+        self, rows: np.ndarray, before: np.ndarray, after: np.ndarray, limit: float | None
+    ) -> np.ndarray:
+        """[R] the probe error at evaluation rows [R], each interpolated between its kept
+        frames before [R] and after [R] (`reconstruct`), a slice of rows at a time."""
         distance = np.empty(rows.size)
         for part in self.slices(rows.size):
-            values = self.reconstruct(rows[part], before[owner[part]], after[owner[part]])
+            values = self.reconstruct(rows[part], before[part], after[part])
             distance[part] = self.error_at(rows[part], values, limit)
-        return np.maximum.reduceat(distance, offsets)
+        return distance
