@@ -140,7 +140,9 @@ def skin_vertices(
         np.add.at(blend, (rows, column), weights[rows, slots])
         stacked = joint_matrices[:, used, :3, :].reshape(times, used.size, 12)
         blended = np.matmul(blend[None], stacked).reshape(times, count, 3, 4)
-        return transform_points(blended, vertices)
+        moved = np.einsum("tvij,tvj->tvi", blended[..., :3], vertices)
+        moved += blended[..., 3]
+        return moved
     result = np.zeros((times, count, 3))
     order = np.argsort(owners, kind="stable")
     rows, owners, amounts = rows[order], owners[order], weights[rows, slots][order]

@@ -319,13 +319,17 @@ class AnimationEvaluator(Poser):
         posed = self.pose(values, joints=False)
         return pose_errors(self.bones, self.original(rows), posed, limit)
 
-    def error_of(self, values: Stacked, stop_above: float = np.inf) -> float:
+    def error_of(
+        self, values: Stacked, stop_above: float = np.inf, limit: float | None = None
+    ) -> float:
         """Largest probe error over all evaluation times of sampler values [E rows]; it
-        stops at the first slice of times whose error exceeds `stop_above` and returns it."""
+        stops at the first slice of times whose error exceeds `stop_above` and returns it.
+        With `limit`: exact above it, a bound ≤ limit at or below it (`error_at`)."""
         worst = 0.0
         for part in self.slices(self.times.size):
             rows = np.arange(self.times.size)[part]
-            worst = max(worst, float(self.error_at(rows, values.take(part)).max(initial=0.0)))
+            error = self.error_at(rows, values.take(part), limit)
+            worst = max(worst, float(error.max(initial=0.0)))
             if worst > stop_above:
                 break
         return worst

@@ -180,16 +180,25 @@ def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[
     )
     limit = np.repeat(np.asarray(tolerances, dtype=float), sizes)
 
-    def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
-        rows, owner, offsets = span_rows(before, after)
+    def row_errors(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Error [R] at evaluation rows [R] rebuilt between keys a [R] and b [R]."""
         error = np.empty(rows.size)
         for start in range(0, rows.size, SPAN_ROWS):
             part = slice(start, start + SPAN_ROWS)
-            a, b = before[owner[part]], after[owner[part]]
-            u = (evaluation[rows[part]] - times[a]) / (times[b] - times[a])
-            rebuilt = interpolate(path, values[a], values[b], u)
+            u = (evaluation[rows[part]] - times[a[part]]) / (times[b[part]] - times[a[part]])
+            rebuilt = interpolate(path, values[a[part]], values[b[part]], u)
             error[part] = channel_error(path, rebuilt, original[rows[part]])
-        return np.maximum.reduceat(error, offsets)
+        return error
+
+    def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        # at the removed key first (key k is row 2k): most removals that fail, fail there
+        error = row_errors(2 * frames, before, after)
+        within = error <= limit[frames]
+        if within.any():
+            rows, owner, offsets = span_rows(before[within], after[within])
+            spans = row_errors(rows, before[within][owner], after[within][owner])
+            error[within] = np.maximum.reduceat(spans, offsets)
+        return error
 
     kept = select_within_bound(order, span_error, limit, fixed)
     return np.split(kept, starts[1:])

@@ -2,10 +2,11 @@
 per-channel tolerances (plan/perchannel.py) are given.
 
 The per-channel tolerances are only a model of how errors add up along the hierarchy, so
-the share is searched: it starts at SHARE_START × the bound, is multiplied by SHARE_STEP while
-the result stays below 1/SHARE_STEP of the bound, or divided by it until the re-measured
-error meets the bound; one last attempt halfway (geometrically) between the largest passing
-and the smallest failing share.
+the share is searched: it starts at SHARE_START × the bound. The re-measured error grows
+about in proportion to the share, so each next share aims the error at SHARE_AIM of the
+bound (share × SHARE_AIM / (error / bound)), moving by at most SHARE_STEP at a time: up while
+the error stays below 1/SHARE_STEP of the bound, down until it meets the bound; one last
+attempt halfway (geometrically) between the largest passing and the smallest failing share.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from ..measure.metrics import AnimationEvaluator
 from . import perchannel
 from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers, stored_as
 
-SHARE_START, SHARE_STEP, SHARE_ATTEMPTS = 4.0, 4.0, 5
+SHARE_START, SHARE_STEP, SHARE_ATTEMPTS, SHARE_AIM = 4.0, 4.0, 5, 0.85
 
 
 def sampler_bytes(new: dict[int, NewSampler]) -> int:
@@ -100,7 +101,8 @@ class ShareSearch:
     def attempt(
         self, factor: float, bytes_first: bool
     ) -> tuple[dict[int, NewSampler], float, bool]:
-        """The samplers at `factor` × target, their re-measured error, and whether they
+        """The samplers at `factor` × target, their re-measured error (exact above target /
+        SHARE_STEP, a bound at most that below it), and whether they
         write at least `beat_bytes` bytes (`loses`). When they do
         not beat `beat_bytes`: with `bytes_first` not measured (NaN); otherwise measured
         only as far as `target / SHARE_STEP` (above it a larger share is not tried, so no
@@ -116,7 +118,9 @@ class ShareSearch:
         rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
         values = evaluator.stack.sample(rebuilt, evaluator.times)
         stop = self.target / SHARE_STEP if loses else self.target
-        return new, evaluator.error_of(values, stop_above=stop), loses
+        # the search compares the error with target and target / SHARE_STEP only
+        error = evaluator.error_of(values, stop_above=stop, limit=self.target / SHARE_STEP)
+        return new, error, loses
 
     def loses(self, new: dict[int, NewSampler]) -> bool:
         """These samplers write at least `beat_bytes` bytes."""
@@ -150,16 +154,17 @@ def per_channel_samplers(
             break
         if error > target / SHARE_STEP and loses:
             return best  # neither this share nor a smaller one writes fewer bytes
+        aimed = SHARE_AIM * target / max(error, 1e-300)  # the next share's factor of this one
         if error <= target:
             best, low = new, factor
             if high < np.inf or error > target / SHARE_STEP:
                 break
-            factor *= SHARE_STEP
+            factor *= min(aimed, SHARE_STEP)
         else:
             high = factor
             if best is not None:
                 break
-            factor /= SHARE_STEP
+            factor *= max(aimed, 1.0 / SHARE_STEP)
     if low > 0 and high < np.inf:
         new, error, _ = search.attempt(float(np.sqrt(low * high)), bytes_first=True)
         if error <= target:
