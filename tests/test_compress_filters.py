@@ -45,7 +45,9 @@ def assert_filters_follow_the_paths(doc: dict) -> None:
             assert accessor["componentType"] == 5126
 
 
-@pytest.mark.parametrize("name", ["chain.glb", "multi.glb", "Fox.glb"])
+# (chain.glb's shared frames: filtered, its file is 16 bytes larger than lossless, which is
+# then kept, filters.py `_finish`)
+@pytest.mark.parametrize("name", ["multi.glb", "Fox.glb"])
 def test_filters_shrink_the_keys_within_the_bound(
     name: str, synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -66,7 +68,8 @@ def test_filters_shrink_the_keys_within_the_bound(
     doc = document(out)
     assert "QUATERNION" in filtered_views(doc)
     assert_filters_follow_the_paths(doc)
-    plain = cull(source, tmp_path / "plain.glb")  # the same frames, stored uncompressed
+    # the same frames, stored uncompressed (filtered keys are always shared frames)
+    plain = cull(source, tmp_path / "plain.glb", keys="shared")
     assert [a.keys_after for a in plain.animations] == [a.keys_after for a in report.animations]
     assert report.file_bytes_after < plain.file_bytes_after
     assert report.max_vertex_error <= report.error_bound

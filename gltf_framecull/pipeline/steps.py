@@ -76,7 +76,7 @@ def prepare(run: Run) -> None:
     probes = build_probes(original, rest, run.size)
     check_measurable(original, parents, probes)
     run.bound = run.options.bound(run.size)
-    per_channel = run.bound is not None and run.options.keys != "shared"
+    per_channel = run.bound is not None and run.options.key_mode != "shared"
     arms = perchannel.lever_arms(probes, rest, parents) if per_channel else None
     run.geometry = Geometry(parents, rest, probes, arms)
 

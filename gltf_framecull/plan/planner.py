@@ -104,12 +104,13 @@ def _plan_within_bound(
             plan.quantized = {}
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
-    if options.keys != "per-channel":
+    keys = options.key_mode
+    if keys != "per-channel":
         evaluator.limit = limit
         plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
-    if options.keys != "shared":
+    if keys != "shared":
         beat = None
-        if options.keys != "per-channel":
+        if keys != "per-channel":
             beat = sampler_bytes(new_samplers(asset, plan, True))
         own = per_channel_samplers(asset, plan, geometry, rank, evaluator, bound, beat)
         if own is not None and (beat is None or sampler_bytes(own) < beat):
