@@ -119,8 +119,8 @@ class Options:
         choices=KEY_MODES,
         help="error-bounded mode: one set of frames for all samplers of an animation "
         "(shared, the paper), each sampler its own keys (per-channel), or whichever writes "
-        "fewer bytes (auto, the default; with --compress and quantized keys: shared, whose "
-        "filtered keys compress smaller)",
+        "fewer bytes (auto, the default; with --compress and quantized keys: whichever "
+        "writes the smaller compressed file)",
     )
     decimate: float | None = _option(
         None,
@@ -239,15 +239,6 @@ class Options:
         if self.max_error is not None:
             return self.max_error
         return None if self.max_error_rel is None else self.max_error_rel * size
-
-    @property
-    def key_mode(self) -> str:
-        """The key mode the planner uses: `keys`, but "auto" is "shared" when the keys go
-        through the meshopt filters (compressed, quantization allowed): one input and one
-        filtered view per path compress better than per-channel keys (docs/method.md,
-        per-channel keys)."""
-        filtered = self.compress != "none" and not self.no_quantize
-        return "shared" if self.keys == "auto" and filtered else self.keys
 
     @property
     def decimating(self) -> bool:

@@ -64,12 +64,11 @@ def test_filters_shrink_the_keys_within_the_bound(
     cull(source, lossless, compress="meshopt", no_quantize=True)
     assert not filtered_views(document(lossless))  # --no-quantize: nothing lossy
     out = tmp_path / "filtered.glb"
-    report = cull(source, out, compress="meshopt")
+    report = cull(source, out, compress="meshopt", keys="shared")
     doc = document(out)
     assert "QUATERNION" in filtered_views(doc)
     assert_filters_follow_the_paths(doc)
-    # the same frames, stored uncompressed (filtered keys are always shared frames)
-    plain = cull(source, tmp_path / "plain.glb", keys="shared")
+    plain = cull(source, tmp_path / "plain.glb", keys="shared")  # the same frames, uncompressed
     assert [a.keys_after for a in plain.animations] == [a.keys_after for a in report.animations]
     assert report.file_bytes_after < plain.file_bytes_after
     assert report.max_vertex_error <= report.error_bound
@@ -82,7 +81,8 @@ def test_filters_shrink_the_keys_within_the_bound(
         distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
         assert distance.max() <= report.error_bound + 1e-5 * report.model_size
     assert_valid_output(source, out)
-    assert cull(out, tmp_path / "again.glb", compress="meshopt").status == "already processed"
+    again = cull(out, tmp_path / "again.glb", compress="meshopt", keys="shared")
+    assert again.status == "already processed"
 
 
 def test_animation_bytes_count_what_is_stored() -> None:
@@ -145,6 +145,38 @@ def test_filters_get_the_share_of_the_bound_that_writes_the_smallest_file(
     report = cull(source, out, compress="meshopt")
     assert report.file_bytes_after == min(sizes.values()) <= sizes[1.0]
     assert report.max_vertex_error <= report.error_bound
+    animations = len(document(out)["animations"])
+    strict = max(vertex_error(source, out, a, per_interval=8) for a in range(animations))
+    assert strict <= report.error_bound
+    assert_valid_output(source, out)
+
+
+def test_compressed_keys_are_the_smaller_of_per_channel_and_shared(
+    synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With filters, animations that chose per-channel keys by their uncompressed bytes are
+    also written on their shared frames, and the smaller file wins: no larger than either
+    alone (chain.glb: two of its animations choose per-channel keys), within the bound by
+    the reference, valid."""
+    from gltf_framecull.pipeline import steps
+
+    source = synthetic / "chain.glb"
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
+    shared = cull(source, tmp_path / "shared.glb", compress="meshopt", keys="shared")
+    planned = cull(source, tmp_path / "plain.glb")  # uncompressed: per-channel where it wins
+    assert "per-channel" in [a.keys for a in planned.animations]
+    with monkeypatch.context() as patch:
+        patch.setattr(steps, "_key_alternatives", lambda run: [run])
+        alone = cull(source, tmp_path / "alone.glb", compress="meshopt")
+    assert "per-channel" in [a.keys for a in alone.animations]
+    out = tmp_path / "best.glb"
+    report = cull(source, out, compress="meshopt")
+    # (the same keys as one of them; the file's record of the settings may differ in length)
+    assert report.file_bytes_after <= min(shared.file_bytes_after, alone.file_bytes_after)
+    assert report.animation_bytes_after in (
+        shared.animation_bytes_after,
+        alone.animation_bytes_after,
+    )
     animations = len(document(out)["animations"])
     strict = max(vertex_error(source, out, a, per_interval=8) for a in range(animations))
     assert strict <= report.error_bound

@@ -32,11 +32,13 @@ def test_a_meshopt_file_is_culled_as_its_uncompressed_self(
     """Every bufferView compressed losslessly: the same model size, frames and errors as
     the plain file (errors: without the meshopt filters its compressed keys now get,
     test_compress.py; frames: with the whole bound given to them, as for the plain file,
-    not the other shares of steps.FRAME_SHARES); the mesh data written back compressed,
-    byte for byte."""
+    not the other shares of steps.FRAME_SHARES, and the key modes chosen as for the plain
+    file, not also tried on shared frames, steps._key_alternatives); the mesh data written
+    back compressed, byte for byte."""
     from gltf_framecull.pipeline import steps
 
     monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
+    monkeypatch.setattr(steps, "_key_alternatives", lambda run: [run])
     plain = synthetic / "chain.glb"
     packed = meshopt_encoded(plain, tmp_path / "in.glb", name, version)
     expected = cull(plain, tmp_path / "plain.glb")

@@ -16,17 +16,25 @@ def normalize(q: np.ndarray) -> np.ndarray:
     return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, renormalize: bool = True) -> np.ndarray:
+def slerp(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    u: np.ndarray,
+    renormalize: bool = True,
+    unit: bool = False,
+) -> np.ndarray:
     """Spherical linear interpolation [..., 4] along the shortest path (Appendix C).
 
-    q0, q1: [..., 4] quaternions, normalized here (quantized keys are only nearly unit);
-    u: fractions in [0, 1], broadcastable to q0.shape[:-1]. Where the angle is close to zero
-    the spec's note applies: slerp turns into linear interpolation (then normalized).
-    renormalize=False: as three.js plays them (`slerp_as_threejs`).
+    q0, q1: [..., 4] quaternions, normalized here (quantized keys are only nearly unit)
+    unless the caller says they are `unit` already; u: fractions in [0, 1], broadcastable
+    to q0.shape[:-1]. Where the angle is close to zero the spec's note applies: slerp turns
+    into linear interpolation (then normalized). renormalize=False: as three.js plays them
+    (`slerp_as_threejs`).
     """
     if not renormalize:
         return slerp_as_threejs(q0, q1, u)
-    q0, q1 = normalize(q0), normalize(q1)
+    if not unit:
+        q0, q1 = normalize(q0), normalize(q1)
     d = np.einsum("...i,...i->...", q0, q1)
     sign = np.where(d < 0.0, -1.0, 1.0)
     cos_angle = np.minimum(np.abs(d), 1.0)
@@ -63,10 +71,13 @@ def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarra
     return np.where(same[..., None], q0, result)
 
 
-def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def angle_between(a: np.ndarray, b: np.ndarray, unit: bool = False) -> np.ndarray:
     """Rotation angle [...] in radians, in [0, π], between quaternions a, b [..., 4] (not
-    necessarily unit; q and -q are the same rotation)."""
+    necessarily unit unless the caller says they are `unit`; q and -q are the same
+    rotation)."""
     dot = np.abs(np.einsum("...i,...i->...", a, b))
+    if unit:
+        return 2.0 * np.arccos(np.minimum(dot, 1.0))
     norms = np.sqrt(np.einsum("...i,...i->...", a, a) * np.einsum("...i,...i->...", b, b))
     return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
 

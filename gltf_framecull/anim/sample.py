@@ -102,15 +102,20 @@ def read_sampler(
 
 
 def interpolate(
-    path: str, a: np.ndarray, b: np.ndarray, u: np.ndarray, renormalize: bool = True
+    path: str,
+    a: np.ndarray,
+    b: np.ndarray,
+    u: np.ndarray,
+    renormalize: bool = True,
+    unit: bool = False,
 ) -> np.ndarray:
     """LINEAR interpolation between key values a, b [F, C] at fractions u [F]: slerp for
     rotations (C = 4 · S: S quaternions side by side; renormalize=False as three.js does,
-    quaternion.slerp_as_threejs), lerp otherwise (Appendix C; eq. 3 of the paper at
-    playback)."""
+    quaternion.slerp_as_threejs; unit: the keys are unit already), lerp otherwise
+    (Appendix C; eq. 3 of the paper at playback)."""
     if path == "rotation":
         rows = a.shape[0]
-        q = slerp(a.reshape(rows, -1, 4), b.reshape(rows, -1, 4), u[:, None], renormalize)
+        q = slerp(a.reshape(rows, -1, 4), b.reshape(rows, -1, 4), u[:, None], renormalize, unit)
         return q.reshape(a.shape)
     return a + (b - a) * u[:, None]
 

@@ -184,15 +184,20 @@ def _animate(bounds: _Rest, asset: Asset, index: int) -> None:
 
 
 def check_measurable(
-    asset: Asset, parents: np.ndarray, probes: Probes | None = None, animation: int | None = None
+    asset: Asset,
+    parents: np.ndarray,
+    probes: Probes | None = None,
+    animation: int | list[int] | None = None,
 ) -> None:
     """Refuse (AssetError) an asset whose rest pose, or whose pose in `animation`, makes a
     point of the measurement (every vertex; with `probes`, its virtual points too) larger
-    than MEASURABLE, naming what makes it so."""
+    than MEASURABLE, naming what makes it so. A list of animations is checked at once on
+    the largest bounds of them all: when that passes, each of them passes alone."""
     bounds = _rest(asset)
     if animation is not None:
         bounds = bounds.copy()
-        _animate(bounds, asset, animation)
+        for index in [animation] if isinstance(animation, int) else animation:
+            _animate(bounds, asset, index)
     with np.errstate(over="ignore", invalid="ignore"):
         linear, reach = _world(bounds, parents)
         _check_nodes(asset, bounds, parents, linear, reach)

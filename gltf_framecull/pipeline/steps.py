@@ -76,7 +76,7 @@ def prepare(run: Run) -> None:
     probes = build_probes(original, rest, run.size)
     check_measurable(original, parents, probes)
     run.bound = run.options.bound(run.size)
-    per_channel = run.bound is not None and run.options.key_mode != "shared"
+    per_channel = run.bound is not None and run.options.keys != "shared"
     arms = perchannel.lever_arms(probes, rest, parents) if per_channel else None
     run.geometry = Geometry(parents, rest, probes, arms)
 
@@ -96,13 +96,22 @@ def plan(run: Run) -> None:
     An animation the tool cannot decode refuses the file (AssetError), or with
     `keep_invalid` is left unchanged with a warning."""
     original = run.original
-    for index, animation in enumerate(original.gltf.get("animations", [])):
+    animations = original.gltf.get("animations", [])
+    parents, probes = run.geometry.parents, run.geometry.probes
+    each = [i for i, animation in enumerate(animations) if not unprocessable(original, animation)]
+    try:  # all at once; only when that fails, one by one, to name the one that does
+        check_measurable(original, parents, probes, each)
+        measurable = set(each)
+    except AssetError:
+        measurable = set()
+    for index, animation in enumerate(animations):
         name = animation.get("name") or f"animation {index}"
         reason = unprocessable(original, animation)
         if not reason:
             try:
                 _matrix_targets(original, index)
-                check_measurable(original, run.geometry.parents, run.geometry.probes, index)
+                if index not in measurable:
+                    check_measurable(original, parents, probes, index)
                 bound = None if run.bound is None else run.bound * run.frame_share
                 run.plans.append(plan_animation(original, index, run.options, run.geometry, bound))
             except AssetError as exc:
@@ -119,20 +128,45 @@ def plan_and_measure(run: Run) -> Run:
     """plan → decimate → measure_and_repair. When meshopt filters will be searched (the
     keys compressed, in the error-bounded mode, quantization allowed), once per share of
     FRAME_SHARES: fewer frames leave less of the bound to the filters' bits, and which
-    writes the smaller file depends on the keys; the run of the smallest GLB is returned
-    (each measured within the bound by its own final measure)."""
+    writes the smaller file depends on the keys; and where some animation chose per-channel
+    keys (by their uncompressed bytes), once more with those on shared frames, which often
+    compress smaller (one input and one filtered view per path). The run of the smallest
+    GLB is returned (each measured within the bound by its own final measure)."""
     best: Run | None = None
-    for share in FRAME_SHARES if searches_filters(run) else (1.0,):
+    filtered = searches_filters(run)
+    for share in FRAME_SHARES if filtered else (1.0,):
         attempt = replace(run, frame_share=share, plans=[], reports=[], warnings=[*run.warnings])
         plan(attempt)
         if best is None:
             decimate(attempt)
         else:
             attempt.decimation = best.decimation  # the same meshes whatever the frames
-        measure_and_repair(attempt)
-        if best is None or len(attempt.glb) < len(best.glb):
-            best = attempt
+        for each in _key_alternatives(attempt) if filtered else [attempt]:
+            measure_and_repair(each)
+            if best is None or len(each.glb) < len(best.glb):
+                best = each
     return best
+
+
+def _key_alternatives(run: Run) -> list[Run]:
+    """The planned run, and where some animation chose per-channel keys, a copy with every
+    animation on its shared frames."""
+    if not any(p.per_channel for p in run.plans):
+        return [run]
+    return [run, _on_shared_frames(run)]
+
+
+def _on_shared_frames(run: Run) -> Run:
+    """A copy of a planned run with every animation on its shared frames (no per-channel
+    keys); the plans copied, since measure_and_repair changes them."""
+    plans = [
+        replace(
+            p, kept=p.kept.copy(), dense=set(p.dense), quantized=dict(p.quantized), per_channel=None
+        )
+        for p in run.plans
+    ]
+    reports = [replace(r) for r in run.reports]
+    return replace(run, plans=plans, reports=reports, warnings=[*run.warnings])
 
 
 def decimate(run: Run) -> None:

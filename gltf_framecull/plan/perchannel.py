@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..anim.quaternion import angle_between
+from ..anim.quaternion import angle_between, normalize
 from ..anim.sample import Channel, Sampler, interpolate, midpoints, sample
 from ..anim.select import select_within_bound, span_rows
 from ..gltf.scene import chain_maxima, depth_levels
@@ -136,12 +136,14 @@ def displacement_scale(
     return largest * float(np.linalg.norm(rest_world[node, :3, :3], 2))
 
 
-def channel_error(path: str, rebuilt: np.ndarray, original: np.ndarray) -> np.ndarray:
+def channel_error(
+    path: str, rebuilt: np.ndarray, original: np.ndarray, unit: bool = False
+) -> np.ndarray:
     """Error [R] of rebuilt values [R, C] against the original's [R, C] in channel units:
-    radians for rotations, scene units for translations, relative for scales, summed
-    absolute weight for morph weights."""
+    radians for rotations (unit: both are unit quaternions), scene units for translations,
+    relative for scales, summed absolute weight for morph weights."""
     if path == "rotation":
-        return angle_between(rebuilt, original)
+        return angle_between(rebuilt, original, unit)
     if path == "translation":
         return np.linalg.norm(rebuilt - original, axis=-1)
     if path == "scale":
@@ -165,6 +167,9 @@ def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     times = np.concatenate([s.times for s in samplers])
     values = np.concatenate([s.values for s in samplers])
+    unit = path == "rotation"  # keys normalized once here, and the slerps between them unit
+    if unit:
+        values = normalize(values)
     # Rows: curve i's keys and midpoints (2 K_i − 1 rows), one unused row between curves.
     parts = []
     for sampler in samplers:
@@ -186,8 +191,8 @@ def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[
         for start in range(0, rows.size, SPAN_ROWS):
             part = slice(start, start + SPAN_ROWS)
             u = (evaluation[rows[part]] - times[a[part]]) / (times[b[part]] - times[a[part]])
-            rebuilt = interpolate(path, values[a[part]], values[b[part]], u)
-            error[part] = channel_error(path, rebuilt, original[rows[part]])
+            rebuilt = interpolate(path, values[a[part]], values[b[part]], u, unit=unit)
+            error[part] = channel_error(path, rebuilt, original[rows[part]], unit)
         return error
 
     def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:

@@ -104,7 +104,7 @@ def _plan_within_bound(
             plan.quantized = {}
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
-    keys = options.key_mode
+    keys = options.keys
     if keys != "per-channel":
         evaluator.limit = limit
         plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
