@@ -135,3 +135,22 @@ def default_cull(tmp_path_factory: pytest.TempPathFactory):
         return cache[source]
 
     return run
+
+
+@pytest.fixture(scope="session")
+def decimated(tmp_path_factory: pytest.TempPathFactory, synthetic: Path):
+    """`run(source) -> decimated.Run`: a source culled with decimation, once per session."""
+    from decimated import KEEP, RATIO, Run, resolve
+
+    from gltf_framecull import cull
+
+    cache: dict[Path, Run] = {}
+
+    def run(source: Path | str) -> Run:
+        path = resolve(source, synthetic)
+        if path not in cache:
+            output = tmp_path_factory.mktemp("decimated") / f"{path.stem}.glb"
+            cache[path] = Run(path, output, cull(path, output, keep=KEEP, decimate=RATIO))
+        return cache[path]
+
+    return run
