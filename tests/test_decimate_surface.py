@@ -4,16 +4,22 @@ tests/decimated.py, read back by tests/reference.py and compared with trimesh)."
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 import trimesh
-from conftest import REAL_ASSETS, real_asset
+from conftest import REAL_ASSETS, ROOT, real_asset
 from decimated import KEEP, primitives, triangles_of
 from reference import Reference
 from surfaces import two_sided
 
 from gltf_framecull import cull
 from gltf_framecull.mesh.deviation import surface_deviation
+
+_spec = importlib.util.spec_from_file_location("generate", ROOT / "fixtures" / "generate.py")
+generate = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(generate)
 
 TEXTURED = pytest.param("textured.glb", id="textured.glb")
 SOURCES = [*REAL_ASSETS, TEXTURED]
