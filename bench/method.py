@@ -86,6 +86,8 @@ quotes.
   gltf_simple_skin_step.gltf is.
 - Target (b) needs the library's internals (`plan.planner.plan_animation`,
   `plan.state.Geometry`); if they change, the DP section reports the exception instead of numbers.
+  It compares the selection with the kept frames' own values (`--exact-keys`), the problem
+  the DP solves; the default's fitted keys meet the bound with fewer frames than that optimum.
 - Target (f): the reported and the strict error count as equal within 1e-7 of the model size
   (float32 rounding).
 """

@@ -32,8 +32,10 @@ class Optimality:
 def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator, float]:
     """gltf-framecull's shared-frame selection for one animation in the default bound, as
     `plan.planner.plan_animation` makes it (before the written file is re-measured and frames
-    restored): (kept frames, the evaluator it used, the bound it selected against)."""
-    mode = Options.make(keys="shared")
+    restored): (kept frames, the evaluator it used, the bound it selected against). With
+    the kept frames' own values (`exact_keys`): the problem the DP solves; fitted keys
+    (anim/fit.py) meet the bound with fewer frames than this optimum."""
+    mode = Options.make(keys="shared", exact_keys=True)
     bound = mode.bound(original.size)
     geometry = plan_state.Geometry(original.parents, original.rest, original.probes, None)
     plan = plan_animation(original.asset, index, mode, geometry, bound)

@@ -144,6 +144,13 @@ class Options:
         "they are stored as normalized 16-bit integers wherever the bound still holds, in "
         "core glTF)",
     )
+    exact_keys: bool = _option(
+        False,
+        kind="switch",
+        help="error-bounded mode: write the original values at the kept frames (by default "
+        "the kept keys are fitted by least squares to every frame, which meets the bound with "
+        "fewer keys; the bound is measured on the fitted keys either way)",
+    )
     compress: str = _option(
         "none",
         kind="choice",

@@ -35,7 +35,7 @@ DEFAULT_SETTINGS = output_settings({})  # DEFAULT_MODE and every other option's 
 def test_the_settings_are_every_option_that_shapes_the_output() -> None:
     assert tuple(DEFAULT_SETTINGS) == (
         "keep", "ta", "td", "max_error", "max_error_rel", "keys", "decimate", "decimate_error",
-        "no_quantize", "compress", "compress_fallback",
+        "no_quantize", "exact_keys", "compress", "compress_fallback",
     )
     assert {k: DEFAULT_SETTINGS[k] for k in DEFAULT_MODE} == DEFAULT_MODE
     assert "force" not in DEFAULT_SETTINGS and "report" not in DEFAULT_SETTINGS

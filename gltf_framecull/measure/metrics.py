@@ -334,6 +334,17 @@ class AnimationEvaluator(Poser):
                 break
         return worst
 
+    def errors_of(self, samplers: dict[int, Sampler], limit: float | None = None) -> np.ndarray:
+        """[E] the largest probe error at every evaluation time when the animation plays
+        `samplers` (with `limit`: exact above it, a bound ≤ limit at or below it), sampled
+        a slice of times at a time."""
+        rows = np.arange(self.times.size)
+        errors = [
+            self.error_at(rows[part], self.stack.sample(samplers, self.times[part]), limit)
+            for part in self.slices(rows.size)
+        ]
+        return np.concatenate(errors) if errors else np.zeros(0)
+
     def all_frames_error(self) -> float:
         """The error when every frame is kept: what LINEAR keys at every frame cost (zero
         unless a CUBICSPLINE sampler is among the dense ones)."""

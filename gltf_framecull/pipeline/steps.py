@@ -27,7 +27,13 @@ from ..mesh import Decimation, animated_poses, decimate_asset
 from ..options import Options
 from ..plan import perchannel
 from ..plan.planner import plan_animation
-from ..plan.state import AnimationPlan, Geometry, frames_to_restore, unprocessable
+from ..plan.state import (
+    AnimationPlan,
+    Geometry,
+    frames_to_restore,
+    repair_fit,
+    unprocessable,
+)
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
 from .filters import choose_filters, searches_filters
@@ -161,7 +167,12 @@ def _on_shared_frames(run: Run) -> Run:
     keys); the plans copied, since measure_and_repair changes them."""
     plans = [
         replace(
-            p, kept=p.kept.copy(), dense=set(p.dense), quantized=dict(p.quantized), per_channel=None
+            p,
+            kept=p.kept.copy(),
+            dense=set(p.dense),
+            quantized=dict(p.quantized),
+            per_channel=None,
+            pinned=None if p.pinned is None else p.pinned.copy(),
         )
         for p in run.plans
     ]
@@ -215,8 +226,11 @@ def measure_and_repair(run: Run) -> None:
         if not any(r.size for r in restore.values()) and not over:
             break
         for p in over:
+            per_time = errors[p.index].per_time
             if p.per_channel:
                 p.per_channel = None  # fall back to the verified shared frames
+            elif p.fitted and attempt < MAX_REPAIRS - 1 and repair_fit(p, per_time, bound):
+                pass  # frames restored or keys pinned where the fitted keys exceed it
             elif p.quantized and (not restore[p.index].size or attempt == MAX_REPAIRS - 1):
                 p.quantized = {}  # over at its kept frames, or at the last repair: floats
             else:

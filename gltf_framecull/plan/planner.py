@@ -25,7 +25,22 @@ from ..gltf.document import Asset
 from ..measure.metrics import AnimationEvaluator
 from ..options import Options
 from .share import per_channel_samplers, sampler_bytes
-from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers, quantizable
+from .state import (
+    SELECTION_MARGIN,
+    AnimationPlan,
+    Geometry,
+    new_samplers,
+    quantizable,
+    repair_fit,
+)
+
+# Fitted keys (anim/fit.py) lower the largest error by about a quarter: the frames are
+# removed against this multiple of the bound, and the fit then repaired to meet the bound
+# itself at most FIT_REPAIRS times.
+FIT_STRETCH, FIT_REPAIRS = 1.6, 8
+# Each repair measures the whole animation again: on short clips, where a fit gains a
+# frame or two, the keys stay the kept frames' own values.
+FIT_MIN_FRAMES = 100
 
 
 def frame_scores(
@@ -81,6 +96,28 @@ def _evaluator(asset: Asset, plan: AnimationPlan, geometry: Geometry) -> Animati
     )
 
 
+def _select_fitted(
+    asset: Asset, plan: AnimationPlan, evaluator: AnimationEvaluator, rank: np.ndarray, limit: float
+) -> None:
+    """Shared frames with fitted keys (anim/fit.py): frames removed against FIT_STRETCH ×
+    the limit, the keys fitted, and then, until the fitted keys meet the limit at every
+    evaluation time, the frames next to where they do not restored and the kept keys there
+    pinned (state.repair_fit), at most FIT_REPAIRS times; `plan.fitted` stays False when
+    that does not reach the limit (the caller then selects without fitting)."""
+    evaluator.limit = limit * FIT_STRETCH
+    plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
+    plan.fitted, plan.pinned = True, np.zeros(plan.frames.size, bool)
+    for _ in range(FIT_REPAIRS):
+        new = new_samplers(asset, plan, True)
+        rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
+        errors = evaluator.errors_of(rebuilt, limit)
+        if errors.max(initial=0.0) <= limit:
+            return
+        if not repair_fit(plan, errors, limit):
+            break
+    plan.fitted, plan.pinned = False, None
+
+
 def _plan_within_bound(
     asset: Asset, plan: AnimationPlan, options: Options, geometry: Geometry, bound: float
 ) -> None:
@@ -106,8 +143,11 @@ def _plan_within_bound(
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
     if keys != "per-channel":
-        evaluator.limit = limit
-        plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
+        if not options.exact_keys and plan.frames.size >= FIT_MIN_FRAMES:
+            _select_fitted(asset, plan, evaluator, rank, limit)
+        if not plan.fitted:
+            evaluator.limit = limit
+            plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
     if keys != "shared":
         beat = None
         if keys != "per-channel":

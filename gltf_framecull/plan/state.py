@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from ..anim.fit import fit_samplers
 from ..anim.quantize import SHORT, stored_values, weight_component
-from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler
+from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler, values_at
 from ..anim.sample import Sampler
 from ..anim.select import Selection
 from ..gltf.accessors import FLOAT
@@ -33,6 +34,8 @@ class AnimationPlan:
     dense: set[int]
     selection: Selection | None = None
     per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
+    fitted: bool = False  # kept keys' values fitted to every frame (anim/fit.py)
+    pinned: np.ndarray | None = None  # [F] bool: kept frames whose keys stay as they were
     quantized: dict[int, int] = field(default_factory=dict)  # sampler → normalized type
     sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
     deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
@@ -88,7 +91,33 @@ def new_samplers(
             bool(output.get("normalized", False)),
             lossless=lossless_all or (bounded and sampler_index not in plan.dense),
         )
+    if plan.fitted and not lossless_all:
+        _fit(plan, new, kept_times)
     return stored_as(new, plan.quantized)
+
+
+def _at_frames(sampler: Sampler, frames: np.ndarray) -> np.ndarray:
+    """A sampler's values [F, C] at the animation's frames (its own keys when it has a key
+    at every frame)."""
+    if sampler.times.size == frames.size and np.array_equal(sampler.times, frames):
+        return sampler.key_values
+    return values_at(sampler, frames)
+
+
+def _fit(plan: AnimationPlan, new: dict[int, NewSampler], kept_times: np.ndarray) -> None:
+    """Replace the values of the samplers rebuilt from the kept frames (LINEAR keys at
+    every kept frame) by the fitted ones (anim/fit.py)."""
+    rebuilt = {
+        i: (plan.samplers[i].path, _at_frames(plan.samplers[i], plan.frames))
+        for i in sorted(plan.dense)
+        if new[i].interpolation == "LINEAR"
+        and not new[i].constant
+        and new[i].times.size == kept_times.size
+        and np.array_equal(new[i].times, kept_times)
+    }
+    pinned = plan.pinned if plan.pinned is not None else np.zeros(plan.frames.size, bool)
+    for index, keys in fit_samplers(plan.frames, plan.kept, pinned, rebuilt).items():
+        new[index] = replace(new[index], values=keys)
 
 
 def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
@@ -125,10 +154,43 @@ def stored_as(new: dict[int, NewSampler], quantized: dict[int, int]) -> dict[int
     return result
 
 
+def _frames_next_to(
+    plan: AnimationPlan, per_time: np.ndarray, bound: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The frames before and after [R] each evaluation time [(F − 1) · parts + 1] whose
+    error exceeds the bound (at a frame's own time: that frame, twice)."""
+    parts = max(1, (per_time.size - 1) // max(plan.frames.size - 1, 1))
+    rows = np.flatnonzero(per_time > bound)
+    return rows // parts, -(-rows // parts)
+
+
 def frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> np.ndarray:
     """Removed frames next to the evaluation times [(F − 1) · parts + 1] whose error exceeds
     the bound."""
+    frames = np.unique(np.concatenate(_frames_next_to(plan, per_time, bound)))
+    return frames[~plan.kept[frames]]
+
+
+def repair_fit(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> bool:
+    """Where fitted keys exceed the bound (errors at the evaluation times `per_time`), in
+    each span between kept frames that does: restore the removed frame nearest its worst
+    time, or where both frames next to that time are kept, pin them to their original
+    values (anim/fit.py). False when there was nothing left to restore or pin."""
     parts = max(1, (per_time.size - 1) // max(plan.frames.size - 1, 1))
     rows = np.flatnonzero(per_time > bound)
-    frames = np.unique(np.concatenate([rows // parts, -(-rows // parts)]))
-    return frames[~plan.kept[frames]]
+    if plan.pinned is None:
+        plan.pinned = np.zeros(plan.frames.size, bool)
+    span = np.searchsorted(np.flatnonzero(plan.kept), rows // parts, side="right")
+    order = np.lexsort((-per_time[rows], span))  # by span, the worst time first
+    worst = rows[order][np.concatenate([[True], np.diff(span[order]) > 0])] if rows.size else rows
+    before, after = worst // parts, -(-worst // parts)
+    nearest = np.where(worst - before * parts <= after * parts - worst, before, after)
+    other = np.where(nearest == before, after, before)
+    restore = np.where(plan.kept[nearest], other, nearest)
+    both_kept = plan.kept[restore]
+    restore = np.unique(restore[~both_kept])
+    pin = np.unique(np.concatenate([before[both_kept], after[both_kept]]))
+    pin = pin[~plan.pinned[pin]]
+    plan.kept[restore] = True
+    plan.pinned[pin] = True
+    return bool(restore.size or pin.size)

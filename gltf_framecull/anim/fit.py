@@ -1,0 +1,98 @@
+"""Fitted key values on the kept frames: eq. (3) with keys chosen to rebuild every frame.
+
+The paper rebuilds a removed frame by linear interpolation between the kept frames' own
+values (eq. 3), so the error is zero at a kept frame and largest between. Letting the kept
+keys move off the curve spreads that error to both sides of it: the keys x_k [K, C] are the
+least-squares fit of the piecewise-linear curve they span to the original values v_f
+[F, C] at every frame,
+
+    minimize Σ_f |(1 − u_f) x_a(f) + u_f x_b(f) − v_f|²,
+
+a and b the kept frames around frame f and u_f its fraction of the way (eq. 3). The normal
+equations are tridiagonal: one banded solve of [K, K] for every column of every sampler at
+once, since the samplers of an animation share the kept frames. The fit lowers the largest
+error by about a quarter on motion capture, so the selection may remove frames against a
+larger limit and the fitted keys still meet the bound (plan/planner.py; the bound itself is
+always re-measured on the fitted keys, and restored frames or `pinned` keys repair it where
+it does not hold).
+
+`pinned` kept frames keep their original values exactly (the curve then passes through
+them, as in eq. 3). Rotations are fitted on sign-continuous quaternions and normalized
+after; every fitted component stays within the original's range of that component.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.linalg import solve_banded
+
+from .quaternion import normalize, sign_continuous
+
+
+def fit_samplers(
+    frames: np.ndarray,
+    kept: np.ndarray,
+    pinned: np.ndarray,
+    values: dict[int, tuple[str, np.ndarray]],
+) -> dict[int, np.ndarray]:
+    """Fitted keys [K, C] of every sampler {index: (path, values [F, C] at `frames`)} on
+    the kept frames, in one solve (`fit_keys`): rotations fitted sign-continuous and
+    normalized after."""
+    if not values:
+        return {}
+    columns = []
+    for path, v in values.values():
+        columns.append(sign_continuous(v) if path == "rotation" else v)
+    widths = np.cumsum([c.shape[1] for c in columns])[:-1]
+    fitted = np.split(fit_keys(frames, kept, pinned, np.concatenate(columns, axis=1)), widths, 1)
+    result = {}
+    for (index, (path, original)), keys in zip(values.items(), fitted, strict=True):
+        if path == "rotation":
+            keys = normalize(keys)
+            degenerate = ~np.any(keys, axis=1)  # a fit through zero: the key as it was
+            keys[degenerate] = original[kept][degenerate]
+        result[index] = keys
+    return result
+
+
+def fit_keys(
+    frames: np.ndarray, kept: np.ndarray, pinned: np.ndarray, values: np.ndarray
+) -> np.ndarray:
+    """Key values [K, C] at the kept frames (kept [F] bool, the first and last among them)
+    whose linear interpolation is the least-squares fit of `values` [F, C] at `frames`
+    [F] (s); keys at `pinned` [F] bool frames are the original values."""
+    keys = np.flatnonzero(kept)
+    count = keys.size
+    if count < 2:
+        return values[keys].copy()
+    rows = np.arange(frames.size)
+    segment = np.clip(np.searchsorted(keys, rows, side="right") - 1, 0, count - 2)
+    a, b = keys[segment], keys[segment + 1]
+    u = (frames - frames[a]) / (frames[b] - frames[a])
+    fixed = pinned[keys]
+    diagonal = np.bincount(segment, (1 - u) ** 2, count) + np.bincount(segment + 1, u**2, count)
+    upper = np.bincount(segment, u * (1 - u), count)[:-1]
+    weights = sparse.csr_matrix(  # [K, F]: eq. (3)'s weight of key k in frame f
+        (np.concatenate([1 - u, u]), (np.concatenate([segment, segment + 1]), np.tile(rows, 2))),
+        shape=(count, frames.size),
+    )
+    rhs = weights @ values
+    # A pinned key is not an unknown: its row says x_k = v_k, and its known value moves
+    # to the right-hand side of its neighbours' rows.
+    known = values[keys]
+    below, above = np.concatenate([[0.0], upper]), np.concatenate([upper, [0.0]])
+    rhs[1:] -= np.where(fixed[:-1, None], upper[:, None] * known[:-1], 0.0)
+    rhs[:-1] -= np.where(fixed[1:, None], upper[:, None] * known[1:], 0.0)
+    rhs[fixed] = known[fixed]
+    diagonal[fixed] = 1.0
+    above[fixed] = 0.0  # row k's coupling to k + 1
+    below[fixed] = 0.0  # row k's coupling to k − 1
+    above[np.flatnonzero(fixed) - 1] = 0.0  # row k − 1's coupling to a pinned k
+    below[np.minimum(np.flatnonzero(fixed) + 1, count - 1)] = 0.0
+    banded = np.zeros((3, count))
+    banded[0, 1:] = above[:-1]  # banded[0, j]: row j − 1, column j
+    banded[1] = diagonal
+    banded[2, :-1] = below[1:]  # banded[2, j]: row j + 1, column j
+    fitted = solve_banded((1, 1), banded, rhs)
+    return np.clip(fitted, values.min(axis=0), values.max(axis=0))

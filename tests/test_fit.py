@@ -1,0 +1,166 @@
+"""Fitted key values (anim/fit.py, plan/planner._select_fitted): the least-squares keys
+against a hand-computed case and a second implementation, the pinned keys, the repair
+rule, and the pipeline's output against the independent reference measure."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference import vertex_error
+
+from gltf_framecull import cull
+from gltf_framecull.anim.fit import fit_keys, fit_samplers
+from gltf_framecull.anim.quaternion import normalize
+from gltf_framecull.plan.state import AnimationPlan, repair_fit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def design(frames: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """[F, K]: row f holds the weights of eq. (3) of frame f on the kept keys, built one
+    frame at a time (the second implementation)."""
+    keys = list(np.flatnonzero(kept))
+    matrix = np.zeros((frames.size, len(keys)))
+    for f in range(frames.size):
+        j = max(i for i, k in enumerate(keys) if k <= f)
+        if keys[j] == f:
+            matrix[f, j] = 1.0
+            continue
+        a, b = keys[j], keys[j + 1]
+        u = (frames[f] - frames[a]) / (frames[b] - frames[a])
+        matrix[f, j], matrix[f, j + 1] = 1 - u, u
+    return matrix
+
+
+def test_the_fit_of_a_bump_between_two_keys_is_a_third_of_it() -> None:
+    """Values 0, 1, 0 at t = 0, 1, 2 with only the ends kept: minimizing 2x² + (x − 1)²
+    gives both keys x = 1/3 (by hand), where eq. (3) alone would miss the middle by 1."""
+    frames = np.array([0.0, 1.0, 2.0])
+    kept = np.array([True, False, True])
+    keys = fit_keys(frames, kept, np.zeros(3, bool), np.array([[0.0], [1.0], [0.0]]))
+    np.testing.assert_allclose(keys, [[1 / 3], [1 / 3]])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fit_keys_is_the_least_squares_solution(seed: int) -> None:
+    """Against numpy's lstsq of the dense design matrix, with pinned keys eliminated from
+    the unknowns, on random uneven frames, kept frames and pins; values drawn so that the
+    range clip does not bind (a smooth curve plus a little noise, wide ends)."""
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(12, 60))
+    frames = np.cumsum(rng.uniform(0.01, 0.05, count))
+    kept = rng.random(count) < 0.35
+    kept[[0, -1]] = True
+    pinned = kept & (rng.random(count) < 0.3)
+    values = np.stack([np.sin(5 * frames), np.cos(3 * frames) * 2.0], axis=1)
+    values += rng.normal(0, 0.01, values.shape)
+    values[0], values[-1] = values.max(axis=0) + 1.0, values.min(axis=0) - 1.0
+    matrix = design(frames, kept)
+    fixed = pinned[np.flatnonzero(kept)]
+    known = values[np.flatnonzero(kept)]
+    expected = known.copy()
+    rhs = values - matrix[:, fixed] @ known[fixed]
+    expected[~fixed] = np.linalg.lstsq(matrix[:, ~fixed], rhs, rcond=None)[0]
+    expected = np.clip(expected, values.min(axis=0), values.max(axis=0))
+    got = fit_keys(frames, kept, pinned, values)
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+    np.testing.assert_array_equal(got[fixed], known[fixed])  # pinned: exactly as they were
+
+
+def test_fitted_keys_stay_in_the_original_range() -> None:
+    """A step in the values would pull least-squares keys past its ends: they are clipped
+    to the range of each component."""
+    frames = np.arange(20.0)
+    values = np.where(frames < 10, 0.0, 1.0)[:, None]
+    kept = np.zeros(20, bool)
+    kept[[0, 5, 14, 19]] = True
+    keys = fit_keys(frames, kept, np.zeros(20, bool), values)
+    assert keys.min() >= 0.0 and keys.max() <= 1.0
+    unclipped = np.linalg.lstsq(design(frames, kept), values, rcond=None)[0]
+    assert unclipped.min() < 0.0 or unclipped.max() > 1.0  # the clip did something here
+
+
+def test_fitted_rotations_are_unit_and_follow_the_shorter_way() -> None:
+    """Rotation keys are fitted on sign-continuous quaternions and normalized: a curve
+    whose stored keys flip sign every frame fits the same keys (up to sign) as the
+    continuous one."""
+    frames = np.linspace(0.0, 1.0, 11)
+    angle = np.linspace(0.0, 1.5, 11)
+    smooth = np.stack([np.sin(angle / 2), np.zeros(11), np.zeros(11), np.cos(angle / 2)], 1)
+    flipped = smooth * np.where(np.arange(11) % 2, -1.0, 1.0)[:, None]
+    kept = np.zeros(11, bool)
+    kept[[0, 4, 10]] = True
+    pinned = np.zeros(11, bool)
+    got = fit_samplers(frames, kept, pinned, {3: ("rotation", flipped)})[3]
+    expected = normalize(fit_keys(frames, kept, pinned, smooth))
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0)
+    np.testing.assert_allclose(np.abs(np.sum(got * expected, axis=1)), 1.0, atol=1e-12)
+
+
+def plan_of(kept: list[bool]) -> AnimationPlan:
+    frames = np.arange(len(kept), dtype=float)
+    return AnimationPlan(0, {}, frames, np.array(kept), set())
+
+
+def test_repair_restores_the_removed_frame_nearest_the_worst_time() -> None:
+    """Errors at frames and midpoints (2 parts per frame): the span 0..4 exceeds the bound
+    at t = 1.5 and worst at t = 3: only frame 3, at its worst time, is restored (the span
+    4..6 is within the bound)."""
+    plan = plan_of([True, False, False, False, True, False, True])
+    per_time = np.zeros(13)
+    per_time[[3, 6]] = [1.5, 2.0]  # rows 3 and 6: t = 1.5 and t = 3
+    assert repair_fit(plan, per_time, 1.0)
+    np.testing.assert_array_equal(plan.kept, [1, 0, 0, 1, 1, 0, 1])
+    assert not plan.pinned.any()
+
+
+def test_repair_pins_two_kept_neighbours_and_then_has_nothing_left() -> None:
+    """Over the bound between two kept frames (a fit moved their keys): both are pinned;
+    asked again with nothing new to restore or pin, the repair says so."""
+    plan = plan_of([True, True, False, True])
+    per_time = np.zeros(7)
+    per_time[1] = 2.0  # t = 0.5, between the kept frames 0 and 1
+    assert repair_fit(plan, per_time, 1.0)
+    np.testing.assert_array_equal(plan.pinned, [1, 1, 0, 0])
+    np.testing.assert_array_equal(plan.kept, [1, 1, 0, 1])
+    assert not repair_fit(plan, per_time, 1.0)
+
+
+@pytest.fixture(scope="module")
+def dancer(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The demo dancer: 25 joints, 481 frames at 120 fps with jitter (fixtures/demo.py)."""
+    path = tmp_path_factory.mktemp("fit") / "dancer.glb"
+    subprocess.run([sys.executable, str(ROOT / "fixtures" / "demo.py"), str(path)], check=True)
+    return path
+
+
+def rotation_keys(path: Path) -> int:
+    """Rotation keys of a GLB: the input counts of its rotation samplers."""
+    data = path.read_bytes()
+    gltf = json.loads(data[20 : 20 + int.from_bytes(data[12:16], "little")])
+    return sum(
+        gltf["accessors"][s["input"]]["count"]
+        for a in gltf["animations"]
+        for c, s in ((c, a["samplers"][c["sampler"]]) for c in a["channels"])
+        if c["target"]["path"] == "rotation"
+    )
+
+
+def test_fitted_keys_meet_the_bound_with_fewer_keys(dancer: Path, tmp_path: Path) -> None:
+    """Default (fitted) against --exact-keys on a long clip: fewer keys, and the error the
+    independent reference measures on every vertex, 8 times per frame interval, is within
+    the bound and is what the tool reports (to 5%)."""
+    fitted, exact = tmp_path / "fitted.glb", tmp_path / "exact.glb"
+    report = cull(dancer, fitted, keys="shared")
+    plain = cull(dancer, exact, keys="shared", exact_keys=True)
+    assert report.error_bound == pytest.approx(plain.error_bound)
+    assert rotation_keys(fitted) < 0.95 * rotation_keys(exact)
+    strict = vertex_error(dancer, fitted, 0, per_interval=8)
+    assert strict <= report.error_bound
+    assert report.max_vertex_error >= strict * (1 - 1e-6)
+    assert report.max_vertex_error <= 1.05 * strict
