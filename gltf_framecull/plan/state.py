@@ -154,20 +154,17 @@ def stored_as(new: dict[int, NewSampler], quantized: dict[int, int]) -> dict[int
     return result
 
 
-def _frames_next_to(
-    plan: AnimationPlan, per_time: np.ndarray, bound: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """The frames before and after [R] each evaluation time [(F − 1) · parts + 1] whose
-    error exceeds the bound (at a frame's own time: that frame, twice)."""
-    parts = max(1, (per_time.size - 1) // max(plan.frames.size - 1, 1))
-    rows = np.flatnonzero(per_time > bound)
-    return rows // parts, -(-rows // parts)
+def _parts(plan: AnimationPlan, per_time: np.ndarray) -> int:
+    """Evaluation times per frame interval of errors at [(F − 1) · parts + 1] times."""
+    return max(1, (per_time.size - 1) // max(plan.frames.size - 1, 1))
 
 
 def frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> np.ndarray:
     """Removed frames next to the evaluation times [(F − 1) · parts + 1] whose error exceeds
     the bound."""
-    frames = np.unique(np.concatenate(_frames_next_to(plan, per_time, bound)))
+    parts = _parts(plan, per_time)
+    rows = np.flatnonzero(per_time > bound)
+    frames = np.unique(np.concatenate([rows // parts, -(-rows // parts)]))
     return frames[~plan.kept[frames]]
 
 
@@ -176,7 +173,7 @@ def repair_fit(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> bool:
     each span between kept frames that does: restore the removed frame nearest its worst
     time, or where both frames next to that time are kept, pin them to their original
     values (anim/fit.py). False when there was nothing left to restore or pin."""
-    parts = max(1, (per_time.size - 1) // max(plan.frames.size - 1, 1))
+    parts = _parts(plan, per_time)
     rows = np.flatnonzero(per_time > bound)
     if plan.pinned is None:
         plan.pinned = np.zeros(plan.frames.size, bool)
