@@ -16,6 +16,7 @@ from reference import vertex_error
 from gltf_framecull import cull
 from gltf_framecull.anim.fit import fit_keys, fit_samplers
 from gltf_framecull.anim.quaternion import normalize
+from gltf_framecull.plan import planner
 from gltf_framecull.plan.state import AnimationPlan, repair_fit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,3 +165,24 @@ def test_fitted_keys_meet_the_bound_with_fewer_keys(dancer: Path, tmp_path: Path
     assert strict <= report.error_bound
     assert report.max_vertex_error >= strict * (1 - 1e-6)
     assert report.max_vertex_error <= 1.05 * strict
+
+
+def test_remeasuring_near_the_repairs_answers_as_remeasuring_everything(
+    dancer: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """After a repair the planner re-measures only the rows within FIT_REACH kept keys of a
+    change (planner._rows_near): the written file is byte for byte the one that measuring
+    every row after every repair gives, and repairs did happen on this clip."""
+    near = tmp_path / "near.glb"
+    cull(dancer, near, keys="shared")
+    calls = []
+
+    def every_row(plan: AnimationPlan, changed: np.ndarray, parts: int) -> np.ndarray:
+        calls.append(int(changed.sum()))
+        return np.arange(parts * (plan.frames.size - 1) + 1)
+
+    monkeypatch.setattr(planner, "_rows_near", every_row)
+    everywhere = tmp_path / "everywhere.glb"
+    cull(dancer, everywhere, keys="shared")
+    assert calls and all(calls)
+    assert near.read_bytes() == everywhere.read_bytes()

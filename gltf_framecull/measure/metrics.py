@@ -334,13 +334,18 @@ class AnimationEvaluator(Poser):
                 break
         return worst
 
-    def errors_of(self, samplers: dict[int, Sampler], limit: float | None = None) -> np.ndarray:
-        """[E] the largest probe error at every evaluation time when the animation plays
-        `samplers` (with `limit`: exact above it, a bound ≤ limit at or below it), sampled
-        a slice of times at a time."""
-        rows = np.arange(self.times.size)
+    def errors_of(
+        self,
+        samplers: dict[int, Sampler],
+        limit: float | None = None,
+        rows: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """[R] the largest probe error at evaluation rows [R] (default: every one) when the
+        animation plays `samplers` (with `limit`: exact above it, a bound ≤ limit at or
+        below it), sampled a slice of rows at a time."""
+        rows = np.arange(self.times.size) if rows is None else rows
         errors = [
-            self.error_at(rows[part], self.stack.sample(samplers, self.times[part]), limit)
+            self.error_at(rows[part], self.stack.sample(samplers, self.times[rows[part]]), limit)
             for part in self.slices(rows.size)
         ]
         return np.concatenate(errors) if errors else np.zeros(0)

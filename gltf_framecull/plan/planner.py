@@ -41,6 +41,8 @@ FIT_STRETCH, FIT_REPAIRS = 1.6, 8
 # Each repair measures the whole animation again: on short clips, where a fit gains a
 # frame or two, the keys stay the kept frames' own values.
 FIT_MIN_FRAMES = 100
+# After a repair, the rows re-measured: those within this many kept keys of a change.
+FIT_REACH = 12
 
 
 def frame_scores(
@@ -107,15 +109,35 @@ def _select_fitted(
     evaluator.limit = limit * FIT_STRETCH
     plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
     plan.fitted, plan.pinned = True, np.zeros(plan.frames.size, bool)
+    errors, rows = np.zeros(evaluator.times.size), None  # rows: all of them, first
     for _ in range(FIT_REPAIRS):
         new = new_samplers(asset, plan, True)
         rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
-        errors = evaluator.errors_of(rebuilt, limit)
+        errors[rows if rows is not None else slice(None)] = evaluator.errors_of(
+            rebuilt, limit, rows
+        )
         if errors.max(initial=0.0) <= limit:
             return
+        kept, pinned = plan.kept.copy(), plan.pinned.copy()
         if not repair_fit(plan, errors, limit):
             break
+        rows = _rows_near(plan, (plan.kept != kept) | (plan.pinned != pinned), evaluator.parts)
     plan.fitted, plan.pinned = False, None
+
+
+def _rows_near(plan: AnimationPlan, changed: np.ndarray, parts: int) -> np.ndarray:
+    """The evaluation rows within FIT_REACH kept keys of the changed frames [F] bool: where
+    refitting after a repair moves the keys by more than 2^−FIT_REACH of the change (the
+    fit's influence decays by about 0.27 per key, 0.5 at worst; the written file is
+    measured whole anyway)."""
+    keys = np.flatnonzero(plan.kept)
+    at = np.searchsorted(keys, np.flatnonzero(changed))
+    first = keys[np.clip(at - FIT_REACH, 0, keys.size - 1)] * parts
+    last = keys[np.clip(at + FIT_REACH, 0, keys.size - 1)] * parts
+    cover = np.zeros(parts * (plan.frames.size - 1) + 2, np.int64)  # +1 from first, −1 after last
+    np.add.at(cover, first, 1)
+    np.add.at(cover, last + 1, -1)
+    return np.flatnonzero(np.cumsum(cover)[:-1] > 0)
 
 
 def _plan_within_bound(
