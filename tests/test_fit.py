@@ -14,7 +14,7 @@ import pytest
 from reference import vertex_error
 
 from gltf_framecull import cull
-from gltf_framecull.anim.fit import fit_keys, fit_samplers
+from gltf_framecull.anim.fit import fit_keys, fit_samplers, solve_tridiagonal
 from gltf_framecull.anim.quaternion import normalize
 from gltf_framecull.plan import planner
 from gltf_framecull.plan.state import AnimationPlan, repair_fit
@@ -186,3 +186,27 @@ def test_remeasuring_near_the_repairs_answers_as_remeasuring_everything(
     cull(dancer, everywhere, keys="shared")
     assert calls and all(calls)
     assert near.read_bytes() == everywhere.read_bytes()
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 7, 64, 1000])
+def test_solve_tridiagonal_against_a_dense_solve(count: int) -> None:
+    """Parallel cyclic reduction against numpy's dense solve, on random diagonally dominant
+    systems of every size class (1 row, odd, a power of two, large), several columns."""
+    rng = np.random.default_rng(count)
+    lower, upper = rng.uniform(-1, 1, count), rng.uniform(-1, 1, count)
+    diagonal = np.abs(lower) + np.abs(upper) + rng.uniform(0.1, 1.0, count)
+    rhs = rng.normal(size=(count, 3))
+    dense = np.diag(diagonal) + np.diag(lower[1:], -1) + np.diag(upper[:-1], 1)
+    np.testing.assert_allclose(
+        solve_tridiagonal(lower, diagonal, upper, rhs), np.linalg.solve(dense, rhs), atol=1e-10
+    )
+
+
+def test_solve_tridiagonal_falls_back_where_reduction_breaks_down() -> None:
+    """[[0, 1], [1, 0]] x = r needs pivoting: the reduction divides by the zero diagonal,
+    its residual is not finite, and the banded solve (which pivots) gives x = (r1, r0)."""
+    with np.errstate(all="ignore"):
+        x = solve_tridiagonal(
+            np.array([0.0, 1.0]), np.zeros(2), np.array([1.0, 0.0]), np.array([[2.0], [5.0]])
+        )
+    np.testing.assert_allclose(x, [[5.0], [2.0]])
