@@ -16,6 +16,7 @@ from reference import vertex_error
 from gltf_framecull import cull
 from gltf_framecull.anim.fit import fit_keys, fit_samplers, solve_tridiagonal
 from gltf_framecull.anim.quaternion import normalize
+from gltf_framecull.measure.metrics import AnimationEvaluator
 from gltf_framecull.plan import planner
 from gltf_framecull.plan.state import AnimationPlan, repair_fit
 
@@ -210,3 +211,20 @@ def test_solve_tridiagonal_falls_back_where_reduction_breaks_down() -> None:
             np.array([0.0, 1.0]), np.zeros(2), np.array([1.0, 0.0]), np.array([[2.0], [5.0]])
         )
     np.testing.assert_allclose(x, [[5.0], [2.0]])
+
+
+def test_the_final_measure_repairs_fitted_keys_the_planner_did_not(
+    dancer: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the planner's own measure of the fitted keys blinded (it sees no error, so it
+    keeps the frames chosen against 1.6 × the limit), the written file's final measure
+    still repairs them (steps.measure_and_repair, repair_fit): the independent reference
+    finds the output within the bound, and no warning says otherwise."""
+    def blind(self, samplers, limit=None, rows=None):
+        return np.zeros(self.times.size if rows is None else rows.size)
+
+    monkeypatch.setattr(AnimationEvaluator, "errors_of", blind)
+    out = tmp_path / "repaired.glb"
+    report = cull(dancer, out, keys="shared")
+    assert not report.warnings
+    assert vertex_error(dancer, out, 0, per_interval=8) <= report.error_bound
