@@ -109,13 +109,14 @@ def _select_fitted(
     evaluator.limit = limit * FIT_STRETCH
     plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
     plan.fitted, plan.pinned = True, np.zeros(plan.frames.size, bool)
-    errors, rows = np.zeros(evaluator.times.size), None  # rows: all of them, first
+    errors, rows = None, None  # measured at every row first, then near each repair
     for _ in range(FIT_REPAIRS):
         new = new_samplers(asset, plan, True)
         rebuilt = {i: Sampler(n.times, n.values, n.interpolation, n.path) for i, n in new.items()}
-        errors[rows if rows is not None else slice(None)] = evaluator.errors_of(
-            rebuilt, limit, rows
-        )
+        if errors is None:
+            errors = evaluator.errors_of(rebuilt, limit)
+        else:
+            errors[rows] = evaluator.errors_of(rebuilt, limit, rows)
         if errors.max(initial=0.0) <= limit:
             return
         kept, pinned = plan.kept.copy(), plan.pinned.copy()
