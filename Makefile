@@ -20,7 +20,7 @@ $(NODE_TOOLS): tests/js/package.json tests/js/package-lock.json
 	touch $@
 
 $(FIXTURES): fixtures/generate.py fixtures/faces.py fixtures/layouts.py fixtures/textured.py \
-		fixtures/gltfmath.py fixtures/gltfwriter.py $(STAMP)
+		fixtures/quantized.py fixtures/rigid.py fixtures/gltfmath.py fixtures/gltfwriter.py $(STAMP)
 	$(BIN)/python fixtures/generate.py fixtures
 
 fixtures: $(FIXTURES)
