@@ -106,7 +106,8 @@ def test_fitted_rotations_are_unit_and_follow_the_shorter_way() -> None:
 
 def plan_of(kept: list[bool]) -> AnimationPlan:
     frames = np.arange(len(kept), dtype=float)
-    return AnimationPlan(0, {}, frames, np.array(kept), set())
+    pinned = np.zeros(len(kept), bool)
+    return AnimationPlan(0, {}, frames, np.array(kept), set(), fitted=True, pinned=pinned)
 
 
 def test_repair_restores_the_removed_frame_nearest_the_worst_time() -> None:

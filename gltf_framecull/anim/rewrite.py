@@ -63,6 +63,8 @@ def is_constant(sampler: Sampler) -> bool:
 
 def values_at(sampler: Sampler, times: np.ndarray) -> np.ndarray:
     """The sampler at `times` [K] → [K, C], with its own keys copied exactly where they match."""
+    if sampler.times.size == times.size and np.array_equal(sampler.times, times):
+        return sampler.key_values.copy()  # a key at every time
     values = sample(sampler, times)
     index = np.clip(np.searchsorted(sampler.times, times), 0, sampler.times.size - 1)
     exact = np.abs(sampler.times[index] - times) <= 1e-9

@@ -35,7 +35,7 @@ class AnimationPlan:
     selection: Selection | None = None
     per_channel: dict[int, NewSampler] | None = None  # own keys per sampler, when chosen
     fitted: bool = False  # kept keys' values fitted to every frame (anim/fit.py)
-    pinned: np.ndarray | None = None  # [F] bool: kept frames whose keys stay as they were
+    pinned: np.ndarray | None = None  # [F] bool, set when fitted: keys kept as they were
     quantized: dict[int, int] = field(default_factory=dict)  # sampler → normalized type
     sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
     deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
@@ -96,27 +96,18 @@ def new_samplers(
     return stored_as(new, plan.quantized)
 
 
-def _at_frames(sampler: Sampler, frames: np.ndarray) -> np.ndarray:
-    """A sampler's values [F, C] at the animation's frames (its own keys when it has a key
-    at every frame)."""
-    if sampler.times.size == frames.size and np.array_equal(sampler.times, frames):
-        return sampler.key_values
-    return values_at(sampler, frames)
-
-
 def _fit(plan: AnimationPlan, new: dict[int, NewSampler], kept_times: np.ndarray) -> None:
     """Replace the values of the samplers rebuilt from the kept frames (LINEAR keys at
     every kept frame) by the fitted ones (anim/fit.py)."""
     rebuilt = {
-        i: (plan.samplers[i].path, _at_frames(plan.samplers[i], plan.frames))
+        i: (plan.samplers[i].path, values_at(plan.samplers[i], plan.frames))
         for i in sorted(plan.dense)
         if new[i].interpolation == "LINEAR"
         and not new[i].constant
         and new[i].times.size == kept_times.size
         and np.array_equal(new[i].times, kept_times)
     }
-    pinned = plan.pinned if plan.pinned is not None else np.zeros(plan.frames.size, bool)
-    for index, keys in fit_samplers(plan.frames, plan.kept, pinned, rebuilt).items():
+    for index, keys in fit_samplers(plan.frames, plan.kept, plan.pinned, rebuilt).items():
         new[index] = replace(new[index], values=keys)
 
 
@@ -175,8 +166,6 @@ def repair_fit(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> bool:
     values (anim/fit.py). False when there was nothing left to restore or pin."""
     parts = _parts(plan, per_time)
     rows = np.flatnonzero(per_time > bound)
-    if plan.pinned is None:
-        plan.pinned = np.zeros(plan.frames.size, bool)
     span = np.searchsorted(np.flatnonzero(plan.kept), rows // parts, side="right")
     order = np.lexsort((-per_time[rows], span))  # by span, the worst time first
     worst = rows[order][np.concatenate([[True], np.diff(span[order]) > 0])] if rows.size else rows
