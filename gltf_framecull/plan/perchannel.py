@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..anim.quaternion import angle_between, normalize
-from ..anim.sample import Channel, Sampler, interpolate, midpoints, sample
+from ..anim.sample import Channel, Sampler, interpolate
 from ..anim.select import select_within_bound, span_rows
 from ..gltf.scene import chain_maxima, depth_levels
 from ..measure.probes import Probes, probe_positions
@@ -151,6 +151,80 @@ def channel_error(
     return np.sum(np.abs(rebuilt - original), axis=-1)
 
 
+class Curves:
+    """LINEAR samplers of one path laid end to end, to be simplified against any tolerances
+    (`kept`): the original at every key and midpoint, and the removal order, computed once.
+
+    Rows: curve i's keys and midpoints (2 K_i − 1 rows) and one unused row after it, so
+    key g of the joined keys is row 2g and the midpoint after it row 2g + 1.
+    """
+
+    def __init__(self, samplers: list[Sampler], ranks: list[np.ndarray]) -> None:
+        self.path = samplers[0].path if samplers else ""
+        sizes = np.array([s.times.size for s in samplers], np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        self.sizes = sizes
+        self.times = np.concatenate([s.times for s in samplers]) if samplers else np.zeros(0)
+        values = np.concatenate([s.values for s in samplers]) if samplers else np.zeros((0, 1))
+        self.unit = self.path == "rotation"  # keys normalized once, their slerps unit
+        self.values = normalize(values) if self.unit else values
+        keys = self.times.size
+        inside = np.ones(max(keys - 1, 0), dtype=bool)  # key g and g + 1 on the same curve
+        inside[(self.starts + sizes - 1)[:-1]] = False
+        pairs = np.flatnonzero(inside)
+        self.evaluation = np.full(max(2 * keys - 1, 0), np.nan)
+        self.evaluation[0::2] = self.times
+        self.evaluation[2 * pairs + 1] = (self.times[pairs] + self.times[pairs + 1]) / 2
+        self.original = np.full((self.evaluation.size, self.values.shape[1]), np.nan)
+        self.original[0::2] = self.values
+        self.original[2 * pairs + 1] = self._rebuilt(2 * pairs + 1, pairs, pairs + 1)
+        self.fixed = np.zeros(keys, dtype=bool)
+        self.fixed[self.starts] = self.fixed[self.starts + sizes - 1] = True
+        curves = len(samplers)
+        self.order = (
+            np.concatenate(ranks).astype(np.int64) * curves + np.repeat(np.arange(curves), sizes)
+            if samplers
+            else np.zeros(0, np.int64)
+        )
+
+    def _rebuilt(self, rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Values [R, C] at evaluation rows [R] interpolated between keys a [R] and b [R]."""
+        times = self.times
+        u = (self.evaluation[rows] - times[a]) / (times[b] - times[a])
+        return interpolate(self.path, self.values[a], self.values[b], u, unit=self.unit)
+
+    def kept(self, tolerances: np.ndarray | list[float]) -> list[np.ndarray]:
+        """Kept keys ([K_i] bool each), each curve within its own tolerance (channel units),
+        keys removed in the order of its rank; checked at every key and midpoint."""
+        if not self.sizes.size:
+            return []
+        limit = np.repeat(np.asarray(tolerances, dtype=float), self.sizes)
+
+        def row_errors(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            """Error [R] at evaluation rows [R] rebuilt between keys a [R] and b [R]."""
+            error = np.empty(rows.size)
+            for start in range(0, rows.size, SPAN_ROWS):
+                part = slice(start, start + SPAN_ROWS)
+                rebuilt = self._rebuilt(rows[part], a[part], b[part])
+                error[part] = channel_error(
+                    self.path, rebuilt, self.original[rows[part]], self.unit
+                )
+            return error
+
+        def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+            # at the removed key first (key k is row 2k): most removals that fail, fail there
+            error = row_errors(2 * frames, before, after)
+            within = error <= limit[frames]
+            if within.any():
+                rows, owner, offsets = span_rows(before[within], after[within])
+                spans = row_errors(rows, before[within][owner], after[within][owner])
+                error[within] = np.maximum.reduceat(spans, offsets)
+            return error
+
+        kept = select_within_bound(self.order, span_error, limit, self.fixed)
+        return np.split(kept, self.starts[1:])
+
+
 def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[float]) -> list:
     """Kept keys ([K_i] bool each) of LINEAR samplers of one path, each within its own
     tolerance (channel units), removing keys in the order of its rank [K_i]; the error is
@@ -160,50 +234,4 @@ def simplify(samplers: list[Sampler], ranks: list[np.ndarray], tolerances: list[
     first and last keys fixed, so every round is vectorized over all of them; each curve's
     result is the one it would get alone.
     """
-    if not samplers:
-        return []
-    path = samplers[0].path
-    sizes = np.array([s.times.size for s in samplers])
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    times = np.concatenate([s.times for s in samplers])
-    values = np.concatenate([s.values for s in samplers])
-    unit = path == "rotation"  # keys normalized once here, and the slerps between them unit
-    if unit:
-        values = normalize(values)
-    # Rows: curve i's keys and midpoints (2 K_i − 1 rows), one unused row between curves.
-    parts = []
-    for sampler in samplers:
-        parts += [sample(sampler, midpoints(sampler.times)), values[:1] * np.nan]
-    original = np.concatenate(parts[:-1])
-    evaluation = np.concatenate(
-        [np.concatenate([midpoints(s.times), [np.nan]]) for s in samplers]
-    )[:-1]
-    fixed = np.zeros(times.size, dtype=bool)
-    fixed[starts] = fixed[starts + sizes - 1] = True
-    order = np.concatenate(ranks).astype(np.int64) * len(samplers) + np.repeat(
-        np.arange(len(samplers)), sizes
-    )
-    limit = np.repeat(np.asarray(tolerances, dtype=float), sizes)
-
-    def row_errors(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Error [R] at evaluation rows [R] rebuilt between keys a [R] and b [R]."""
-        error = np.empty(rows.size)
-        for start in range(0, rows.size, SPAN_ROWS):
-            part = slice(start, start + SPAN_ROWS)
-            u = (evaluation[rows[part]] - times[a[part]]) / (times[b[part]] - times[a[part]])
-            rebuilt = interpolate(path, values[a[part]], values[b[part]], u, unit=unit)
-            error[part] = channel_error(path, rebuilt, original[rows[part]], unit)
-        return error
-
-    def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
-        # at the removed key first (key k is row 2k): most removals that fail, fail there
-        error = row_errors(2 * frames, before, after)
-        within = error <= limit[frames]
-        if within.any():
-            rows, owner, offsets = span_rows(before[within], after[within])
-            spans = row_errors(rows, before[within][owner], after[within][owner])
-            error[within] = np.maximum.reduceat(spans, offsets)
-        return error
-
-    kept = select_within_bound(order, span_error, limit, fixed)
-    return np.split(kept, starts[1:])
+    return Curves(samplers, ranks).kept(tolerances)

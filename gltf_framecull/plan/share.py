@@ -36,16 +36,22 @@ def sampler_bytes(new: dict[int, NewSampler]) -> int:
     return sum(len(t) for t in times) + outputs
 
 
-def _attempt_samplers(
-    asset: Asset,
-    plan: AnimationPlan,
-    geometry: Geometry,
-    rank: np.ndarray,
-    share: float,
-    lossless: dict[int, NewSampler],
-) -> dict[int, NewSampler]:
-    """Every LINEAR sampler simplified on its own tolerance: `share` of the bound (scene
-    units) split along its chain and divided by how far its values move the probes."""
+@dataclass
+class ChannelCurves:
+    """The LINEAR samplers of one path and width, laid end to end (perchannel.Curves), and
+    each one's tolerance per unit of share [S] (1 / (chain depth × displacement scale))."""
+
+    indices: list[int]
+    curves: perchannel.Curves
+    per_share: np.ndarray
+
+
+def channel_curves(
+    asset: Asset, plan: AnimationPlan, geometry: Geometry, rank: np.ndarray, lossless: dict
+) -> list[ChannelCurves]:
+    """Every LINEAR sampler that per-channel keys simplify (not constant, ≥ 3 keys), grouped
+    by path and width, with its key ranks and tolerance factor; computed once per animation,
+    since only the share changes from one attempt to the next."""
     chans = channels(asset.gltf["animations"][plan.index])
     depths = perchannel.chain_depths(asset.gltf, chans)
     groups: dict[tuple[str, int], list[tuple[int, np.ndarray, float]]] = {}
@@ -60,23 +66,38 @@ def _attempt_samplers(
         scale = perchannel.displacement_scale(
             channel, geometry.probes, geometry.arms, geometry.rest, geometry.parents
         )
-        tolerance = share / depths[channel.node] / max(scale, 1e-12)
         key_rank = rank[
             np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
         ]
         width = sampler.values.shape[1]
         groups.setdefault((sampler.path, width), []).append(
-            (channel.sampler, key_rank, tolerance)
+            (channel.sampler, key_rank, 1.0 / depths[channel.node] / max(scale, 1e-12))
         )
+    return [
+        ChannelCurves(
+            [index for index, _, _ in members],
+            perchannel.Curves(
+                [plan.samplers[index] for index, _, _ in members],
+                [key_rank for _, key_rank, _ in members],
+            ),
+            np.array([factor for _, _, factor in members]),
+        )
+        for members in groups.values()
+    ]
+
+
+def _attempt_samplers(
+    plan: AnimationPlan,
+    groups: list[ChannelCurves],
+    share: float,
+    lossless: dict[int, NewSampler],
+) -> dict[int, NewSampler]:
+    """Every LINEAR sampler simplified on its own tolerance: `share` of the bound (scene
+    units) split along its chain and divided by how far its values move the probes."""
     new = dict(lossless)
-    for members in groups.values():
-        indices = [index for index, _, _ in members]
-        kept_keys = perchannel.simplify(
-            [plan.samplers[i] for i in indices],
-            [key_rank for _, key_rank, _ in members],
-            [tolerance for _, _, tolerance in members],
-        )
-        for index, kept in zip(indices, kept_keys, strict=True):
+    for group in groups:
+        kept_keys = group.curves.kept(share * group.per_share)
+        for index, kept in zip(group.indices, kept_keys, strict=True):
             sampler = plan.samplers[index]
             values = sampler.values[kept]
             if sampler.path == "rotation":
@@ -87,16 +108,15 @@ def _attempt_samplers(
 
 @dataclass
 class ShareSearch:
-    """One animation's share search: its plan, what it is measured with, the bound."""
+    """One animation's share search: its plan, what it is measured with, the bound, its
+    curves."""
 
-    asset: Asset
     plan: AnimationPlan
-    geometry: Geometry
-    rank: np.ndarray
     evaluator: AnimationEvaluator
     target: float  # the bound × SELECTION_MARGIN (scene units)
     beat_bytes: int | None
     lossless: dict[int, NewSampler]
+    groups: list[ChannelCurves]
 
     def attempt(
         self, factor: float, bytes_first: bool
@@ -107,9 +127,7 @@ class ShareSearch:
         not beat `beat_bytes`: with `bytes_first` not measured (NaN); otherwise measured
         only as far as `target / SHARE_STEP` (above it a larger share is not tried, so no
         share up to this one can win: the search ends, `per_channel_samplers`)."""
-        new = _attempt_samplers(
-            self.asset, self.plan, self.geometry, self.rank, self.target * factor, self.lossless
-        )
+        new = _attempt_samplers(self.plan, self.groups, self.target * factor, self.lossless)
         new = stored_as(new, self.plan.quantized)
         loses = self.loses(new)
         if bytes_first and loses:
@@ -144,7 +162,8 @@ def per_channel_samplers(
     bound to try a larger share ends the search too."""
     target = bound * SELECTION_MARGIN
     lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
-    search = ShareSearch(asset, plan, geometry, rank, evaluator, target, beat_bytes, lossless)
+    groups = channel_curves(asset, plan, geometry, rank, lossless)
+    search = ShareSearch(plan, evaluator, target, beat_bytes, lossless, groups)
     factor, best = SHARE_START, None
     low, high = 0.0, np.inf  # largest share that passed or cannot win; smallest that failed
     for _ in range(SHARE_ATTEMPTS):
