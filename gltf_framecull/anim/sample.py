@@ -149,7 +149,10 @@ def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndar
         return values[k]
     k, u = _segments(sampler.times, t)
     if sampler.interpolation == "LINEAR":
-        return interpolate(sampler.path, values[k], values[k + 1], u, renormalize)
+        unit = renormalize and sampler.path == "rotation" and t.size > values.shape[0]
+        if unit:  # each key normalized once rather than twice per time: the same bits
+            values = normalize(values.reshape(values.shape[0], -1, 4)).reshape(values.shape)
+        return interpolate(sampler.path, values[k], values[k + 1], u, renormalize, unit)
     span = (sampler.times[k + 1] - sampler.times[k])[:, None]
     u = u[:, None]
     u2, u3 = u * u, u * u * u

@@ -46,15 +46,18 @@ def _holds_integer(value: Any) -> bool:
 
 
 def _extension_objects(value: Any) -> Iterator[tuple[str, Any]]:
-    """Every (extension name, extension object) anywhere in the document."""
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if key == "extensions" and isinstance(item, dict):
-                yield from item.items()
-            yield from _extension_objects(item)
-    elif isinstance(value, list):
-        for item in value:
-            yield from _extension_objects(item)
+    """Every (extension name, extension object) anywhere in the document (in no particular
+    order; one walk with a stack, scalars and number arrays skipped)."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, dict):
+            extensions = item.get("extensions")
+            if isinstance(extensions, dict):
+                yield from extensions.items()
+            stack.extend(v for v in item.values() if isinstance(v, dict | list))
+        elif isinstance(item, list):
+            stack.extend(v for v in item if isinstance(v, dict | list))
 
 
 def hidden_reference_extensions(doc: dict[str, Any]) -> list[str]:

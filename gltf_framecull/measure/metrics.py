@@ -21,7 +21,7 @@ import numpy as np
 from ..anim.pose import joint_positions, tracked_nodes, world_matrices
 from ..anim.quantize import quantized as quantized_values
 from ..anim.quantize import stored_values
-from ..anim.quaternion import slerp
+from ..anim.quaternion import normalize, slerp
 from ..anim.sample import (
     Sampler,
     channels,
@@ -278,6 +278,8 @@ class AnimationEvaluator(Poser):
         rounded = [k for k, i in enumerate(turning) if i in quantized]
         if rounded:
             self._frame_rotation[:, rounded] = quantized_values(self._frame_rotation[:, rounded])
+        # normalized once here (slerp would normalize both keys of every row): the same bits
+        self._frame_rotation = normalize(self._frame_rotation)
         self._frame_other = at_frames.other[:, self._columns]
         start = 0
         for index in sorted(dense):
@@ -305,7 +307,7 @@ class AnimationEvaluator(Poser):
         values = self.base_values.take(rows)
         if self._slots.size:
             a, b = self._frame_rotation[before], self._frame_rotation[after]
-            values.rotation[:, self._slots] = slerp(a, b, u[:, None])
+            values.rotation[:, self._slots] = slerp(a, b, u[:, None], unit=True)
         if self._columns.size:
             a, b = self._frame_other[before], self._frame_other[after]
             values.other[:, self._columns] = a + (b - a) * u[:, None]
