@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 from pathlib import Path
 
@@ -100,6 +101,52 @@ def test_selection_removes_in_rank_order_while_the_span_passes() -> None:
     np.testing.assert_array_equal(np.flatnonzero(kept), [0, 6, 10])
     loose = select_within_bound(np.arange(11), span_error, 10.0)
     np.testing.assert_array_equal(np.flatnonzero(loose), [0, 10])
+
+
+def test_screened_selection_measures_each_removal_whole_and_fewer_spans() -> None:
+    """With a screen (the error at the candidate's own frame), the whole span is measured
+    only for candidates the round would remove: every span between the kept frames is within
+    the bound (checked here independently, over every frame and midpoint), about as many
+    frames are kept as without the screen, and far fewer span rows are measured."""
+    rng = np.random.default_rng(5)
+    times = np.arange(400.0)
+    x = np.cumsum(np.cumsum(rng.normal(0, 0.02, times.size)))  # a smooth random walk
+    grid = np.arange(0, times.size - 0.5, 0.5)  # frames and midpoints
+    curve = np.interp(grid, times, x)
+    measured = {"rows": 0}
+
+    def errors_at(rows: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        measured["rows"] += rows.size
+        t = grid[rows]
+        u = (t - before) / (after - before)
+        return np.abs(x[before] + (x[after] - x[before]) * u - curve[rows])
+
+    def spans(frames, before, after, skip_own):
+        error = np.zeros(frames.size)
+        for k, (f, a, b) in enumerate(zip(frames, before, after, strict=True)):
+            rows = np.arange(2 * a + 1, 2 * b)
+            rows = rows[rows != 2 * f] if skip_own else rows
+            error[k] = errors_at(rows, np.full(rows.size, a), np.full(rows.size, b)).max()
+        return error
+
+    rank = np.argsort(np.argsort(rng.permutation(times.size)))
+    bound = 0.05
+    plain = select_within_bound(rank, lambda f, a, b: spans(f, a, b, False), bound)
+    plain_rows, measured["rows"] = measured["rows"], 0
+    screened = select_within_bound(
+        rank,
+        lambda f, a, b: spans(f, a, b, True),
+        bound,
+        screen=lambda f, a, b: errors_at(2 * f, a, b),
+    )
+    kept = np.flatnonzero(screened)
+    for a, b in itertools.pairwise(kept):
+        rows = np.arange(2 * a, 2 * b + 1)
+        line = np.interp(grid[rows], [a, b], [x[a], x[b]])
+        assert np.abs(line - curve[rows]).max() <= bound
+    assert abs(int(screened.sum()) - int(plain.sum())) <= 0.02 * plain.sum()
+    assert plain.sum() < 0.5 * times.size  # the bound removes frames
+    assert measured["rows"] < 0.8 * plain_rows
 
 
 @pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])

@@ -131,15 +131,25 @@ def select_within_bound(
     span_error: SpanError,
     bound: float | np.ndarray,
     fixed: np.ndarray | None = None,
+    screen: SpanError | None = None,
 ) -> np.ndarray:
     """Remove as many frames as the bound allows, in the order of `rank`. Returns kept [F].
 
     `span_error(frames, before, after)` gives, for each candidate frame, the largest error
     over the times between its kept neighbours `before` and `after` when it is removed
-    (everything else as it is). Each round evaluates every candidate whose neighbours
-    changed (vectorized in `span_error`), then removes the passing candidates that rank
-    lower than their passing neighbours, so no two neighbours go in the same round and every
+    (everything else as it is). Each round removes the passing candidates that rank lower
+    than their passing neighbours, so no two neighbours go in the same round and every
     check stays valid. Rounds repeat until no candidate passes.
+
+    Without `screen`, every candidate whose neighbours changed is measured by `span_error`
+    (vectorized over them). With `screen`, a cheaper measure at part of each span (e.g. the
+    candidate's own frame, where most failing removals fail), those candidates are screened
+    first: one over the bound there fails; one within it passes provisionally, and
+    `span_error` (which may then skip what `screen` measured: the candidate's error is the
+    larger of the two) is asked only of the provisional candidates that the round would
+    remove, again until every one the round removes is measured whole. A removal is thus
+    always checked over its whole span, but a candidate that a lower-ranking neighbour's
+    removal changes again is not measured whole first.
 
     `bound` may be one value or one per frame [F]; `fixed` [F] bool marks frames that are
     never removed besides the first and last (several curves laid end to end).
@@ -152,25 +162,37 @@ def select_within_bound(
     # ranks the lowest passing candidate is always picked, so every round removes a frame
     rank = np.argsort(np.argsort(rank, kind="stable"), kind="stable")
     error = np.full(frames, np.inf)
+    whole = np.ones(frames, dtype=bool)  # error[f] is over f's whole span (not a screen)
     movable = np.ones(frames, dtype=bool) if fixed is None else ~fixed
     movable[[0, frames - 1]] = False
     limit = np.broadcast_to(np.asarray(bound, dtype=float), (frames,))
     dirty = movable.copy()
+    last = np.iinfo(np.int64).max
     while True:
         positions = np.flatnonzero(kept)
         inner = positions[1:-1]
         before, after = positions[:-2], positions[2:]
-        check = dirty[inner]
-        if check.any():
-            error[inner[check]] = span_error(inner[check], before[check], after[check])
+        check = np.flatnonzero(dirty[inner])
+        if check.size:
+            measure = span_error if screen is None else screen
+            error[inner[check]] = measure(inner[check], before[check], after[check])
+            whole[inner[check]] = screen is None
             dirty[inner[check]] = False
-        passing = error[inner] <= limit[inner]
-        if not passing.any():
+        while True:
+            passing = error[inner] <= limit[inner]
+            key = np.where(passing, rank[inner], last)
+            left = np.concatenate([[last], key[:-1]])
+            right = np.concatenate([key[1:], [last]])
+            picked = passing & (key < left) & (key < right)
+            unmeasured = np.flatnonzero(picked & ~whole[inner])
+            if not unmeasured.size:
+                break
+            candidates = inner[unmeasured]
+            span = span_error(candidates, before[unmeasured], after[unmeasured])
+            error[candidates] = np.maximum(error[candidates], span)
+            whole[candidates] = True
+        if not picked.any():
             return kept
-        key = np.where(passing, rank[inner], np.iinfo(np.int64).max)
-        left = np.concatenate([[np.iinfo(np.int64).max], key[:-1]])
-        right = np.concatenate([key[1:], [np.iinfo(np.int64).max]])
-        picked = passing & (key < left) & (key < right)
         removed = inner[picked]
         kept[removed] = False
         neighbours = np.concatenate([before[picked], after[picked]])

@@ -367,15 +367,35 @@ class AnimationEvaluator(Poser):
         candidate that fails reports a value above the limit, one that passes a bound ≤ it.
 
         Most candidates that fail do so at their own frame, where the interpolation is
-        furthest from the key it drops: every candidate is measured there first, and only
-        those within the limit there are measured over their whole span."""
+        furthest from the key it drops: every candidate is measured there first
+        (`frame_error`), and only those within the limit there over the rest of their span
+        (`rest_error`). The selection calls the two itself (select_within_bound's screen)."""
         if self.limit is None:
             return self.interval_error(before, after)
-        error = self._row_errors(self.parts * frames, before, after, self.limit)
-        within = error <= self.limit
-        if within.any():
-            error[within] = self.interval_error(before[within], after[within], self.limit)
+        error = self.frame_error(frames, before, after)
+        within = np.flatnonzero(error <= self.limit)
+        if within.size:
+            rest = self.rest_error(frames[within], before[within], after[within])
+            error[within] = np.maximum(error[within], rest)
         return error
+
+    def frame_error(self, frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """[C] the probe error at each candidate's own frame once it is removed (with
+        `self.limit`: exact above it, a bound ≤ it at or below it)."""
+        return self._row_errors(self.parts * frames, before, after, self.limit)
+
+    def rest_error(self, frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """[C] the largest probe error over the evaluation times strictly between each
+        candidate's neighbours but its own frame (`frame_error`), once it is removed (with
+        `self.limit`: exact above it, a bound ≤ it at or below it; 0 for a span whose only
+        inner time is the frame, which parts ≥ 2 never gives)."""
+        rows, owner, offsets = span_rows(before, after, self.parts)
+        others = np.flatnonzero(rows != self.parts * frames[owner])
+        distance = np.zeros(rows.size)
+        distance[others] = self._row_errors(
+            rows[others], before[owner[others]], after[owner[others]], self.limit
+        )
+        return np.maximum.reduceat(distance, offsets)
 
     def interval_error(
         self, before: np.ndarray, after: np.ndarray, limit: float | None = None

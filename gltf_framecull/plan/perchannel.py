@@ -211,17 +211,18 @@ class Curves:
                 )
             return error
 
-        def span_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        def key_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
             # at the removed key first (key k is row 2k): most removals that fail, fail there
-            error = row_errors(2 * frames, before, after)
-            within = error <= limit[frames]
-            if within.any():
-                rows, owner, offsets = span_rows(before[within], after[within])
-                spans = row_errors(rows, before[within][owner], after[within][owner])
-                error[within] = np.maximum.reduceat(spans, offsets)
-            return error
+            return row_errors(2 * frames, before, after)
 
-        kept = select_within_bound(self.order, span_error, limit, self.fixed)
+        def rest_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+            rows, owner, offsets = span_rows(before, after)
+            others = np.flatnonzero(rows != 2 * frames[owner])
+            error = np.zeros(rows.size)
+            error[others] = row_errors(rows[others], before[owner[others]], after[owner[others]])
+            return np.maximum.reduceat(error, offsets)
+
+        kept = select_within_bound(self.order, rest_error, limit, self.fixed, screen=key_error)
         return np.split(kept, self.starts[1:])
 
 

@@ -98,6 +98,14 @@ def _evaluator(asset: Asset, plan: AnimationPlan, geometry: Geometry) -> Animati
     )
 
 
+def _select(rank: np.ndarray, evaluator: AnimationEvaluator) -> np.ndarray:
+    """Shared frames within `evaluator.limit`, removed in the order of `rank`: candidates
+    screened at their own frame, measured whole when they would be removed."""
+    return select_within_bound(
+        rank, evaluator.rest_error, evaluator.limit, screen=evaluator.frame_error
+    )
+
+
 def _select_fitted(
     asset: Asset, plan: AnimationPlan, evaluator: AnimationEvaluator, rank: np.ndarray, limit: float
 ) -> None:
@@ -107,7 +115,7 @@ def _select_fitted(
     pinned (state.repair_fit), at most FIT_REPAIRS times; `plan.fitted` stays False when
     that does not reach the limit (the caller then selects without fitting)."""
     evaluator.limit = limit * FIT_STRETCH
-    plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
+    plan.kept = _select(rank, evaluator)
     plan.fitted, plan.pinned = True, np.zeros(plan.frames.size, bool)
     errors, rows = None, None  # measured at every row first, then near each repair
     for _ in range(FIT_REPAIRS):
@@ -170,7 +178,7 @@ def _plan_within_bound(
             _select_fitted(asset, plan, evaluator, rank, limit)
         if not plan.fitted:
             evaluator.limit = limit
-            plan.kept = select_within_bound(rank, evaluator.span_error, evaluator.limit)
+            plan.kept = _select(rank, evaluator)
     if keys != "shared":
         beat = None
         if keys != "per-channel":
