@@ -352,13 +352,14 @@ class AnimationEvaluator(Poser):
         ]
         return np.concatenate(errors) if errors else np.zeros(0)
 
-    def all_frames_error(self) -> float:
+    def all_frames_error(self, limit: float | None = None) -> float:
         """The error when every frame is kept: what LINEAR keys at every frame cost (zero
-        unless a CUBICSPLINE sampler is among the dense ones)."""
+        unless a CUBICSPLINE sampler is among the dense ones or keys are quantized; with
+        `limit`: exact above it, a bound ≤ limit at or below it)."""
         frames = np.arange(self.frames.size)
         if frames.size < 2:
             return 0.0
-        return float(self.interval_error(frames[:-1], frames[1:]).max())
+        return float(self.interval_error(frames[:-1], frames[1:], limit).max())
 
     def span_error(self, frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """For each candidate frame, the largest probe error over the evaluation times

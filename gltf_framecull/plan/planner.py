@@ -161,14 +161,14 @@ def _plan_within_bound(
         plan.quantized = quantizable(asset, plan)
     evaluator = _evaluator(asset, plan, geometry)
     splines = {i for i in plan.dense if samplers[i].interpolation == "CUBICSPLINE"}
-    if (splines or plan.quantized) and evaluator.all_frames_error() > limit:
+    if (splines or plan.quantized) and evaluator.all_frames_error(limit) > limit:
         # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE;
         # or the bound is too tight for 16-bit rotations: keep floats.
         if splines:
             plan.dense -= splines
             plan.quantized = {i: k for i, k in plan.quantized.items() if i not in splines}
         evaluator = _evaluator(asset, plan, geometry)
-        if plan.quantized and evaluator.all_frames_error() > limit:
+        if plan.quantized and evaluator.all_frames_error(limit) > limit:
             plan.quantized = {}
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
