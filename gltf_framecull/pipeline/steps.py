@@ -15,6 +15,7 @@ from typing import Any
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid
 from ..anim.stack import rest_transforms
+from ..gltf.accessors import decoded_once
 from ..gltf.compress import Compression, compression_for
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
 from ..gltf.primitives import triangle_count
@@ -194,7 +195,8 @@ def _build_and_measure(run: Run) -> None:
     """Build the output, stamp its record, serialize it once as GLB and measure what a
     reader of those bytes sees against the original."""
     run.built = build(run.original, run.plans, run.options.bounded, run.decimation, run.compression)
-    run.stamp_warning = stamp(run.built.asset, run.settings)
+    with decoded_once(run.built.asset):  # samplers share their key times: each read once
+        run.stamp_warning = stamp(run.built.asset, run.settings)
     path = run.built.asset.path.with_suffix(".glb")
     run.glb = serialize(run.built.asset, path)[path]
     try:
@@ -203,9 +205,10 @@ def _build_and_measure(run: Run) -> None:
         raise RuntimeError(f"the output fails the strict reader: {exc.problem}") from exc
     run.readback.source_dir = run.built.asset.source_dir
     probes = run.geometry.probes
-    run.errors = {
-        p.index: vertex_error(run.original, run.readback, p.index, probes) for p in run.plans
-    }
+    with decoded_once(run.readback):
+        run.errors = {
+            p.index: vertex_error(run.original, run.readback, p.index, probes) for p in run.plans
+        }
 
 
 def measure_and_repair(run: Run) -> None:
