@@ -128,6 +128,14 @@ class Poser:
         cache[(self.index, renormalize)] = (times.copy(), self.probes, whole)
         return whole
 
+    def frame_joints(self, frames: np.ndarray) -> np.ndarray | None:
+        """World positions [F, J, 3] of the tracked nodes at the animation's frames [F] (s),
+        taken from its poses at every evaluation time (`poses_at`, which the selection and
+        the re-measure then find computed); None when those do not fit CACHE_BYTES."""
+        parts = evaluation_parts(self.samplers.values())
+        posed = self.poses_at(subdivide(frames, parts))
+        return None if posed is None else posed.joints[::parts]
+
     def pose_all(self, values: Stacked, renormalize: bool = True) -> Posed:
         """`pose` of every row of `values`, a slice of rows at a time."""
         posed = [self.pose(values.take(part), renormalize) for part in self.slices(values.rows)]

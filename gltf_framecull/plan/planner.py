@@ -22,7 +22,7 @@ from ..anim.select import (
     select_within_bound,
 )
 from ..gltf.document import Asset
-from ..measure.metrics import AnimationEvaluator
+from ..measure.metrics import AnimationEvaluator, Poser
 from ..options import Options
 from .share import per_channel_samplers, sampler_bytes
 from .state import (
@@ -46,13 +46,20 @@ FIT_REACH = 12
 
 
 def frame_scores(
-    asset: Asset, index: int, samplers: dict[int, Sampler], frames: np.ndarray, parents: np.ndarray
+    asset: Asset,
+    index: int,
+    samplers: dict[int, Sampler],
+    frames: np.ndarray,
+    parents: np.ndarray,
+    positions: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The paper's scores of every frame [F]: the sum of the joint accelerations (eq. 1)
-    and their deviation (eq. 2), in scene units; NaN at the two ends."""
+    and their deviation (eq. 2), in scene units; NaN at the two ends. `positions`: the
+    tracked joints' world positions [F, J, 3] when the caller has them (else posed here)."""
     animation = asset.gltf["animations"][index]
-    world = pose(asset, animation, frames, parents, samplers)
-    positions = joint_positions(world, tracked_nodes(asset.gltf, channels(animation)))
+    if positions is None:
+        world = pose(asset, animation, frames, parents, samplers)
+        positions = joint_positions(world, tracked_nodes(asset.gltf, channels(animation)))
     accelerations = criteria.joint_accelerations(positions, frames)  # eq. (1)
     sums = criteria.acceleration_sums(accelerations)
     deviations = criteria.acceleration_deviations(accelerations)  # eq. (2)
@@ -66,7 +73,10 @@ def plan_animation(
     animation = asset.gltf["animations"][index]
     samplers = read_samplers(asset, animation)
     frames = frame_grid([s.times for s in samplers.values()])
-    sums, deviations = frame_scores(asset, index, samplers, frames, geometry.parents)
+    positions = None
+    if bound is not None:  # the original posed once at every evaluation time, for both
+        positions = Poser(asset, index, geometry.parents, geometry.probes).frame_joints(frames)
+    sums, deviations = frame_scores(asset, index, samplers, frames, geometry.parents, positions)
     if bound is None:
         selection = (
             select_by_thresholds(sums, deviations, options.ta, options.td)
