@@ -186,7 +186,7 @@ class Reference:
             values[idx] = self._elements(
                 sp.values.bufferView, sp.values.byteOffset or 0, sp.count, acc.componentType, width
             )
-        if acc.normalized:
+        if acc.normalized and acc.componentType in DIVISOR:  # no effect on FLOAT (invalid)
             values = np.maximum(values / DIVISOR[acc.componentType], -1.0)
         return values
 

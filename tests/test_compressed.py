@@ -201,10 +201,10 @@ M = f"/bufferViews/3/extensions/{EXT}"
 MESHOPT_CASES = [
     (f"{M}/byteLength", 40, f"{M}: ATTRIBUTES data cannot be decoded"),  # truncated
     (f"{M}/count", 161, f"{M}: byteStride 4 × count 161 is not the bufferView's"),
-    (f"{M}/mode", "FOO", f"{M}/mode: 'FOO' is not one of"),
+    (f"{M}/mode", "FOO", f'{M}/mode: "FOO" is not one of'),
     (f"{M}/mode", "TRIANGLES", f"{M}/count: 160 is not a multiple of 3"),
     (f"{M}/filter", "QUATERNION", f"{M}/byteStride: 4 is not a byteStride of the QUATERNION"),
-    (f"{M}/filter", "COLOR", f"{M}/filter: 'COLOR' is not one of"),  # KHR only
+    (f"{M}/filter", "COLOR", f'{M}/filter: "COLOR" is not one of'),  # KHR only
     (f"{M}/buffer", 1, f"{M}/buffer: buffer 1 is a fallback buffer"),
     (f"{M}/byteOffset", 10**6, f"{M}: bytes 1000000.."),
     (f"{M}/count", 2**28, f"{M}: byteStride 4 × count"),

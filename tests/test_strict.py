@@ -172,26 +172,27 @@ def test_no_empty_top_level_arrays_are_written(tmp_path: Path) -> None:
 # --- 4. the strict structural reader ------------------------------------------------------
 
 STRUCTURE = [
-    ("/asset", "2.0", "/asset: str where an object belongs"),
-    ("/nodes", {"a": 1}, "/nodes: dict where an array belongs"),
-    ("/nodes/0/children/0", True, "/nodes/0/children/0: True is not a valid"),
+    ("/asset", "2.0", "/asset: a string where an object belongs"),
+    ("/nodes", {"a": 1}, "/nodes: an object where an array belongs"),
+    ("/bufferViews/0", None, "/bufferViews/0: null where an object belongs"),
+    ("/nodes/0/children/0", True, "/nodes/0/children/0: true is not a valid"),
     ("/nodes/0/children/0", 1.0, "/nodes/0/children/0: 1.0 is not a valid"),
     ("/nodes/0/children/0", -1, "/nodes/0/children/0: -1 is not a valid"),
-    ("/nodes/6/mesh", None, "/nodes/6/mesh: None is not a valid"),
+    ("/nodes/6/mesh", None, "/nodes/6/mesh: null is not a valid"),
     ("/nodes/6/skin", 1, "/nodes/6/skin: 1 is not a valid index into /skins"),
-    ("/meshes/0/primitives/0/indices", "4", "/meshes/0/primitives/0/indices: '4'"),
+    ("/meshes/0/primitives/0/indices", "4", '/meshes/0/primitives/0/indices: "4"'),
     ("/animations/0/channels/0/target/node", 7, "/animations/0/channels/0/target/node: 7"),
     ("/animations/0/channels/0/sampler", 5, "/animations/0/channels/0/sampler: 5"),
     ("/accessors/0/byteOffset", -4, "/accessors/0/byteOffset: -4 is less than 0"),
     ("/accessors/0/byteOffset", 2, "/accessors/0: byteOffset 2 is not aligned"),
     ("/accessors/0/count", 41, "/accessors/0: data ends at byte 492, past bufferView 0"),
     ("/accessors/0/componentType", 5130, "/accessors/0/componentType: 5130"),
-    ("/accessors/0/type", "VEC5", "/accessors/0/type: 'VEC5'"),
+    ("/accessors/0/type", "VEC5", '/accessors/0/type: "VEC5"'),
     ("/bufferViews/0/byteStride", 6, "/bufferViews/0/byteStride: 6 is not a multiple of 4"),
     ("/bufferViews/0/byteStride", 256, "/bufferViews/0/byteStride: 256"),
     ("/bufferViews/0/byteStride", 8, "/accessors/0: byteStride 8 of bufferView 0 is less"),
     ("/bufferViews/0/byteLength", 20000, "/bufferViews/0: bytes 0..20000 run past"),
-    ("/buffers/0/byteLength", "11588", "/buffers/0/byteLength: '11588' is not an integer"),
+    ("/buffers/0/byteLength", "11588", '/buffers/0/byteLength: "11588" is not an integer'),
     ("/accessors/0/sparse", {"count": 1, "indices": {"bufferView": 4, "componentType": 5126},
                              "values": {"bufferView": 0}},
      "/accessors/0/sparse/indices/componentType: 5126"),
@@ -202,10 +203,11 @@ STRUCTURE = [
     ("/extensionsRequired", ["KHR_draco_mesh_compression"], ""),  # decoded (test_compressed.py)
     ("/extensionsRequired", ["EXT_meshopt_compression"], ""),
     ("/extras", json.loads("[" * 150 + "]" * 150), ""),  # accepted: below the depth limit
-    ("/asset/version", "1.0", "/asset/version: '1.0': only glTF 2.x"),
+    ("/asset/version", "1.0", '/asset/version: "1.0": only glTF 2.x'),
     ("/scene", 3, "/scene: 3 is not a valid index into /scenes"),
     ("/nodes/0/rotation", [0, 0, 0, 0], "/nodes/0/rotation: is the zero quaternion"),
-    ("/animations/0/channels/0/target/path", "foo", "/channels/0/target/path: 'foo' is not"),
+    ("/animations/0/channels/0/target/path", "foo",
+     '/channels/0/target/path: "foo" is not one of "translation", "rotation"'),
     ("/nodes/5/children", [0], "/nodes: the node hierarchy has a cycle"),
     ("/meshes/0/primitives/0/attributes", {"POSITION": 0, "JOINTS_0": 2},
      "/meshes/0/primitives/0/attributes: JOINTS_0 has no WEIGHTS_0 beside it"),
@@ -299,10 +301,21 @@ def test_animation_content_is_checked(
         (lambda d: set_path(d, "/accessors/7/count", 59), "output count does not match"),
         (lambda d: set_path(d, "/nodes/2/matrix", [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]),
          "/animations/0/channels/0/target: animates node 2, which has a matrix"),
+        (lambda d: d["accessors"][7].update(componentType=5125, normalized=True),
+         "/animations/0/samplers/0/output: a rotation output must be FLOAT or a normalized "
+         "BYTE, UNSIGNED_BYTE, SHORT or UNSIGNED_SHORT, not normalized UNSIGNED_INT"),
+        (lambda d: d["accessors"][11].update(componentType=5122, count=120, normalized=True),
+         "/animations/0/samplers/4/output: a translation output must be FLOAT, not normalized "
+         "SHORT"),
+        (lambda d: set_path(d, "/accessors/6/componentType", 5125),
+         "/animations/0/samplers/0/input: the input accessor is not FLOAT"),
     ],
-    ids=["count", "matrix-node"],
+    ids=["count", "matrix-node", "rotation-uint", "translation-short", "input-uint"],
 )  # fmt: skip
 def test_animation_structure_is_checked(capsys, synthetic, tmp_path, edit, expected) -> None:
+    """Keys the tool cannot read as glTF defines them (glTF 2.0 animation sampler formats:
+    FLOAT times; FLOAT translations and scales; FLOAT or normalized 8/16-bit rotations and
+    weights): refused with the place, or left as they are with --keep-invalid."""
     source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
     assert_refused(capsys, source, tmp_path / "out.glb", expected)
     assert run(capsys, source, tmp_path / "out.glb", "--keep-invalid")[0] == 0

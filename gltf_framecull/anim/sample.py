@@ -13,11 +13,16 @@ from typing import Any
 
 import numpy as np
 
-from ..gltf.accessors import read_accessor
+from ..gltf.accessors import FLOAT, NORMALIZED_DIVISOR, is_normalized, read_accessor
 from ..gltf.document import Asset, AssetError
 from .quaternion import normalize, slerp
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
+# The output formats glTF 2.0 allows per path (§3.11, animation samplers): translations and
+# scales FLOAT; rotations and morph weights FLOAT or a normalized (unsigned) byte or short.
+NORMALIZED_OUTPUT_PATHS = ("rotation", "weights")
+COMPONENT_NAMES = {5120: "BYTE", 5121: "UNSIGNED_BYTE", 5122: "SHORT", 5123: "UNSIGNED_SHORT",
+                   5125: "UNSIGNED_INT", 5126: "FLOAT"}  # fmt: skip
 SPLINE_PARTS = 8  # evaluation times per frame interval of a CUBICSPLINE animation
 TIME_TOLERANCE = 1e-6  # s: key times closer than this are one frame of the grid
 
@@ -67,6 +72,19 @@ def _check_values(asset: Asset, sampler: Sampler, where: str) -> None:
         raise AssetError(asset.path, "a rotation key is the zero quaternion", where)
 
 
+def _check_output_format(asset: Asset, accessor: dict[str, Any], path: str, where: str) -> None:
+    """The output accessor's component type is one glTF allows for `path`, or AssetError."""
+    kind = accessor.get("componentType")
+    if kind == FLOAT:
+        return
+    if path in NORMALIZED_OUTPUT_PATHS and kind in NORMALIZED_DIVISOR and is_normalized(accessor):
+        return
+    allowed = "FLOAT or a normalized BYTE, UNSIGNED_BYTE, SHORT or UNSIGNED_SHORT"
+    needed = allowed if path in NORMALIZED_OUTPUT_PATHS else "FLOAT"
+    stored = ("normalized " if accessor.get("normalized") else "") + COMPONENT_NAMES.get(kind, "?")
+    raise AssetError(asset.path, f"a {path} output must be {needed}, not {stored}", where)
+
+
 def _animation_pointer(asset: Asset, animation: dict[str, Any]) -> str:
     """The JSON pointer of `animation` in `asset` (found by identity)."""
     found = [i for i, a in enumerate(asset.gltf.get("animations", [])) if a is animation]
@@ -86,6 +104,9 @@ def read_sampler(
         raise AssetError(asset.path, f"interpolation {interpolation!r} is not glTF 2.0", at)
     if asset.gltf["accessors"][spec["input"]]["type"] != "SCALAR":
         raise AssetError(asset.path, "the input accessor is not SCALAR", at + "/input")
+    if asset.gltf["accessors"][spec["input"]].get("componentType") != FLOAT:
+        raise AssetError(asset.path, "the input accessor is not FLOAT", at + "/input")
+    _check_output_format(asset, asset.gltf["accessors"][spec["output"]], path, at + "/output")
     times = read_accessor(asset, spec["input"])[:, 0]
     _check_times(asset, times, at + "/input")
     output = read_accessor(asset, spec["output"])

@@ -145,9 +145,16 @@ def _decode(asset: Asset, index: int, raw: bool) -> np.ndarray:
     if raw:
         return values
     result = values.astype(np.float64)
-    if accessor.get("normalized") and accessor["componentType"] in NORMALIZED_DIVISOR:
+    if is_normalized(accessor):
         result = np.maximum(result / NORMALIZED_DIVISOR[accessor["componentType"]], -1.0)
     return result
+
+
+def is_normalized(accessor: dict[str, Any]) -> bool:
+    """The accessor's values are normalized integers: `normalized` true on a BYTE, SHORT or
+    their unsigned types. The spec forbids it on FLOAT and UNSIGNED_INT; there, as in
+    runtimes, it changes nothing (and is not written back)."""
+    return bool(accessor.get("normalized")) and accessor.get("componentType") in NORMALIZED_DIVISOR
 
 
 def encode_values(values: np.ndarray, component_type: int, normalized: bool) -> np.ndarray:
@@ -157,7 +164,7 @@ def encode_values(values: np.ndarray, component_type: int, normalized: bool) -> 
     dtype = COMPONENT_DTYPES[component_type]
     if component_type == FLOAT:
         return values.astype(dtype)
-    scale = NORMALIZED_DIVISOR[component_type] if normalized else 1.0
+    scale = NORMALIZED_DIVISOR.get(component_type, 1.0) if normalized else 1.0
     info = np.iinfo(dtype)
     return np.clip(np.round(values * scale), info.min, info.max).astype(dtype)
 
@@ -245,7 +252,7 @@ class AccessorWriter:
         accessor["componentType"] = component_type
         accessor["count"] = count
         accessor["type"] = ACCESSOR_TYPES[components]
-        if normalized:
+        if normalized and component_type in NORMALIZED_DIVISOR:
             accessor["normalized"] = True
         if bounds and count:
             number = float if component_type == FLOAT else int

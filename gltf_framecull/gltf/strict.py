@@ -11,6 +11,7 @@ the extension objects of compressed data (meshopt.py, draco.py). A problem is an
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,26 @@ def _is_number(value: Any) -> bool:
     return type(value) is int or type(value) is float  # finite: framing.py refused the rest
 
 
+JSON_KINDS: dict[type, str] = {
+    dict: "an object", list: "an array", str: "a string", bool: "a boolean",
+    int: "a number", float: "a number", type(None): "null",
+}  # fmt: skip
+
+
+def shown(value: Any, limit: int = 60) -> str:
+    """A parsed JSON value as JSON text for a message (null, true, "4"), cut at `limit`."""
+    try:
+        text = json.dumps(value, ensure_ascii=False, allow_nan=True)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def json_kind(value: Any) -> str:
+    """What a parsed JSON value is, in JSON's terms ("an object", "null", ...)."""
+    return JSON_KINDS.get(type(value), type(value).__name__)
+
+
 class _Check:
     """One document's checks; every method raises AssetError on the first problem."""
 
@@ -76,17 +97,18 @@ class _Check:
                 self.fail(where, f"'{key}' is missing")
             return None
         if not isinstance(holder[key], dict):
-            self.fail(f"{where}/{key}", f"{type(holder[key]).__name__} where an object belongs")
+            self.fail(f"{where}/{key}", f"{json_kind(holder[key])} where an object belongs")
         return holder[key]
 
     def array(self, holder: dict[str, Any], key: str, where: str, of: type | None = dict) -> list:
         """holder[key] checked to be an array (of objects by default; [] when absent)."""
         value = holder.get(key, [])
         if not isinstance(value, list):
-            self.fail(f"{where}/{key}", f"{type(value).__name__} where an array belongs")
+            self.fail(f"{where}/{key}", f"{json_kind(value)} where an array belongs")
         for i, item in enumerate(value):
             if of is not None and not isinstance(item, of):
-                self.fail(f"{where}/{key}/{i}", f"{type(item).__name__} is not {of.__name__}")
+                belongs = JSON_KINDS.get(of, of.__name__)
+                self.fail(f"{where}/{key}/{i}", f"{json_kind(item)} where {belongs} belongs")
         return value
 
     def integer(
@@ -99,7 +121,7 @@ class _Check:
             return None
         value = holder[key]
         if not _is_int(value):
-            self.fail(f"{where}/{key}", f"{value!r} is not an integer")
+            self.fail(f"{where}/{key}", f"{shown(value)} is not an integer")
         if value < low:
             self.fail(f"{where}/{key}", f"{value} is less than {low}")
         return value
@@ -117,7 +139,7 @@ class _Check:
         count = target if type(target) is int else self.counts[target]
         if type(value) is not int or not 0 <= value < count:
             name = "index" if isinstance(target, int) else f"index into /{target}"
-            self.fail(f"{where}/{key}", f"{value!r} is not a valid {name} (0..{count - 1})")
+            self.fail(f"{where}/{key}", f"{shown(value)} is not a valid {name} (0..{count - 1})")
         return value
 
     def indices(self, values: list, where: str, target: str) -> None:
@@ -127,7 +149,8 @@ class _Check:
     def string(self, holder: dict[str, Any], key: str, where: str, choices=None) -> str | None:
         value = holder.get(key)
         if key in holder and (not isinstance(value, str) or (choices and value not in choices)):
-            self.fail(f"{where}/{key}", f"{value!r} is not one of {choices or 'the strings'}")
+            allowed = ", ".join(shown(c) for c in choices) if choices else "the strings"
+            self.fail(f"{where}/{key}", f"{shown(value)} is not one of {allowed}")
         return value
 
     def numbers(self, holder: dict[str, Any], key: str, where: str, size: int | None) -> None:
@@ -145,7 +168,7 @@ class _Check:
         asset = self.obj(doc, "asset", "", required=True)
         version = asset.get("version")
         if not isinstance(version, str) or not version.startswith("2."):
-            self.fail("/asset/version", f"{version!r}: only glTF 2.x is read")
+            self.fail("/asset/version", f"{shown(version)}: only glTF 2.x is read")
         for name in TOP_LISTS:
             for i, item in enumerate(self.array(doc, name, "")):
                 self.string(item, "name", f"/{name}/{i}")
@@ -197,7 +220,7 @@ class _Check:
             where = f"/accessors/{i}"
             kind = accessor.get("componentType")
             if not _is_int(kind) or kind not in COMPONENT_DTYPES:
-                self.fail(f"{where}/componentType", f"{kind!r} is not a component type")
+                self.fail(f"{where}/componentType", f"{shown(kind)} is not a component type")
             self.string(accessor, "type", where, tuple(TYPE_COMPONENTS))
             if "type" not in accessor:
                 self.fail(where, "'type' is missing")
@@ -228,7 +251,8 @@ class _Check:
         values = self.obj(sparse, "values", where, required=True)
         kind = indices.get("componentType")
         if not _is_int(kind) or kind not in INDEX_TYPES:
-            self.fail(f"{where}/indices/componentType", f"{kind!r} is not an unsigned integer type")
+            problem = f"{shown(kind)} is not an unsigned integer type"
+            self.fail(f"{where}/indices/componentType", problem)
         for part, body, length, unit in (
             ("indices", indices, COMPONENT_DTYPES[kind].itemsize, COMPONENT_DTYPES[kind].itemsize),
             ("values", values, size, item),

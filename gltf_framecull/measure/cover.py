@@ -94,8 +94,9 @@ def joint_hull_sets(
     order = np.argsort(owners, kind="stable")
     rows, owners = rows[order], owners[order]
     starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
+    ends = [*starts[1:], owners.size] if owners.size else []  # no vertex weighs a joint: none
     found, hulled = [], owners.size >= HULL_FROM_POINTS
-    for start, end in zip(starts, [*starts[1:], owners.size], strict=True):
+    for start, end in zip(starts, ends, strict=True):
         members = np.unique(rows[start:end])
         kept = members[extreme_points(positions[members], hulled)]
         found.append((int(owners[start]), positions[kept], float(sums[members].max())))

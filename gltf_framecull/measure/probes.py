@@ -248,7 +248,8 @@ def _mesh_vertices(points: MeshPoints, weights: np.ndarray | None, times: int) -
         return points.positions[None]
     count = min(points.morph_deltas.shape[0], weights.shape[-1])
     w = np.broadcast_to(np.atleast_2d(weights)[:, :count], (times, count))
-    offsets = w @ points.morph_deltas[:count].reshape(count, -1)  # one BLAS product
+    vertices = points.positions.shape[0]  # (with no weights at all, count is 0)
+    offsets = w @ points.morph_deltas[:count].reshape(count, 3 * vertices)  # one BLAS product
     return points.positions[None] + offsets.reshape(times, -1, 3)
 
 

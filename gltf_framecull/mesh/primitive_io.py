@@ -24,6 +24,7 @@ from ..gltf.accessors import (
     UNSIGNED_SHORT,
     AccessorWriter,
     encode_values,
+    is_normalized,
     read_accessor,
 )
 from ..gltf.document import Asset, AssetError
@@ -119,7 +120,7 @@ def _weights(sets: list[Stored], rows: np.ndarray) -> list[np.ndarray]:
     weights = np.concatenate([s.decoded[rows] for s in sets], axis=1)
     total = weights.sum(axis=1, keepdims=True)
     weights = np.where(total > 0, weights / np.where(total > 0, total, 1.0), weights)
-    types = {(s.accessor["componentType"], bool(s.accessor.get("normalized"))) for s in sets}
+    types = {(s.accessor["componentType"], is_normalized(s.accessor)) for s in sets}
     kind = next(iter(types))
     if len(types) == 1 and kind[0] in NORMALIZED_DIVISOR and kind[1]:
         divisor = NORMALIZED_DIVISOR[kind[0]]
@@ -137,7 +138,7 @@ def _weights(sets: list[Stored], rows: np.ndarray) -> list[np.ndarray]:
         block = flat[:, start : start + width]
         if block.dtype.kind == "f":
             block = encode_values(
-                block, stored.accessor["componentType"], bool(stored.accessor.get("normalized"))
+                block, stored.accessor["componentType"], is_normalized(stored.accessor)
             )
         parts.append(block)
         start += width
@@ -151,7 +152,7 @@ def _new(stored: Stored, values: np.ndarray, bounds: bool | None = None) -> NewA
     return NewAccessor(
         values,
         accessor["componentType"],
-        bool(accessor.get("normalized", False)),
+        is_normalized(accessor),
         ("min" in accessor and "max" in accessor) if bounds is None else bounds,
         accessor.get("name"),
     )
@@ -180,7 +181,7 @@ def _interpolated(name: str, stored: Stored, result: Unwelded, offsets: bool = F
     if name == "TANGENT" and stored.decoded.shape[1] == 4:
         blended[:, 3] = stored.decoded[result.source[moved], 3]
     accessor = stored.accessor
-    normalized = bool(accessor.get("normalized"))
+    normalized = is_normalized(accessor)
     values[moved] = encode_values(blended, accessor["componentType"], normalized)
     return values
 
@@ -198,7 +199,7 @@ def new_primitive(
         if name == "POSITION":
             accessor = stored.accessor
             values = encode_values(
-                result.positions, accessor["componentType"], bool(accessor.get("normalized"))
+                result.positions, accessor["componentType"], is_normalized(accessor)
             )
             new[name] = _new(stored, values, bounds=True)
         elif _is_skin(name) and name not in weight_names:

@@ -16,7 +16,7 @@ from ..anim.quantize import SHORT, stored_values, weight_component
 from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler, values_at
 from ..anim.sample import Sampler
 from ..anim.select import Selection
-from ..gltf.accessors import FLOAT
+from ..gltf.accessors import FLOAT, is_normalized
 from ..gltf.document import Asset
 from ..measure.probes import Probes
 
@@ -88,7 +88,7 @@ def new_samplers(
             sampler,
             kept_times,
             output.get("componentType", FLOAT),
-            bool(output.get("normalized", False)),
+            is_normalized(output),
             lossless=lossless_all or (bounded and sampler_index not in plan.dense),
         )
     if plan.fitted and not lossless_all:
