@@ -12,7 +12,7 @@ from inputs import Original
 
 from gltf_framecull import Options
 from gltf_framecull.anim.sample import frame_grid, read_samplers
-from gltf_framecull.measure.metrics import AnimationEvaluator
+from gltf_framecull.measure.evaluator import AnimationEvaluator
 from gltf_framecull.plan import state as plan_state
 from gltf_framecull.plan.planner import plan_animation
 

@@ -224,8 +224,9 @@ class Reference:
         value = (
             h00 * out[k, 1] + h10 * dt * out[k, 2] + h01 * out[k + 1, 1] + h11 * dt * out[k + 1, 0]
         )
-        if path == "rotation":
-            value /= np.linalg.norm(value, axis=1, keepdims=True)
+        if path == "rotation":  # normalized as three.js does: zero length → the identity
+            length = np.linalg.norm(value, axis=1, keepdims=True)
+            value = np.where(length > 0, value / np.where(length > 0, length, 1.0), [0, 0, 0, 1])
         return value
 
     def world_positions(

@@ -15,7 +15,7 @@ from gltf_framecull import cull
 from gltf_framecull.anim.sample import frame_grid, read_samplers
 from gltf_framecull.anim.select import select_within_bound
 from gltf_framecull.gltf.document import read_asset
-from gltf_framecull.measure.metrics import AnimationEvaluator
+from gltf_framecull.measure.evaluator import AnimationEvaluator
 from gltf_framecull.options import Options
 from gltf_framecull.pipeline import steps
 

@@ -7,7 +7,8 @@ bound, and written with no validator error the input did not have.
 - a morphed mesh whose default `weights` are fewer than its targets (none, or one of two):
   the missing weights are zero, as in three.js;
 - `normalized: true` on a FLOAT animation output, which the spec forbids and runtimes
-  ignore: read as the floats it holds, and not written back.
+  ignore: read as the floats it holds, and not written back;
+- a CUBICSPLINE rotation that passes through the zero quaternion: the identity there.
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import assert_valid_output
 from reference import vertex_error
-from strict_cases import edited, glb_parts
+from strict_cases import edited, edited_floats, glb_parts
 
 from gltf_framecull import cull
+from gltf_framecull.anim.sample import Sampler, sample
 
 
 def _processed(source: Path, out: Path) -> None:
@@ -69,3 +72,42 @@ def test_normalized_flag_on_float_keys(synthetic: Path, tmp_path: Path) -> None:
     written, _ = glb_parts(out)
     flagged = [a for a in written["accessors"] if a.get("normalized")]
     assert all(a["componentType"] in (5120, 5121, 5122, 5123) for a in flagged), flagged
+
+
+def test_spline_rotation_through_zero_plays_the_identity() -> None:
+    """A CUBICSPLINE rotation between antipodal keys with zero tangents passes through the
+    zero quaternion halfway (½ q + ½ (−q)); normalized as three.js's Quaternion.normalize
+    does, that is the identity (0, 0, 0, 1), not NaN."""
+    turn = np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)])
+    keys = np.zeros((2, 3, 4))
+    keys[0, 1], keys[1, 1] = turn, -turn
+    sampler = Sampler(np.array([0.0, 1.0]), keys, "CUBICSPLINE", "rotation")
+    values = sample(sampler, np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(values, [turn, [0, 0, 0, 1], -turn], atol=1e-12)
+
+
+def test_spline_rotation_through_zero_is_processed(synthetic: Path, tmp_path: Path) -> None:
+    """The same in a file: chain.glb's first rotation as a CUBICSPLINE of 20 keys
+    alternating between q and −q (every midpoint the zero quaternion)."""
+
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    view = doc["bufferViews"][doc["accessors"][6]["bufferView"]]
+    times = np.frombuffer(binary, np.float32, 20, view.get("byteOffset", 0))
+
+    def edit(doc: dict) -> None:
+        first = {"bufferView": doc["accessors"][6]["bufferView"], "componentType": 5126}
+        first.update(count=20, type="SCALAR", min=[float(times[0])], max=[float(times[-1])])
+        doc["accessors"].append(first)
+        doc["animations"][0]["samplers"][0].update(
+            input=len(doc["accessors"]) - 1, interpolation="CUBICSPLINE"
+        )
+
+    keys = {}
+    for k in range(20):  # accessor 7: 60 VEC4 = 20 × (in-tangent, value, out-tangent)
+        value = (0.0, 0.0, 0.0, 1.0 if k % 2 == 0 else -1.0)
+        for part in range(3):
+            for c in range(4):
+                keys[4 * (3 * k + part) + c] = value[c] if part == 1 else 0.0
+    source = edited_floats(synthetic / "chain.glb", tmp_path / "floats.glb", 7, keys)
+    source = edited(source, tmp_path / "in.glb", edit)
+    _processed(source, tmp_path / "out.glb")

@@ -16,7 +16,7 @@ from reference import vertex_error
 from gltf_framecull import cull
 from gltf_framecull.anim.fit import fit_keys, fit_samplers, solve_tridiagonal
 from gltf_framecull.anim.quaternion import normalize
-from gltf_framecull.measure.metrics import AnimationEvaluator
+from gltf_framecull.measure.evaluator import AnimationEvaluator
 from gltf_framecull.plan import planner
 from gltf_framecull.plan.state import AnimationPlan, repair_fit
 

@@ -26,6 +26,16 @@ from .sample import Channel, Sampler, channels, read_samplers
 from .stack import LocalTransforms, local_transforms
 
 
+def runs(sorted_values: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) of each run of equal values in a sorted array [N]; none when it is empty
+    (a skin whose vertices weigh no joint, a bone no row needs)."""
+    if not sorted_values.size:
+        return []
+    starts = np.flatnonzero(np.r_[True, sorted_values[1:] != sorted_values[:-1]])
+    ends = np.r_[starts[1:], sorted_values.size]
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
 def trs_matrices(local: LocalTransforms, renormalize: bool = True) -> np.ndarray:
     """Local matrices T · R · S [F, N, 4, 4] from translation, rotation and scale (with
     renormalize=False the quaternions are used as they are, as three.js does)."""
@@ -146,8 +156,7 @@ def skin_vertices(
     result = np.zeros((times, count, 3))
     order = np.argsort(owners, kind="stable")
     rows, owners, amounts = rows[order], owners[order], weights[rows, slots][order]
-    starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
-    for start, end in zip(starts, [*starts[1:], owners.size], strict=True):
+    for start, end in runs(owners):
         members, slot_of = np.unique(rows[start:end], return_inverse=True)
         weight = np.bincount(slot_of, weights=amounts[start:end])
         matrix = joint_matrices[:, owners[start], :3, :]  # [T, 3, 4]

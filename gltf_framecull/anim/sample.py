@@ -186,7 +186,9 @@ def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndar
         + span * (u3 - u2) * a1
     )
     if sampler.path == "rotation":
-        return normalize(result.reshape(t.size, -1, 4)).reshape(result.shape)
+        q = normalize(result.reshape(t.size, -1, 4))
+        q[~q.any(axis=-1)] = (0.0, 0.0, 0.0, 1.0)  # a spline through zero: the identity,
+        return q.reshape(result.shape)  # as three.js's Quaternion.normalize gives it
     return result
 
 

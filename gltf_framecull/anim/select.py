@@ -167,7 +167,6 @@ def select_within_bound(
     movable[[0, frames - 1]] = False
     limit = np.broadcast_to(np.asarray(bound, dtype=float), (frames,))
     dirty = movable.copy()
-    last = np.iinfo(np.int64).max
     while True:
         positions = np.flatnonzero(kept)
         inner = positions[1:-1]
@@ -178,19 +177,7 @@ def select_within_bound(
             error[inner[check]] = measure(inner[check], before[check], after[check])
             whole[inner[check]] = screen is None
             dirty[inner[check]] = False
-        while True:
-            passing = error[inner] <= limit[inner]
-            key = np.where(passing, rank[inner], last)
-            left = np.concatenate([[last], key[:-1]])
-            right = np.concatenate([key[1:], [last]])
-            picked = passing & (key < left) & (key < right)
-            unmeasured = np.flatnonzero(picked & ~whole[inner])
-            if not unmeasured.size:
-                break
-            candidates = inner[unmeasured]
-            span = span_error(candidates, before[unmeasured], after[unmeasured])
-            error[candidates] = np.maximum(error[candidates], span)
-            whole[candidates] = True
+        picked = _pick(rank, inner, before, after, error, whole, limit, span_error)
         if not picked.any():
             return kept
         removed = inner[picked]
@@ -198,3 +185,33 @@ def select_within_bound(
         neighbours = np.concatenate([before[picked], after[picked]])
         dirty[neighbours] = movable[neighbours]
         error[removed] = np.inf
+
+
+def _pick(
+    rank: np.ndarray,
+    inner: np.ndarray,
+    before: np.ndarray,
+    after: np.ndarray,
+    error: np.ndarray,
+    whole: np.ndarray,
+    limit: np.ndarray,
+    span_error: SpanError,
+) -> np.ndarray:
+    """[C] the candidates `inner` a round removes: passing ones that rank lower than their
+    passing neighbours, each measured over its whole span first (`error` and `whole` [F]
+    updated for those that were only screened; one that fails is not picked, and the
+    round picks again)."""
+    last = np.iinfo(np.int64).max
+    while True:
+        passing = error[inner] <= limit[inner]
+        key = np.where(passing, rank[inner], last)
+        left = np.concatenate([[last], key[:-1]])
+        right = np.concatenate([key[1:], [last]])
+        picked = passing & (key < left) & (key < right)
+        unmeasured = np.flatnonzero(picked & ~whole[inner])
+        if not unmeasured.size:
+            return picked
+        candidates = inner[unmeasured]
+        span = span_error(candidates, before[unmeasured], after[unmeasured])
+        error[candidates] = np.maximum(error[candidates], span)
+        whole[candidates] = True

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..anim.pose import runs
+
 
 @dataclass(frozen=True)
 class BonePoints:
@@ -187,9 +189,7 @@ def _exact_where(
     if bone_of.size == 0:
         return
     coefficients = form_coefficients(change[row_of, bone_of], bones.centroids[bone_of])
-    starts = np.flatnonzero(np.r_[True, bone_of[1:] != bone_of[:-1]])
-    ends = np.r_[starts[1:], bone_of.size]
-    for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
+    for start, end in runs(bone_of):
         bone = int(bone_of[start])
         values = bones.forms[bone] @ coefficients[start:end].T  # [n_b, pairs]
         worst[bone, row_of[start:end]] = values.max(axis=0)

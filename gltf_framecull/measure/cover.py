@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ..anim.pose import runs
 from ..gltf.scene import depth_levels
 
 VIRTUAL_DISTANCE_REL = 0.02  # a camera's or light's axes: of the model's rest diagonal
@@ -93,10 +94,8 @@ def joint_hull_sets(
     rows, owners = rows[valid], owners[valid]
     order = np.argsort(owners, kind="stable")
     rows, owners = rows[order], owners[order]
-    starts = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]]) if owners.size else []
-    ends = [*starts[1:], owners.size] if owners.size else []  # no vertex weighs a joint: none
     found, hulled = [], owners.size >= HULL_FROM_POINTS
-    for start, end in zip(starts, ends, strict=True):
+    for start, end in runs(owners):
         members = np.unique(rows[start:end])
         kept = members[extreme_points(positions[members], hulled)]
         found.append((int(owners[start]), positions[kept], float(sums[members].max())))

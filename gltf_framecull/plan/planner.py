@@ -22,7 +22,8 @@ from ..anim.select import (
     select_within_bound,
 )
 from ..gltf.document import Asset
-from ..measure.metrics import AnimationEvaluator, Poser
+from ..measure.evaluator import AnimationEvaluator
+from ..measure.metrics import Poser
 from ..options import Options
 from .share import per_channel_samplers, sampler_bytes
 from .state import (

@@ -20,7 +20,7 @@ from ..anim.rewrite import NewSampler
 from ..anim.sample import Sampler, channels
 from ..gltf.accessors import COMPONENT_DTYPES
 from ..gltf.document import Asset
-from ..measure.metrics import AnimationEvaluator
+from ..measure.evaluator import AnimationEvaluator
 from . import perchannel
 from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers, stored_as
 
