@@ -21,6 +21,7 @@ from conftest import REAL_ASSETS, ROOT, error_codes, real_asset, three_meshes, v
 from decimated import KEEP, RATIO, Run, counted_triangles, primitives, triangles_of
 from reference import Reference
 from scipy.spatial import cKDTree
+from strict_cases import edited_floats
 from surfaces import two_sided
 
 from gltf_framecull import cull, read_asset
@@ -445,5 +446,24 @@ def test_small_and_non_triangle_primitives_pass_through(tmp_path, synthetic) -> 
     assert first.status == "unchanged" and f"fewer than {MIN_TRIANGLES}" in first.note
     assert first.triangles_after == first.triangles_before == MIN_TRIANGLES - 2
     ref_in, ref_out = Reference(tmp_path / "small.glb"), Reference(tmp_path / "small.out.glb")
+    old, new = ref_in.gltf.meshes[0].primitives[0], ref_out.gltf.meshes[0].primitives[0]
+    np.testing.assert_array_equal(ref_in.accessor(old.indices), ref_out.accessor(new.indices))
+
+
+def test_a_primitive_with_non_finite_normals_passes_through(tmp_path, synthetic) -> None:
+    """Blending would spread a NaN normal to its neighbours, and min/max could not be
+    written: chain.glb with one NaN normal component is processed, its primitive left as it
+    was with a warning naming the attribute, and no validator error added."""
+    source = edited_floats(synthetic / "chain.glb", tmp_path / "in.glb", 1, {4: float("nan")})
+    report = cull(source, tmp_path / "out.glb", keep=KEEP, decimate=RATIO)
+    (primitive,) = report.primitives
+    assert primitive.status == "unchanged" and "NORMAL holds values that are not finite" in (
+        primitive.note
+    )
+    assert any("NORMAL" in w for w in report.warnings)
+    before, after = validate(source, tmp_path / "out.glb")
+    for code, count in error_codes(after).items():
+        assert count <= error_codes(before).get(code, 0), code
+    ref_in, ref_out = Reference(source), Reference(tmp_path / "out.glb")
     old, new = ref_in.gltf.meshes[0].primitives[0], ref_out.gltf.meshes[0].primitives[0]
     np.testing.assert_array_equal(ref_in.accessor(old.indices), ref_out.accessor(new.indices))

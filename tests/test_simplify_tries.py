@@ -5,6 +5,8 @@ texture seam cut into its chart."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import trimesh
@@ -238,3 +240,36 @@ def test_a_seam_cut_into_its_chart_is_found() -> None:
     others = np.setdiff1d(np.arange(positions.shape[0]), np.r_[seam_column, seam_column + sections])
     assert np.unique(welded.vertex[others]).size == others.size
     assert welded.positions.shape[0] == others.size + 2 * rings
+
+
+def test_a_candidate_with_non_finite_positions_is_never_chosen(monkeypatch) -> None:
+    """fast-simplification's quadric solve can place a survivor at NaN on degenerate faces
+    (seen on a fuzzed unindexed cylinder): such a candidate is not measured, it is no
+    result. Here every rest collapse is spoiled: on a flat strip the search then finds no
+    candidate at all (None: the primitive stays as it is); with only the first spoiled, the
+    next ratio's is taken, finite."""
+    from gltf_framecull.mesh import simplify
+
+    positions, triangles = strip(8, 8, 1.0, 1.0)
+    count = positions.shape[0]
+    keys = (np.arange(count)[:, None], np.zeros((count, 1), np.uint8), np.zeros((count, 1)))
+    real = simplify.collapse
+    spoiled = []
+
+    def collapse_spoiled(*args, **kwargs):
+        done = real(*args, **kwargs)
+        if len(spoiled) < limit:
+            spoiled.append(1)
+            positions = done.positions.copy()
+            positions[done.triangles[0, 0]] = np.nan
+            return replace(done, positions=positions)
+        return done
+
+    monkeypatch.setattr(simplify, "collapse", collapse_spoiled)
+    limit = 10**6
+    assert simplify_primitive(positions, triangles, *keys, 0.5, 0.01) is None
+    spoiled.clear()
+    limit = 1
+    found = simplify_primitive(positions, triangles, *keys, 0.5, 0.01)
+    assert found is not None and np.isfinite(found.result.positions).all()
+    assert found.result.triangles.shape[0] < triangles.shape[0]

@@ -290,6 +290,11 @@ def read_primitive(asset: Asset, primitive: dict[str, Any]) -> ReadPrimitive:
         {n: read_stored(asset, i, count) for n, i in t.items()}
         for t in primitive.get("targets", [])
     ]
+    for k, found in enumerate([attributes, *targets]):
+        for name, stored in found.items():
+            if not np.isfinite(stored.decoded).all():  # blending would spread them
+                owner = f"target {k - 1} {name}" if k else f"attribute {name}"
+                raise AssetError(asset.path, f"{owner} holds values that are not finite")
     flat = read_indices(asset, primitive, count)
     if flat.size and (flat.max() >= count or flat.min() < 0):
         raise AssetError(asset.path, "primitive indices point past its vertices")

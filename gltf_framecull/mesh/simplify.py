@@ -130,6 +130,8 @@ class _Search:
         is only known to be above it: a collapse within the bound is measured exactly."""
         if not done.triangles.size:  # collapsed to nothing
             return done, np.inf, np.inf
+        if not np.isfinite(done.positions[done.triangles]).all():
+            return done, np.inf, np.inf  # the simplifier's quadrics failed (degenerate faces)
         rest, limit = 0.0, bound * self.diagonal
         for d, s in zip(self.deviations, self.shapes, strict=True):
             rest = max(rest, d.to(done.positions + s, done.triangles, limit))
