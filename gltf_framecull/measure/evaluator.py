@@ -54,7 +54,7 @@ class AnimationEvaluator(Poser):
         self.parts = evaluation_parts(samplers.values())
         self.times = subdivide(frames, self.parts)
         stack = self.stack
-        self.eval_values = stack.sample(samplers, self.times)
+        self.eval_values = self.sampled(self.times) if own else stack.sample(samplers, self.times)
         self._slots = np.array([stack.slot[i] for i in sorted(dense) if i in stack.slot], int)
         spans = [stack.columns[i] for i in sorted(dense) if i in stack.columns]
         self._columns = np.array([c for s in spans for c in range(s.start, s.stop)], int)

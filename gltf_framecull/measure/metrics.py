@@ -35,7 +35,8 @@ from .probes import Probes
 
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
-POSES_KEY = "poses"  # Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed)}
+# Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed, Stacked values)}
+POSES_KEY = "poses"
 
 
 @dataclass(frozen=True)
@@ -113,15 +114,30 @@ class Poser:
         sampled at those times, when the caller has them."""
         if not self.fits_cache(times.size):
             return None
-        cache = self.asset.decoded.setdefault(POSES_KEY, {})
-        hit = cache.get((self.index, renormalize))
-        if hit is not None and hit[1] is self.probes and np.array_equal(hit[0], times):
+        hit = self._cached(times, renormalize)
+        if hit is not None:
             return hit[2]
         if values is None:
             values = self.stack.sample(self.samplers, times, renormalize)
         whole = self.pose_all(values, renormalize)
-        cache[(self.index, renormalize)] = (times.copy(), self.probes, whole)
+        for array in (values.rotation, values.other):
+            array.setflags(write=False)  # shared from here on
+        cache = self.asset.decoded.setdefault(POSES_KEY, {})
+        cache[(self.index, renormalize)] = (times.copy(), self.probes, whole, values)
         return whole
+
+    def sampled(self, times: np.ndarray, renormalize: bool = True) -> Stacked:
+        """This animation's own samplers at times [T] (s): the values `poses_at` posed, when
+        it did at those times (read-only), else sampled here."""
+        hit = self._cached(times, renormalize)
+        return self.stack.sample(self.samplers, times, renormalize) if hit is None else hit[3]
+
+    def _cached(self, times: np.ndarray, renormalize: bool) -> tuple | None:
+        """The `poses_at` cache entry of these probes at these times, if there is one."""
+        hit = self.asset.decoded.get(POSES_KEY, {}).get((self.index, renormalize))
+        if hit is not None and hit[1] is self.probes and np.array_equal(hit[0], times):
+            return hit
+        return None
 
     def frame_joints(self, frames: np.ndarray) -> np.ndarray | None:
         """World positions [F, J, 3] of the tracked nodes at the animation's frames [F] (s),
