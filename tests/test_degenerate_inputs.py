@@ -8,7 +8,9 @@ bound, and written with no validator error the input did not have.
   the missing weights are zero, as in three.js;
 - `normalized: true` on a FLOAT animation output, which the spec forbids and runtimes
   ignore: read as the floats it holds, and not written back;
-- a CUBICSPLINE rotation that passes through the zero quaternion: the identity there.
+- a CUBICSPLINE rotation that passes through the zero quaternion: the identity there;
+- hierarchies thousands of nodes deep and skins of tens of thousands of joints: composed
+  and skinned in bounded time and memory, the same numbers.
 """
 
 from __future__ import annotations
@@ -111,3 +113,58 @@ def test_spline_rotation_through_zero_is_processed(synthetic: Path, tmp_path: Pa
     source = edited_floats(synthetic / "chain.glb", tmp_path / "floats.glb", 7, keys)
     source = edited(source, tmp_path / "in.glb", edit)
     _processed(source, tmp_path / "out.glb")
+
+
+def test_deep_hierarchies_compose_by_doubling(monkeypatch) -> None:
+    """A chain of thousands of nodes (a fuzzed file had 100,000) is composed by pointer
+    jumping, in ⌈log2 depth⌉ passes: the world matrices equal the level-by-level product
+    (to rounding), on a deep chain with branches, and on a small rig whose path is forced."""
+    from gltf_framecull.anim import pose
+    from gltf_framecull.anim.stack import LocalTransforms
+    from gltf_framecull.gltf.document import Asset
+
+    rng = np.random.default_rng(4)
+    for count in (3000, 40):
+        parents = np.arange(-1, count - 1)
+        parents[rng.choice(np.arange(2, count), count // 10, replace=False)] = 0  # branches
+        rotation = rng.normal(size=(2, count, 4))
+        rotation /= np.linalg.norm(rotation, axis=-1, keepdims=True)
+        local = LocalTransforms(
+            rng.normal(0, 0.01, (2, count, 3)), rotation, np.ones((2, count, 3))
+        )
+        doc = {"asset": {"version": "2.0"}, "nodes": [{}] * count}
+        asset = Asset(Path("deep.gltf"), doc, [], Path("."))
+        monkeypatch.setattr(pose, "DEEP_LEVELS", 10**9)
+        by_levels = pose.world_matrices(asset, local, parents)
+        monkeypatch.setattr(pose, "DEEP_LEVELS", 0)
+        by_doubling = pose.world_matrices(asset, local, parents)
+        np.testing.assert_allclose(by_doubling, by_levels, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb", "rigid.gltf"])
+def test_probe_positions_without_the_stacked_blend(synthetic: Path, name: str, monkeypatch):
+    """A skin of tens of thousands of joints makes the stacked blend of the static probes
+    (points × 4 per bone) too large to allocate (149 GiB on a fuzzed file): past
+    LAYOUT_BYTES the probes are skinned mesh by mesh, the same positions to float32."""
+    import time
+
+    from gltf_framecull.anim.pose import pose
+    from gltf_framecull.gltf.document import read_asset
+    from gltf_framecull.measure import probes as probe_module
+    from gltf_framecull.options import Options
+    from gltf_framecull.pipeline import steps
+
+    asset = read_asset(synthetic / name)
+    run = steps.Run(asset, Options(), {}, "", time.perf_counter())
+    steps.prepare(run)
+    found = run.geometry.probes
+    animation = asset.gltf["animations"][0]
+    world = pose(asset, animation, np.linspace(0, 1, 7), run.geometry.parents)
+    found._layout = None
+    stacked = probe_module.probe_positions(found, world, {})
+    monkeypatch.setattr(probe_module, "LAYOUT_BYTES", 0)
+    found._layout = None
+    by_mesh = probe_module.probe_positions(found, world, {})
+    assert found._layout == () and stacked.shape == by_mesh.shape and stacked.shape[1] > 0
+    size = float(np.ptp(stacked.reshape(-1, 3), axis=0).max())
+    np.testing.assert_allclose(by_mesh, stacked, rtol=0, atol=1e-5 * size)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference import vertex_error
 from strict_cases import (
     edited,
     edited_floats,
@@ -23,7 +24,7 @@ from strict_cases import (
     write_glb,
 )
 
-from gltf_framecull.anim.select import select_within_bound
+from gltf_framecull.anim.select import removal_rank, select_within_bound, spread_order
 from gltf_framecull.gltf.document import Asset, serialize
 from gltf_framecull.gltf.scene import depth_levels
 from gltf_framecull.shell import cli
@@ -368,6 +369,54 @@ def test_selection_terminates_on_tied_ranks() -> None:
 
     kept = select_within_bound(rank, no_error, 1.0)
     assert kept[0] and kept[-1] and kept.sum() == 2
+
+
+def test_tied_scores_take_logarithmic_rounds() -> None:
+    """A held pose or a constant spin scores every frame alike. Ranked by frame order, the
+    selection would remove one frame of such a run per round (a fuzzed 120,000-key clip
+    did not finish in 300 s); with the ties spread (`spread_order`) about half the run goes
+    each round."""
+    for frames in (1_000, 100_000):
+        rank = removal_rank(np.zeros(frames), np.zeros(frames))
+        assert sorted(rank.tolist()) == list(range(frames))
+        rounds = []
+
+        def no_error(candidates, before, after, rounds=rounds):
+            rounds.append(candidates.size)
+            return np.zeros(candidates.size)
+
+        kept = select_within_bound(rank, no_error, 1.0)
+        assert kept.sum() == 2
+        assert len(rounds) <= 3 * np.log2(frames), len(rounds)
+    np.testing.assert_array_equal(spread_order(8), [0, 4, 2, 6, 1, 5, 3, 7])
+
+
+def test_rotations_of_other_lengths_are_written_as_they_are(synthetic, tmp_path) -> None:
+    """chain.glb with its rotation keys of lengths 0.5 to 1.1 (glTF requires unit keys;
+    three.js plays their length, other runtimes renormalize): those samplers are written
+    as they are (not rebuilt, fitted or quantized, which would change three.js's pose), and
+    the independent reference, which plays both ways, finds the bound held."""
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    data = np.frombuffer(binary, np.uint8).copy()
+    for accessor in (7, 8, 9, 10):
+        view = doc["bufferViews"][doc["accessors"][accessor]["bufferView"]]
+        start = view.get("byteOffset", 0)
+        keys = data[start : start + view["byteLength"]].view(np.float32).reshape(-1, 4)
+        keys *= (0.8 + 0.3 * np.sin(np.arange(keys.shape[0]) / 5.0))[:, None].astype(np.float32)
+    source = write_glb(tmp_path / "in.glb", doc, data.tobytes())
+    from gltf_framecull import cull
+
+    report = cull(source, tmp_path / "out.glb")
+    assert report.max_vertex_error <= report.error_bound
+    assert vertex_error(source, tmp_path / "out.glb", 0, per_interval=4) <= report.error_bound
+    written, _ = glb_parts(tmp_path / "out.glb")
+    rotations = [
+        s["output"] for s in written["animations"][0]["samplers"]
+        if written["accessors"][s["output"]]["type"] == "VEC4"
+    ]  # fmt: skip
+    for accessor in rotations:
+        stored = written["accessors"][accessor]
+        assert stored["componentType"] == 5126 and stored["count"] == 60
 
 
 def test_write_glb_helper_round_trips(synthetic: Path, tmp_path: Path) -> None:

@@ -57,6 +57,11 @@ def node_matrices(gltf: dict[str, Any]) -> dict[int, np.ndarray]:
     }
 
 
+# Hierarchies deeper than this are composed by pointer jumping (`_compose_by_doubling`):
+# a level at a time is one pass per level, too many passes for a chain of thousands.
+DEEP_LEVELS = 64
+
+
 def world_matrices(
     asset: Asset, local: LocalTransforms, parents: np.ndarray, renormalize: bool = True
 ) -> np.ndarray:
@@ -66,9 +71,28 @@ def world_matrices(
     fixed, levels = _hierarchy(asset, parents)
     for index, matrix in fixed.items():
         world[:, index] = matrix
+    if len(levels) > DEEP_LEVELS:
+        return _compose_by_doubling(world, parents)
     for level in levels[1:]:
         world[:, level] = world[:, parents[level]] @ world[:, level]
     return world
+
+
+def _compose_by_doubling(local: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """World matrices [F, N, 4, 4] from local ones by pointer jumping: each node holds the
+    product of the locals from below its current ancestor down to itself, and every pass
+    multiplies in that ancestor's product and jumps to its ancestor, so a chain of depth D
+    takes ⌈log2 D⌉ passes over all nodes instead of D passes over one level each (the same
+    products, grouped otherwise: equal to rounding)."""
+    world = local.copy()
+    ancestor = parents.astype(np.int64, copy=True)
+    while True:
+        climbing = np.flatnonzero(ancestor >= 0)
+        if not climbing.size:
+            return world
+        above = ancestor[climbing]
+        world[:, climbing] = world[:, above] @ world[:, climbing]
+        ancestor[climbing] = ancestor[above]
 
 
 def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], list]:

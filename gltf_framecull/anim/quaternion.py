@@ -16,6 +16,12 @@ def normalize(q: np.ndarray) -> np.ndarray:
     return np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
 
 
+def are_unit(q: np.ndarray, tolerance: float) -> bool:
+    """Every quaternion of q [..., 4] has length 1 to `tolerance`."""
+    lengths = np.sqrt(np.einsum("...i,...i->...", q, q))
+    return bool(np.all(np.abs(lengths - 1.0) <= tolerance))
+
+
 def slerp(
     q0: np.ndarray,
     q1: np.ndarray,

@@ -115,15 +115,39 @@ def removal_rank(sums: np.ndarray, deviations: np.ndarray) -> np.ndarray:
     """Rank [F] of every frame as a removal candidate: the paper's criteria as an order.
 
     Lowest sum of accelerations first (criterion 1), then lowest deviation (criterion 2),
-    then frame order. The ends (NaN scores) rank last; they are never removed anyway.
+    then the bit-reversed frame number (`spread_order`). The ends (NaN scores) rank last;
+    they are never removed anyway.
+
+    Ties are common: a held pose, a constant spin or a constant walk cycle's frames all
+    score alike. In frame order their ranks would rise along the clip, and
+    `select_within_bound`, which removes the candidates that rank lower than both
+    neighbours, would remove one frame of such a run per round: N rounds for N frames.
+    Spread out, about every other frame of a tied run is a local minimum, and the run takes
+    about log N rounds.
     """
     frames = np.arange(sums.size)
     order = np.lexsort(
-        (frames, np.nan_to_num(deviations, nan=np.inf), np.nan_to_num(sums, nan=np.inf))
+        (
+            spread_order(sums.size),
+            np.nan_to_num(deviations, nan=np.inf),
+            np.nan_to_num(sums, nan=np.inf),
+        )
     )
     rank = np.empty(sums.size, dtype=np.int64)
     rank[order] = frames
     return rank
+
+
+def spread_order(count: int) -> np.ndarray:
+    """[count] each index with its bits reversed (a permutation when count is a power of
+    two, distinct values always): 0, 4, 2, 6, 1, 5, 3, 7 for 8, so that neighbours are far
+    apart in the order."""
+    bits = max(1, (count - 1).bit_length())
+    index = np.arange(count, dtype=np.int64)
+    reversed_bits = np.zeros(count, dtype=np.int64)
+    for bit in range(bits):
+        reversed_bits |= ((index >> bit) & 1) << (bits - 1 - bit)
+    return reversed_bits
 
 
 def select_within_bound(

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..anim.pose import joint_positions, tracked_nodes, world_matrices
+from ..anim.quaternion import are_unit
 from ..anim.sample import (
     Sampler,
     channels,
@@ -240,9 +241,7 @@ UNIT_TOLERANCE = 1e-6  # rotation keys longer or shorter than this play differen
 def _unit_keys_differ(samplers: dict[int, Sampler]) -> bool:
     """Some rotation key is not unit to UNIT_TOLERANCE (quantized keys): runtimes that
     renormalize and three.js, which does not, then show different poses."""
-    for sampler in samplers.values():
-        if sampler.path == "rotation":
-            lengths = np.sqrt(np.einsum("ki,ki->k", sampler.key_values, sampler.key_values))
-            if np.abs(lengths - 1.0).max() > UNIT_TOLERANCE:
-                return True
-    return False
+    return any(
+        s.path == "rotation" and not are_unit(s.key_values, UNIT_TOLERANCE)
+        for s in samplers.values()
+    )

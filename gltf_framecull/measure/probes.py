@@ -80,7 +80,7 @@ class Probes:
     default_weights: dict[int, np.ndarray] = field(default_factory=dict)
     stride: int = 1  # every vertex is covered (kept for the report's probe_stride)
     vertices: int = 0  # the real vertices whose error the probes bound
-    _layout: tuple[np.ndarray, np.ndarray] | None = None  # (blend, rigid bone nodes), lazily
+    _layout: tuple | None = None  # (blend, rigid bone nodes), lazily; () when too large
     _bones: BonePoints | None = None  # the single-matrix points (groups.bone_points), lazily
     _positioned: PositionProbes | None = None  # the others (groups.position_probes), lazily
 
@@ -253,6 +253,15 @@ def _mesh_vertices(points: MeshPoints, weights: np.ndarray | None, times: int) -
     return points.positions[None] + offsets.reshape(times, -1, 3)
 
 
+def _layout_bytes(probes: Probes) -> int:
+    """Bytes of `_bone_layout`'s blend: static points × 4 per bone × 4 bytes."""
+    statics = probes.static_meshes()
+    points = sum(m.positions.shape[0] for m in statics) + 4 * probes.virtual_nodes.size
+    rigid = {m.node for m in statics if m.skin is None} | set(probes.virtual_nodes.tolist())
+    bones = sum(j.size for j in probes.skin_joints.values()) + len(rigid)
+    return 16 * points * bones
+
+
 def _bone_layout(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
     """The static probes as one skin: blend H [P_s, 4B] (float32) over B "bones" (every
     skin's joints, skin by skin, then one bone per rigid mesh node and virtual-point node),
@@ -312,6 +321,9 @@ def mesh_positions(
     return skin_vertices(vertices, points.joints, points.weights, joint_matrices)
 
 
+LAYOUT_BYTES = 1 << 28  # a larger stacked blend (thousands of joints): mesh by mesh instead
+
+
 def probe_positions(
     probes: Probes, world: np.ndarray, morph_weights: dict[int, np.ndarray]
 ) -> np.ndarray:
@@ -320,14 +332,20 @@ def probe_positions(
     morphing mesh vertices (see `probe_anchors`)."""
     times = world.shape[0]
     if probes._layout is None:
-        probes._layout = _bone_layout(probes)
-    blend, rigid = probes._layout
-    bones = [
-        world[:, probes.skin_joints[s]] @ probes.inverse_binds[s]
-        for s in sorted(probes.skin_joints)
-    ]
-    bones.append(world[:, rigid])
-    parts = [skin_stacked(blend, np.concatenate(bones, axis=1))] if blend.size else []
+        probes._layout = _bone_layout(probes) if _layout_bytes(probes) <= LAYOUT_BYTES else ()
+    if probes._layout:
+        blend, rigid = probes._layout
+        bones = [
+            world[:, probes.skin_joints[s]] @ probes.inverse_binds[s]
+            for s in sorted(probes.skin_joints)
+        ]
+        bones.append(world[:, rigid])
+        parts = [skin_stacked(blend, np.concatenate(bones, axis=1))] if blend.size else []
+    else:  # too many bones for one stacked blend: the same formula mesh by mesh
+        parts = [mesh_positions(probes, m, world, {}) for m in probes.static_meshes()]
+        for node, points in zip(probes.virtual_nodes, probes.virtual_offsets, strict=True):
+            matrix = world[:, int(node)]
+            parts.append(points @ np.swapaxes(matrix[:, :3, :3], 1, 2) + matrix[:, None, :3, 3])
     for points in probes.morphed_meshes():
         parts.append(mesh_positions(probes, points, world, morph_weights))
     return np.concatenate(parts, axis=1) if parts else np.zeros((times, 0, 3))

@@ -30,6 +30,7 @@ from .state import (
     SELECTION_MARGIN,
     AnimationPlan,
     Geometry,
+    length_matters,
     new_samplers,
     quantizable,
     repair_fit,
@@ -167,7 +168,9 @@ def _plan_within_bound(
     kept frames and, unless `keys` is "shared", its own keys per sampler when they win."""
     samplers, frames = plan.samplers, plan.frames
     limit = bound * SELECTION_MARGIN
-    plan.dense = {i for i, s in samplers.items() if is_dense(s, frames.size)}
+    plan.dense = {
+        i for i, s in samplers.items() if is_dense(s, frames.size) and not length_matters(s)
+    }
     if not options.no_quantize:
         plan.quantized = quantizable(asset, plan)
     evaluator = _evaluator(asset, plan, geometry)
@@ -184,7 +187,7 @@ def _plan_within_bound(
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
-    if keys != "per-channel":
+    if keys != "per-channel" and plan.dense:  # (no dense sampler: no frame to choose)
         if not options.exact_keys and plan.frames.size >= FIT_MIN_FRAMES:
             _select_fitted(asset, plan, evaluator, rank, limit)
         if not plan.fitted:

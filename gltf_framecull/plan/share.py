@@ -22,7 +22,14 @@ from ..gltf.accessors import COMPONENT_DTYPES
 from ..gltf.document import Asset
 from ..measure.evaluator import AnimationEvaluator
 from . import perchannel
-from .state import SELECTION_MARGIN, AnimationPlan, Geometry, new_samplers, stored_as
+from .state import (
+    SELECTION_MARGIN,
+    AnimationPlan,
+    Geometry,
+    length_matters,
+    new_samplers,
+    stored_as,
+)
 
 SHARE_START, SHARE_STEP, SHARE_ATTEMPTS, SHARE_AIM = 4.0, 4.0, 5, 0.85
 
@@ -61,6 +68,7 @@ def channel_curves(
             sampler.interpolation != "LINEAR"
             or lossless[channel.sampler].constant
             or sampler.times.size < 3
+            or length_matters(sampler)
         ):
             continue
         scale = perchannel.displacement_scale(

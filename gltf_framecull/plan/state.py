@@ -13,6 +13,7 @@ import numpy as np
 
 from ..anim.fit import fit_samplers
 from ..anim.quantize import SHORT, stored_values, weight_component
+from ..anim.quaternion import are_unit
 from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler, values_at
 from ..anim.sample import Sampler
 from ..anim.select import Selection
@@ -111,6 +112,17 @@ def _fit(plan: AnimationPlan, new: dict[int, NewSampler], kept_times: np.ndarray
         new[index] = replace(new[index], values=keys)
 
 
+# Rotation keys whose length is not 1 to this (glTF requires unit quaternions) are written
+# as they are: three.js plays their length as stored (it does not renormalize), so removing
+# keys, fitting them (normalized) or quantizing them (clipped at ±1) would change its pose.
+LENGTH_TOLERANCE = 1e-3
+
+
+def length_matters(sampler: Sampler) -> bool:
+    """A rotation sampler whose keys are not unit to LENGTH_TOLERANCE: kept as it is."""
+    return sampler.path == "rotation" and not are_unit(sampler.key_values, LENGTH_TOLERANCE)
+
+
 def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
     """The samplers that can be written as normalized 16-bit integers, with the component
     type: rotations (SHORT) and morph weights in [0, 1] or [−1, 1] (UNSIGNED_SHORT, SHORT)
@@ -126,7 +138,7 @@ def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
             or (sampler.interpolation == "CUBICSPLINE" and index not in plan.dense)
         ):
             continue
-        if sampler.path == "rotation":
+        if sampler.path == "rotation" and not length_matters(sampler):
             found[index] = SHORT
         elif sampler.path == "weights" and (kind := weight_component(sampler.key_values)):
             found[index] = kind
