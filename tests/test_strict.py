@@ -136,6 +136,45 @@ def test_confined_file_system(capsys, synthetic: Path, tmp_path: Path, make, exp
     assert time.monotonic() - started < 20  # a FIFO is never opened
 
 
+def test_symlink_loops_are_bad_input_or_skipped(capsys, synthetic: Path, tmp_path: Path) -> None:
+    """A symlink loop given as the input is bad input (exit 2, one line); one found in a
+    folder is no file, and the folder's files are processed."""
+    loop, other = tmp_path / "a.glb", tmp_path / "b.glb"
+    os.symlink(other, loop)
+    os.symlink(loop, other)
+    assert_refused(capsys, loop, tmp_path / "out.glb", "cannot read file")
+    folder = tmp_path / "art"
+    folder.mkdir()
+    (folder / "c.glb").write_bytes((synthetic / "chain.glb").read_bytes())
+    os.symlink(folder / "d.glb", folder / "e.glb")
+    os.symlink(folder / "e.glb", folder / "d.glb")
+    code, _ = run(capsys, "--out-dir", tmp_path / "out", folder)
+    assert code == 0 and (tmp_path / "out" / "c.glb").is_file()
+
+
+def test_a_bound_too_large_to_compute_is_bad_input(capsys, synthetic, tmp_path) -> None:
+    """1e308 of the model size overflows: bad input, not an internal error."""
+    expected = "the error bound, 1e+308 of the model size 2.268, is too large to compute"
+    source = synthetic / "chain.glb"
+    assert_refused(capsys, source, tmp_path / "out.glb", expected, "--max-error-rel", "1e308")
+
+
+def test_no_file_the_input_reads_is_overwritten(capsys, synthetic: Path, tmp_path: Path) -> None:
+    """`l.gltf` reads `layouts.bin`; written as `layouts.gltf` its buffer would be written
+    to `layouts.bin` and break `l.gltf`: refused, nothing written. Written elsewhere, or in
+    place (its own .bin, on purpose), it goes through."""
+    for name in ("layouts.gltf", "layouts.bin"):
+        (tmp_path / name).write_bytes((synthetic / name).read_bytes())
+    source = tmp_path / "l.gltf"
+    source.write_bytes((tmp_path / "layouts.gltf").read_bytes())
+    kept = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    code, lines = run(capsys, source, tmp_path / "layouts.gltf")
+    assert code == 2 and "writing" in lines[0] and "/buffers/0/uri" in lines[0], lines
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == kept
+    assert run(capsys, source, tmp_path / "other.gltf")[0] == 0
+    assert run(capsys, "--in-place", source)[0] == 0
+
+
 def test_percent_encoded_data_uri_is_read(capsys, synthetic: Path, tmp_path: Path) -> None:
     import urllib.parse
 

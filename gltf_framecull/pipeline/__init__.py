@@ -26,7 +26,12 @@ from ..options import Options
 from ..plan.state import AnimationPlan
 from ..results import Report, RunStatus
 from . import steps
-from .passthrough import in_place_buffer_uri, pass_through, passed_report
+from .passthrough import (
+    in_place_buffer_uri,
+    pass_through,
+    passed_report,
+    refuse_overwriting_inputs,
+)
 
 
 @dataclass
@@ -121,6 +126,7 @@ def cull(
         buffer_uri = in_place_buffer_uri(original, dst)
         glb = dst.suffix.lower() == ".glb"
         files = {dst: done.glb} if glb else serialize(done.asset, dst, buffer_uri=buffer_uri)
+        refuse_overwriting_inputs(original, dst, list(files))
         summary.file_bytes_after = write_asset(done.asset, dst, files=files)
     summary.input, summary.output = str(src), str(dst)
     summary.seconds = time.perf_counter() - started

@@ -11,6 +11,7 @@ from ..anim.sample import frame_grid, read_samplers
 from ..gltf.document import Asset, AssetError, atomic_write, write_asset
 from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
+from ..gltf.source import relative_file
 from ..results import AnimationReport, AnimationStatus, Report, RunStatus
 
 ALREADY_NOTE = "already processed with these settings"
@@ -30,6 +31,27 @@ def same_file(a: Path, b: Path) -> bool:
     return a.exists() and b.exists() and os.path.samefile(a, b)
 
 
+def refuse_overwriting_inputs(original: Asset, dst: Path, targets: list[Path]) -> None:
+    """Refuse (AssetError, before anything is written) to write a file the input reads, its
+    external buffer or an image (`a.gltf` written as `b.gltf` would replace `b.bin`, which
+    `a.gltf` may use), unless the output is the input itself (rewritten in place)."""
+    if same_file(original.path, dst):
+        return
+    read: dict[Path, str] = {}
+    for kind in ("buffers", "images"):
+        for index, item in enumerate(original.gltf.get(kind, [])):
+            uri = item.get("uri") if isinstance(item, dict) else None
+            if isinstance(uri, str) and uri and not uri.startswith("data:"):
+                where = f"/{kind}/{index}/uri"
+                relative = relative_file(original.path, uri, where)
+                read[Path(os.path.realpath(original.source_dir / relative))] = where
+    for target in targets:
+        where = read.get(Path(os.path.realpath(target)))
+        if where is not None:
+            problem = f"writing {target} would overwrite a file the input reads ({where})"
+            raise AssetError(original.path, problem)
+
+
 def in_place_buffer_uri(original: Asset, dst: Path) -> str | None:
     """A .gltf written over itself keeps its external buffer's name (None: `dst`-stem.bin)."""
     if dst.suffix.lower() != ".gltf" or not same_file(original.path, dst):
@@ -43,6 +65,7 @@ def pass_through(original: Asset, dst: Path) -> None:
     re-serialized with its buffer as `dst`-stem.bin; nothing is written when `dst` is it."""
     if same_file(original.path, dst):
         return
+    refuse_overwriting_inputs(original, dst, [dst, dst.with_suffix(".bin")])
     if original.path.suffix.lower() == dst.suffix.lower() == ".glb":
         atomic_write({dst: original.path.read_bytes()})
     else:

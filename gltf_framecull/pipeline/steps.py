@@ -83,6 +83,9 @@ def prepare(run: Run) -> None:
     probes = build_probes(original, rest, run.size)
     check_measurable(original, parents, probes)
     run.bound = run.options.bound(run.size)
+    if run.bound is not None and not math.isfinite(run.bound):  # 1e308 × the model size
+        problem = f"the error bound, {run.options.max_error_rel:g} of the model size "
+        raise AssetError(original.path, problem + f"{run.size:.4g}, is too large to compute")
     per_channel = run.bound is not None and run.options.keys != "shared"
     arms = perchannel.lever_arms(probes, rest, parents) if per_channel else None
     run.geometry = Geometry(parents, rest, probes, arms)

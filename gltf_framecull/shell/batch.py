@@ -47,8 +47,9 @@ def default_jobs() -> int:
 
 def _found(path: Path, skip: Path | None) -> Iterator[Path]:
     for file in sorted(path.rglob("*")):
-        inside_out = skip is not None and file.resolve().is_relative_to(skip)
-        if file.suffix.lower() in SUFFIXES and file.is_file() and not inside_out:
+        if file.suffix.lower() not in SUFFIXES or not file.is_file():
+            continue  # (a symlink loop or a dangling link is not a file)
+        if skip is None or not file.resolve().is_relative_to(skip):
             yield file
 
 

@@ -81,8 +81,18 @@ def config_for(paths: Sequence[Path]) -> Config:
     folder, or of the current folder when there are no paths."""
     if not paths:
         return find_config(Path.cwd())
-    folders = [str(p.resolve() if p.is_dir() else p.resolve().parent) for p in paths]
+    folders = [str(_folder_of(p)) for p in paths]
     return find_config(Path(os.path.commonpath(folders)))
+
+
+def _folder_of(path: Path) -> Path:
+    """The folder a path given on the command line is in (itself for a folder), resolved;
+    as given when it cannot be resolved (a symlink loop: reading it then says so)."""
+    try:
+        resolved = path.resolve()
+        return resolved if resolved.is_dir() else resolved.parent
+    except (OSError, RuntimeError):
+        return path.absolute().parent
 
 
 def _value(name: str, key: str, value: Any, path: Path | None) -> Any:
