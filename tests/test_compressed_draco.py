@@ -20,3 +20,11 @@ def made(tmp_path_factory: pytest.TempPathFactory):
 @pytest.mark.parametrize("source", REAL_ASSETS)
 def test_a_draco_input_is_read_and_culled(source: Path, tmp_path: Path, made) -> None:
     check_compressed_asset("draco", source, tmp_path / "out.glb", made)
+
+
+def test_a_draco_input_of_quantized_attributes_is_read(synthetic: Path, tmp_path: Path, made):
+    """gltf-transform draco of a KHR_mesh_quantization file (int16 positions, int8 normals):
+    Draco's decoder gives those attributes as floats holding the integers, which are the
+    accessors' values; the file is read and culled like the uncompressed one (it was
+    refused as "decodes to float32 values, accessor 1 stores int16")."""
+    check_compressed_asset("draco", synthetic / "quantized.glb", tmp_path / "out.glb", made)
