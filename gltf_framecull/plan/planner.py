@@ -187,7 +187,10 @@ def _plan_within_bound(
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
-    if keys != "per-channel" and plan.dense:  # (no dense sampler: no frame to choose)
+    if keys != "per-channel" and not plan.dense:  # nothing rebuilt: every frame can go
+        plan.kept = np.zeros(plan.frames.size, bool)
+        plan.kept[[0, -1]] = True
+    elif keys != "per-channel":
         if not options.exact_keys and plan.frames.size >= FIT_MIN_FRAMES:
             _select_fitted(asset, plan, evaluator, rank, limit)
         if not plan.fitted:
