@@ -2,7 +2,8 @@
 blend skinning with glTF's joint matrices.
 
 The one FK implementation of the project, batched over frames: the only Python loop is
-over the depth levels of the hierarchy.
+over the depth levels of the hierarchy, or, deeper than DEEP_LEVELS, over the ⌈log2 depth⌉
+passes of pointer jumping (the same products, grouped otherwise).
 
 The one skinning of the project: v' = Σ_k w_k · M_{j_k} · v with the joint matrices
 M_j = world(joint_j) · inverseBind_j. Three evaluation orders of that formula are used,
