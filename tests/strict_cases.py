@@ -8,8 +8,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from gltf_framecull.gltf.document import glb_bytes
 from gltf_framecull.gltf.framing import parse_glb
+from gltf_framecull.shell import cli
 
 Doc = dict[str, Any]
 
@@ -70,3 +73,25 @@ def set_path(doc: Doc, path: str, value: Any) -> None:
 
 def dumps(doc: Doc) -> str:
     return json.dumps(doc)
+
+
+PREFIX = "gltf-framecull: error: "
+
+
+def run(capsys: pytest.CaptureFixture, *argv: str | Path) -> tuple[int, list[str]]:
+    """The CLI in this process: (exit code, stderr lines)."""
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as stop:  # argparse's usage errors
+        code = stop.code
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def assert_refused(capsys, source: Path, out: Path, expected: str, *flags: str) -> None:
+    """Exit 2, one line naming the file and containing `expected`, nothing written."""
+    code, lines = run(capsys, source, out, *flags)
+    assert code == 2, lines
+    assert len(lines) == 1 and lines[0].startswith(f"{PREFIX}{source}: "), lines
+    assert expected in lines[0], lines
+    assert not out.exists()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]

@@ -1,6 +1,7 @@
 """Issue 12: every input handled. One table-driven test per class of bad input, each on
 inputs made here from the synthetic fixtures (strict_cases.py): the error boundary, the
-confined file system, valid output, the structural reader, animation content, bounded time.
+confined file system, valid output, the structural reader and the vertex data (animation
+content and bounded time: test_strict_animation.py).
 
 The contract: bad input → exit 2 and one line `gltf-framecull: error: FILE: /pointer:
 problem`, nothing written; a bug → exit 3 and one line."""
@@ -12,44 +13,21 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from reference import vertex_error
 from strict_cases import (
+    PREFIX,
+    assert_refused,
     edited,
     edited_floats,
     glb_parts,
     json_text_glb,
+    run,
     set_path,
     write_glb,
 )
 
-from gltf_framecull.anim.select import removal_rank, select_within_bound, spread_order
 from gltf_framecull.gltf.document import Asset, serialize
-from gltf_framecull.gltf.scene import depth_levels
 from gltf_framecull.shell import cli
-
-PREFIX = "gltf-framecull: error: "
-
-
-def run(capsys: pytest.CaptureFixture, *argv: str | Path) -> tuple[int, list[str]]:
-    """The CLI in this process: (exit code, stderr lines)."""
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as stop:  # argparse's usage errors
-        code = stop.code
-    return code, capsys.readouterr().err.strip().splitlines()
-
-
-def assert_refused(capsys, source: Path, out: Path, expected: str, *flags: str) -> None:
-    """Exit 2, one line naming the file and containing `expected`, nothing written."""
-    code, lines = run(capsys, source, out, *flags)
-    assert code == 2, lines
-    assert len(lines) == 1 and lines[0].startswith(f"{PREFIX}{source}: "), lines
-    assert expected in lines[0], lines
-    assert not out.exists()
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
-
 
 # --- 1. the error boundary --------------------------------------------------------------
 
@@ -72,6 +50,27 @@ def test_error_boundary(capsys, synthetic: Path, tmp_path: Path, monkeypatch) ->
         assert lines[0].startswith(PREFIX) and "internal error, please report" in lines[0]
         assert ("Traceback (most recent call last):" in lines) is traceback
         assert traceback or len(lines) == 1
+
+
+def test_batch_failures_go_through_the_same_map(synthetic, tmp_path, monkeypatch) -> None:
+    """batch.run_one: bad input is a failed file with the reader's line, a bug is marked
+    internal (the batch exits 3)."""
+    from gltf_framecull.shell import batch
+
+    bad = edited(synthetic / "chain.glb", tmp_path / "bad.glb", lambda d: set_path(d, "/scene", 9))
+    result = batch.run_one(bad, tmp_path / "out" / "bad.glb", batch.Options.make())
+    assert not result.internal and "/scene: 9 is not a valid index" in result.error
+    monkeypatch.setattr(batch, "cull", lambda *a: {}["bug"])
+    good = synthetic / "chain.glb"
+    result = batch.run_one(good, tmp_path / "out" / "c.glb", batch.Options.make())
+    assert result.internal and "internal error, please report" in result.error
+
+
+def test_a_bound_too_large_to_compute_is_bad_input(capsys, synthetic, tmp_path) -> None:
+    """1e308 of the model size overflows: bad input, not an internal error."""
+    expected = "the error bound, 1e+308 of the model size 2.268, is too large to compute"
+    source = synthetic / "chain.glb"
+    assert_refused(capsys, source, tmp_path / "out.glb", expected, "--max-error-rel", "1e308")
 
 
 # --- 2. a confined file system ------------------------------------------------------------
@@ -150,13 +149,6 @@ def test_symlink_loops_are_bad_input_or_skipped(capsys, synthetic: Path, tmp_pat
     os.symlink(folder / "e.glb", folder / "d.glb")
     code, _ = run(capsys, "--out-dir", tmp_path / "out", folder)
     assert code == 0 and (tmp_path / "out" / "c.glb").is_file()
-
-
-def test_a_bound_too_large_to_compute_is_bad_input(capsys, synthetic, tmp_path) -> None:
-    """1e308 of the model size overflows: bad input, not an internal error."""
-    expected = "the error bound, 1e+308 of the model size 2.268, is too large to compute"
-    source = synthetic / "chain.glb"
-    assert_refused(capsys, source, tmp_path / "out.glb", expected, "--max-error-rel", "1e308")
 
 
 def test_no_file_the_input_reads_is_overwritten(capsys, synthetic: Path, tmp_path: Path) -> None:
@@ -312,150 +304,7 @@ def test_deep_json_is_refused_without_recursion(capsys, synthetic, tmp_path) -> 
     assert_refused(capsys, source, tmp_path / "out.glb", "levels deep, more than")
 
 
-# --- 5. animation content -----------------------------------------------------------------
-
-ANIMATION = [
-    ("times-decreasing", 6, {5: 0.01}, "/animations/0/samplers/0/input: key times are negative"),
-    ("times-negative", 6, {0: -1.0}, "/animations/0/samplers/0/input: key times are negative"),
-    ("times-nan", 6, {3: float("nan")}, "/animations/0/samplers/0/input: key times are empty"),
-    ("value-inf", 11, {4: float("inf")}, "/animations/0/samplers/4/output: output values"),
-    ("zero-quaternion", 7, {0: 0.0, 1: 0.0, 2: 0.0, 3: 0.0}, "the zero quaternion"),
-]
-
-
-@pytest.mark.parametrize(("name", "accessor", "values", "expected"), ANIMATION,
-                         ids=[a[0] for a in ANIMATION])  # fmt: skip
-def test_animation_content_is_checked(
-    capsys, synthetic, tmp_path, name, accessor, values, expected
-) -> None:
-    source = edited_floats(synthetic / "chain.glb", tmp_path / "in.glb", accessor, values)
-    assert_refused(capsys, source, tmp_path / "out.glb", expected)
-    code = cli.main([str(source), str(tmp_path / "out.glb"), "--keep-invalid"])
-    lines = capsys.readouterr().out.splitlines()
-    assert code == 0 and any("'Wave' cannot be read" in line for line in lines), lines
-
-
-@pytest.mark.parametrize(
-    ("edit", "expected"),
-    [
-        (lambda d: set_path(d, "/accessors/7/count", 59), "output count does not match"),
-        (lambda d: set_path(d, "/nodes/2/matrix", [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]),
-         "/animations/0/channels/0/target: animates node 2, which has a matrix"),
-        (lambda d: d["accessors"][7].update(componentType=5125, normalized=True),
-         "/animations/0/samplers/0/output: a rotation output must be FLOAT or a normalized "
-         "BYTE, UNSIGNED_BYTE, SHORT or UNSIGNED_SHORT, not normalized UNSIGNED_INT"),
-        (lambda d: d["accessors"][11].update(componentType=5122, count=120, normalized=True),
-         "/animations/0/samplers/4/output: a translation output must be FLOAT, not normalized "
-         "SHORT"),
-        (lambda d: set_path(d, "/accessors/6/componentType", 5125),
-         "/animations/0/samplers/0/input: the input accessor is not FLOAT"),
-    ],
-    ids=["count", "matrix-node", "rotation-uint", "translation-short", "input-uint"],
-)  # fmt: skip
-def test_animation_structure_is_checked(capsys, synthetic, tmp_path, edit, expected) -> None:
-    """Keys the tool cannot read as glTF defines them (glTF 2.0 animation sampler formats:
-    FLOAT times; FLOAT translations and scales; FLOAT or normalized 8/16-bit rotations and
-    weights): refused with the place, or left as they are with --keep-invalid."""
-    source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
-    assert_refused(capsys, source, tmp_path / "out.glb", expected)
-    assert run(capsys, source, tmp_path / "out.glb", "--keep-invalid")[0] == 0
-
-
-def test_duplicate_targets_still_process(capsys, tmp_path: Path) -> None:
-    """What was carried through safely still is: an animation with duplicate channel
-    targets (a shared real fixture) is left unchanged with a warning, exit 0."""
-    from conftest import REAL_DIR
-
-    source = REAL_DIR / "Mesh2Motion_quad_creature" / "quad-creature-animations.glb"
-    if not source.exists():
-        pytest.skip(f"{source} is not on this machine")
-    code = cli.main([str(source), str(tmp_path / "out.glb")])
-    out = capsys.readouterr().out
-    assert code == 0 and "animates the same target more than once" in out
-
-
-def test_batch_failures_go_through_the_same_map(synthetic, tmp_path, monkeypatch) -> None:
-    """batch.run_one: bad input is a failed file with the reader's line, a bug is marked
-    internal (the batch exits 3)."""
-    from gltf_framecull.shell import batch
-
-    bad = edited(synthetic / "chain.glb", tmp_path / "bad.glb", lambda d: set_path(d, "/scene", 9))
-    result = batch.run_one(bad, tmp_path / "out" / "bad.glb", batch.Options.make())
-    assert not result.internal and "/scene: 9 is not a valid index" in result.error
-    monkeypatch.setattr(batch, "cull", lambda *a: {}["bug"])
-    good = synthetic / "chain.glb"
-    result = batch.run_one(good, tmp_path / "out" / "c.glb", batch.Options.make())
-    assert result.internal and "internal error, please report" in result.error
-
-
-# --- 6. bounded time ----------------------------------------------------------------------
-
-
-def test_depth_levels_of_a_long_chain_is_fast() -> None:
-    parents = np.arange(-1, 99_999)
-    started = time.perf_counter()
-    levels = depth_levels(parents)
-    assert time.perf_counter() - started < 2.0  # shared machine; one np.isin per level: 30 s
-    assert len(levels) == 100_000 and levels[-1].tolist() == [99_999]
-
-
-def test_selection_terminates_on_tied_ranks() -> None:
-    """Keys merged within the frame tolerance share a rank: the loop still ends."""
-    rank = np.array([0, 3, 3, 3, 3, 1, 1, 0])
-
-    def no_error(frames, before, after):
-        return np.zeros(frames.size)
-
-    kept = select_within_bound(rank, no_error, 1.0)
-    assert kept[0] and kept[-1] and kept.sum() == 2
-
-
-def test_tied_scores_take_logarithmic_rounds() -> None:
-    """A held pose or a constant spin scores every frame alike. Ranked by frame order, the
-    selection would remove one frame of such a run per round (a fuzzed 120,000-key clip
-    did not finish in 300 s); with the ties spread (`spread_order`) about half the run goes
-    each round."""
-    for frames in (1_000, 100_000):
-        rank = removal_rank(np.zeros(frames), np.zeros(frames))
-        assert sorted(rank.tolist()) == list(range(frames))
-        rounds = []
-
-        def no_error(candidates, before, after, rounds=rounds):
-            rounds.append(candidates.size)
-            return np.zeros(candidates.size)
-
-        kept = select_within_bound(rank, no_error, 1.0)
-        assert kept.sum() == 2
-        assert len(rounds) <= 3 * np.log2(frames), len(rounds)
-    np.testing.assert_array_equal(spread_order(8), [0, 4, 2, 6, 1, 5, 3, 7])
-
-
-def test_rotations_of_other_lengths_are_written_as_they_are(synthetic, tmp_path) -> None:
-    """chain.glb with its rotation keys of lengths 0.5 to 1.1 (glTF requires unit keys;
-    three.js plays their length, other runtimes renormalize): those samplers are written
-    as they are (not rebuilt, fitted or quantized, which would change three.js's pose), and
-    the independent reference, which plays both ways, finds the bound held."""
-    doc, binary = glb_parts(synthetic / "chain.glb")
-    data = np.frombuffer(binary, np.uint8).copy()
-    for accessor in (7, 8, 9, 10):
-        view = doc["bufferViews"][doc["accessors"][accessor]["bufferView"]]
-        start = view.get("byteOffset", 0)
-        keys = data[start : start + view["byteLength"]].view(np.float32).reshape(-1, 4)
-        keys *= (0.8 + 0.3 * np.sin(np.arange(keys.shape[0]) / 5.0))[:, None].astype(np.float32)
-    source = write_glb(tmp_path / "in.glb", doc, data.tobytes())
-    from gltf_framecull import cull
-
-    report = cull(source, tmp_path / "out.glb")
-    assert report.max_vertex_error <= report.error_bound
-    assert vertex_error(source, tmp_path / "out.glb", 0, per_interval=4) <= report.error_bound
-    written, _ = glb_parts(tmp_path / "out.glb")
-    rotations = [
-        s["output"] for s in written["animations"][0]["samplers"]
-        if written["accessors"][s["output"]]["type"] == "VEC4"
-    ]  # fmt: skip
-    for accessor in rotations:
-        stored = written["accessors"][accessor]
-        assert stored["componentType"] == 5126 and stored["count"] == 60
+# --- 5. the vertex data ---------------------------------------------------------------------
 
 
 def test_write_glb_helper_round_trips(synthetic: Path, tmp_path: Path) -> None:

@@ -6,8 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from strict_cases import edited, glb_parts, json_text_glb, set_path
-from test_strict import assert_refused, run
+from strict_cases import assert_refused, edited, glb_parts, json_text_glb, run, set_path
 
 from gltf_framecull.gltf.framing import longest_digit_run
 

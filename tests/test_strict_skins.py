@@ -7,8 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from strict_cases import edited, edited_floats, set_path
-from test_strict import assert_refused, run
+from strict_cases import assert_refused, edited, edited_floats, run, set_path
 
 IBM = 5  # chain.glb's inverse bind matrices: 5 identities translated by (0, -0.25 k, 0)
 M3 = 16 * 3  # the first component of matrix 3 (column-major)
