@@ -133,8 +133,8 @@ def test_selection_terminates_on_tied_ranks() -> None:
 def test_tied_scores_take_logarithmic_rounds() -> None:
     """A held pose or a constant spin scores every frame alike. Ranked by frame order, the
     selection would remove one frame of such a run per round (a fuzzed 120,000-key clip
-    did not finish in 300 s); with the ties spread (`spread_order`) about half the run goes
-    each round."""
+    ran past 300 s, and took 106 s with the ties spread); with the ties spread
+    (`spread_order`) about half the run goes each round."""
     for frames in (1_000, 100_000):
         rank = removal_rank(np.zeros(frames), np.zeros(frames))
         assert sorted(rank.tolist()) == list(range(frames))

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..gltf.accessors import FLOAT, NORMALIZED_DIVISOR, is_normalized, read_accessor
+from ..gltf.accessors import FLOAT, is_normalized, read_accessor
 from ..gltf.document import Asset, AssetError
 from .quaternion import normalize, slerp
 
@@ -77,7 +77,7 @@ def _check_output_format(asset: Asset, accessor: dict[str, Any], path: str, wher
     kind = accessor.get("componentType")
     if kind == FLOAT:
         return
-    if path in NORMALIZED_OUTPUT_PATHS and kind in NORMALIZED_DIVISOR and is_normalized(accessor):
+    if path in NORMALIZED_OUTPUT_PATHS and is_normalized(accessor):
         return
     allowed = "FLOAT or a normalized BYTE, UNSIGNED_BYTE, SHORT or UNSIGNED_SHORT"
     needed = allowed if path in NORMALIZED_OUTPUT_PATHS else "FLOAT"

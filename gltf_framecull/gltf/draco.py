@@ -92,10 +92,10 @@ def _stored(asset: Asset, index: int, values: np.ndarray, where: str) -> np.ndar
     if values.shape != shape:
         problem = f"decodes to {values.shape[0]} × {values.shape[1]} values, accessor {index}"
         raise AssetError(asset.path, f"{problem} says {shape[0]} × {shape[1]}", where)
-    integral = values.dtype.kind != "f" or bool(
-        np.isfinite(values).all() and np.array_equal(values, np.round(values))
-    )  # DracoPy gives quantized positions and normals (int16, int8 accessors) as floats
-    if (dtype.kind == "f") != (values.dtype.kind == "f") and not (dtype.kind != "f" and integral):
+    floats_for_integers = dtype.kind != "f" and values.dtype.kind == "f"
+    if floats_for_integers and np.isfinite(values).all() and (values == np.round(values)).all():
+        floats_for_integers = False  # DracoPy gives int16 / int8 attributes as such floats
+    if floats_for_integers or (dtype.kind == "f" and values.dtype.kind != "f"):
         problem = f"decodes to {values.dtype} values, accessor {index} stores {dtype}"
         raise AssetError(asset.path, problem, where)
     if dtype.kind != "f" and values.size:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..anim.pose import skin_stacked, skin_vertices
+from ..anim.pose import skin_stacked, skin_vertices, transform_points
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
 from ..gltf.primitives import read_influences
@@ -344,8 +344,7 @@ def probe_positions(
     else:  # too many bones for one stacked blend: the same formula mesh by mesh
         parts = [mesh_positions(probes, m, world, {}) for m in probes.static_meshes()]
         for node, points in zip(probes.virtual_nodes, probes.virtual_offsets, strict=True):
-            matrix = world[:, int(node)]
-            parts.append(points @ np.swapaxes(matrix[:, :3, :3], 1, 2) + matrix[:, None, :3, 3])
+            parts.append(transform_points(world[:, int(node), None], points))
     for points in probes.morphed_meshes():
         parts.append(mesh_positions(probes, points, world, morph_weights))
     return np.concatenate(parts, axis=1) if parts else np.zeros((times, 0, 3))

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..anim.sample import frame_grid, read_samplers
-from ..gltf.document import Asset, AssetError, atomic_write, write_asset
+from ..gltf.document import Asset, AssetError, atomic_write, serialize, write_asset
 from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
 from ..gltf.source import relative_file
@@ -65,11 +65,14 @@ def pass_through(original: Asset, dst: Path) -> None:
     re-serialized with its buffer as `dst`-stem.bin; nothing is written when `dst` is it."""
     if same_file(original.path, dst):
         return
-    refuse_overwriting_inputs(original, dst, [dst, dst.with_suffix(".bin")])
     if original.path.suffix.lower() == dst.suffix.lower() == ".glb":
-        atomic_write({dst: original.path.read_bytes()})
+        files = {dst: original.path.read_bytes()}
+        refuse_overwriting_inputs(original, dst, list(files))
+        atomic_write(files)
     else:
-        write_asset(original, dst)
+        files = serialize(original, dst)
+        refuse_overwriting_inputs(original, dst, list(files))
+        write_asset(original, dst, files=files)
 
 
 def passed_report(original: Asset, settings: dict[str, Any], started: float) -> Report:

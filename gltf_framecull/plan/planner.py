@@ -118,6 +118,28 @@ def _select(rank: np.ndarray, evaluator: AnimationEvaluator) -> np.ndarray:
     )
 
 
+def _select_shared(
+    asset: Asset,
+    plan: AnimationPlan,
+    evaluator: AnimationEvaluator,
+    rank: np.ndarray,
+    limit: float,
+    exact_keys: bool,
+) -> None:
+    """The shared frames within `limit`: with fitted keys on clips of FIT_MIN_FRAMES or
+    more (unless `exact_keys`), else with the kept frames' own values; every frame but the
+    ends when no sampler is rebuilt from them."""
+    if not plan.dense:
+        plan.kept = np.zeros(plan.frames.size, bool)
+        plan.kept[[0, -1]] = True
+        return
+    if not exact_keys and plan.frames.size >= FIT_MIN_FRAMES:
+        _select_fitted(asset, plan, evaluator, rank, limit)
+    if not plan.fitted:
+        evaluator.limit = limit
+        plan.kept = _select(rank, evaluator)
+
+
 def _select_fitted(
     asset: Asset, plan: AnimationPlan, evaluator: AnimationEvaluator, rank: np.ndarray, limit: float
 ) -> None:
@@ -187,15 +209,8 @@ def _plan_within_bound(
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
-    if keys != "per-channel" and not plan.dense:  # nothing rebuilt: every frame can go
-        plan.kept = np.zeros(plan.frames.size, bool)
-        plan.kept[[0, -1]] = True
-    elif keys != "per-channel":
-        if not options.exact_keys and plan.frames.size >= FIT_MIN_FRAMES:
-            _select_fitted(asset, plan, evaluator, rank, limit)
-        if not plan.fitted:
-            evaluator.limit = limit
-            plan.kept = _select(rank, evaluator)
+    if keys != "per-channel":
+        _select_shared(asset, plan, evaluator, rank, limit, options.exact_keys)
     if keys != "shared":
         beat = None
         if keys != "per-channel":
