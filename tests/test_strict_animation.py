@@ -7,7 +7,6 @@ test_strict.py."""
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -65,19 +64,6 @@ def test_animation_structure_is_checked(capsys, synthetic, tmp_path, edit, expec
     source = edited(synthetic / "chain.glb", tmp_path / "in.glb", edit)
     assert_refused(capsys, source, tmp_path / "out.glb", expected)
     assert run(capsys, source, tmp_path / "out.glb", "--keep-invalid")[0] == 0
-
-
-def test_duplicate_targets_still_process(capsys, tmp_path: Path) -> None:
-    """What was carried through safely still is: an animation with duplicate channel
-    targets (a shared real fixture) is left unchanged with a warning, exit 0."""
-    from conftest import REAL_DIR
-
-    source = REAL_DIR / "Mesh2Motion_quad_creature" / "quad-creature-animations.glb"
-    if not source.exists():
-        pytest.skip(f"{source} is not on this machine")
-    code = cli.main([str(source), str(tmp_path / "out.glb")])
-    out = capsys.readouterr().out
-    assert code == 0 and "animates the same target more than once" in out
 
 
 def test_rotations_of_other_lengths_are_written_as_they_are(synthetic, tmp_path) -> None:

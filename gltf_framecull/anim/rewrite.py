@@ -10,7 +10,7 @@ Three kinds of sampler are written losslessly instead:
 - a sampler whose value never changes keeps one key (the minimum the spec allows), or two,
   the first and last frame, when the clip needs it to keep its duration (`keep_clip_span`);
   where it holds the node's own rest value and no other animation drives that property,
-  its channel is dropped: the node then has that value anyway (`drop_rest_channels`);
+  its channel is dropped: the node then has that value anyway (`drop_redundant_channels`);
 - a STEP sampler stays STEP and keeps the keys where its value changes (plus its last key);
 - a LINEAR sampler with no more keys than the kept frames keeps its own keys (resampling it
   would only add keys and error).
@@ -148,32 +148,40 @@ def keep_clip_span(new: dict[int, NewSampler], first: float, last: float) -> Non
             return
 
 
-def _rest_value(node: dict[str, Any], path: str) -> np.ndarray | None:
+def rest_value(node: dict[str, Any], path: str) -> np.ndarray | None:
+    """The node's own value [C] of a TRS `path` (its default when absent); None for a node
+    given by `matrix` and for weights."""
     if "matrix" in node:
         return None
     defaults = {"translation": [0, 0, 0], "rotation": [0, 0, 0, 1], "scale": [1, 1, 1]}
     return np.array(node.get(path, defaults[path]), float) if path in defaults else None
 
 
-def drop_rest_channels(
+def drop_redundant_channels(
     doc: dict[str, Any],
     animation_index: int,
     new: dict[int, NewSampler],
     driven_elsewhere: set[tuple[int, str]],
 ) -> dict[int, NewSampler]:
     """Drop the channels whose constant float value is the node's rest value (equal in
-    float32) when no other animation drives that node property, which makes it exact.
-    At least one channel stays (an animation must have one). Returns `new` renumbered."""
+    float32) when no other animation drives that node property, which makes it exact;
+    and every channel after the first of a target (a processed animation repeats a target
+    only with the same keys, plan/state.py). At least one channel stays (an animation must
+    have one); samplers no channel uses any more go. Returns `new` renumbered."""
     animation = doc["animations"][animation_index]
     users: dict[int, int] = {}
     for channel in animation["channels"]:
         users[channel["sampler"]] = users.get(channel["sampler"], 0) + 1
-    keep_channels = []
+    keep_channels, seen = [], set()
     for channel in animation["channels"]:
         target, sampler = channel.get("target", {}), new.get(channel["sampler"])
+        key = (target.get("node"), target.get("path"))
+        if "node" in target and key in seen:
+            continue  # a repeat of a target
+        seen.add(key)
         rest = None
         if sampler is not None and "node" in target:
-            rest = _rest_value(doc["nodes"][target["node"]], target.get("path", ""))
+            rest = rest_value(doc["nodes"][target["node"]], target.get("path", ""))
         droppable = (
             rest is not None
             and sampler.constant
@@ -204,14 +212,19 @@ def write_samplers(
     new_samplers: dict[int, NewSampler],
     writer: AccessorWriter,
 ) -> None:
-    """Point the animation's samplers at new accessors holding `new_samplers`."""
+    """Point the animation's samplers at new accessors holding `new_samplers`: samplers of
+    the same key times share one input accessor, and samplers of the same output values
+    one output accessor (unless the old one had a name or extras to keep)."""
     animation = doc["animations"][animation_index]
     for index, new in new_samplers.items():
         spec = animation["samplers"][index]
         old_output = doc["accessors"][spec["output"]]
         old_input = doc["accessors"][spec["input"]]
         spec["input"] = writer.add_times(new.times)
-        spec["output"] = writer.add(new.output_values, new.component_type, new.normalized)
+        unnamed = not any(key in old_output for key in ("name", "extras"))
+        spec["output"] = writer.add(
+            new.output_values, new.component_type, new.normalized, shared=unnamed
+        )
         if new.interpolation != "LINEAR" or "interpolation" in spec:
             spec["interpolation"] = new.interpolation
         for old, new_index in ((old_input, spec["input"]), (old_output, spec["output"])):

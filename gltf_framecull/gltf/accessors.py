@@ -195,6 +195,7 @@ class AccessorWriter:
         self.data = bytearray()
         self.view_index = len(doc.setdefault("bufferViews", []))
         self._time_cache: dict[bytes, int] = {}
+        self._value_cache: dict[tuple[int, bool, int, bytes], int] = {}
 
     def _append(self, payload: bytes) -> int:
         self.data += b"\0" * (-len(self.data) % 4)
@@ -223,10 +224,19 @@ class AccessorWriter:
         views.append(view)
         return len(views) - 1
 
-    def add(self, values: np.ndarray, component_type: int, normalized: bool) -> int:
-        """A new accessor holding float `values` [K, C] (encoded here); returns its index."""
+    def add(
+        self, values: np.ndarray, component_type: int, normalized: bool, shared: bool = False
+    ) -> int:
+        """A new accessor holding float `values` [K, C] (encoded here); returns its index.
+        `shared`: the accessor of an earlier shared `add` that stored the same elements."""
         encoded = encode_values(values, component_type, normalized)
-        return self.add_stored(encoded, component_type, normalized)
+        if not shared:
+            return self.add_stored(encoded, component_type, normalized)
+        stored = np.ascontiguousarray(encoded, dtype=COMPONENT_DTYPES[component_type])
+        key = (component_type, normalized, stored.shape[1], stored.tobytes())
+        if key not in self._value_cache:
+            self._value_cache[key] = self.add_stored(stored, component_type, normalized)
+        return self._value_cache[key]
 
     def add_stored(
         self,

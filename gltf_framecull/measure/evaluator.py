@@ -33,7 +33,8 @@ class AnimationEvaluator(Poser):
     kept keys); all others are written losslessly and evaluate as in the original.
     `quantized` samplers {index: component type} are written as normalized integers
     (anim/quantize.py): their kept values, and the keys of those written losslessly, are
-    seen as they decode.
+    seen as they decode. `held` samplers {index: value [C]} are written as that one value
+    (plan/hold.py) and evaluate as it.
     """
 
     def __init__(
@@ -46,6 +47,7 @@ class AnimationEvaluator(Poser):
         frames: np.ndarray,
         dense: set[int],
         quantized: dict[int, int] | None = None,
+        held: dict[int, np.ndarray] | None = None,
     ) -> None:
         super().__init__(asset, animation_index, parents, probes)
         own = same_samplers(samplers, self.samplers)  # the poses of the original: cached
@@ -60,13 +62,17 @@ class AnimationEvaluator(Poser):
         self._columns = np.array([c for s in spans for c in range(s.start, s.stop)], int)
         quantized = quantized or {}
         self.quantized = quantized
+        held = held or {}
         stored = {
             i: replace(s, values=stored_values(s.path, s.values, quantized[i]))
             if i in quantized and s.interpolation != "CUBICSPLINE"
             else s
             for i, s in samplers.items()
         }
-        self.base_values = stack.sample(stored, self.times) if quantized else self.eval_values
+        for i, value in held.items():
+            stored[i] = Sampler(samplers[i].times[:1], value[None], "LINEAR", samplers[i].path)
+        written = quantized or held
+        self.base_values = stack.sample(stored, self.times) if written else self.eval_values
         at_frames = self.eval_values.take(slice(0, None, self.parts))
         self._frame_rotation = at_frames.rotation[:, self._slots]
         turning = [i for i in sorted(dense) if i in stack.slot]  # in the order of _slots

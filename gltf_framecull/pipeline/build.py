@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from ..anim.rewrite import (
     AccessorWriter,
     NewSampler,
-    drop_rest_channels,
+    drop_redundant_channels,
     keep_clip_span,
     write_samplers,
 )
@@ -51,7 +51,7 @@ def build(
         new = plan.per_channel.copy() if plan.per_channel else new_samplers(original, plan, bounded)
         own = animation_targets(animations[plan.index])
         elsewhere = {target for target in own if drivers[target] > 1}
-        new = drop_rest_channels(doc, plan.index, new, elsewhere)
+        new = drop_redundant_channels(doc, plan.index, new, elsewhere)
         drivers.subtract(own - animation_targets(animations[plan.index]))  # dropped here
         keep_clip_span(new, float(plan.frames[0]), float(plan.frames[-1]))
         write_samplers(doc, plan.index, new, writer)

@@ -31,8 +31,11 @@ from ..plan.planner import plan_animation
 from ..plan.state import (
     AnimationPlan,
     Geometry,
+    drop_quantization,
     frames_to_restore,
+    release_held,
     repair_fit,
+    repeated_targets,
     unprocessable,
 )
 from ..results import AnimationReport, AnimationStatus, Report
@@ -74,7 +77,7 @@ class Run:
 
 def prepare(run: Run) -> None:
     """The geometry the bound is measured on: hierarchy, rest pose, model size, probes,
-    lever arms (per-channel keys only), and the bound in scene units."""
+    lever arms (error-bounded mode only), and the bound in scene units."""
     original = run.original
     parents = node_parents(original)
     check_measurable(original, parents)
@@ -86,8 +89,7 @@ def prepare(run: Run) -> None:
     if run.bound is not None and not math.isfinite(run.bound):  # 1e308 × the model size
         problem = f"the error bound, {run.options.max_error_rel:g} of the model size "
         raise AssetError(original.path, problem + f"{run.size:.4g}, is too large to compute")
-    per_channel = run.bound is not None and run.options.keys != "shared"
-    arms = perchannel.lever_arms(probes, rest, parents) if per_channel else None
+    arms = perchannel.lever_arms(probes, rest, parents) if run.bound is not None else None
     run.geometry = Geometry(parents, rest, probes, arms)
 
 
@@ -124,6 +126,11 @@ def plan(run: Run) -> None:
                     check_measurable(original, parents, probes, index)
                 bound = None if run.bound is None else run.bound * run.frame_share
                 run.plans.append(plan_animation(original, index, run.options, run.geometry, bound))
+                if repeats := repeated_targets(animation):
+                    run.warnings.append(
+                        f"animation {name!r} repeats {len(repeats)} targets with the same "
+                        "keys (glTF forbids repeats): each written once"
+                    )
             except AssetError as exc:
                 if not run.options.keep_invalid:
                     raise
@@ -175,6 +182,7 @@ def _on_shared_frames(run: Run) -> Run:
             kept=p.kept.copy(),
             dense=set(p.dense),
             quantized=dict(p.quantized),
+            held=dict(p.held),
             per_channel=None,
             pinned=None if p.pinned is None else p.pinned.copy(),
         )
@@ -237,8 +245,11 @@ def measure_and_repair(run: Run) -> None:
                 p.per_channel = None  # fall back to the verified shared frames
             elif p.fitted and attempt < MAX_REPAIRS - 1 and repair_fit(p, per_time, bound):
                 pass  # frames restored or keys pinned where the fitted keys exceed it
-            elif p.quantized and (not restore[p.index].size or attempt == MAX_REPAIRS - 1):
-                p.quantized = {}  # over at its kept frames, or at the last repair: floats
+            elif (p.held or p.quantized) and (
+                not restore[p.index].size or attempt == MAX_REPAIRS - 1
+            ):  # over at its kept frames, or at the last repair: held channels, then floats
+                if not release_held(p) or attempt == MAX_REPAIRS - 1:
+                    drop_quantization(p)
             else:
                 p.kept[restore[p.index]] = True
     choose_filters(run, _build_and_measure)

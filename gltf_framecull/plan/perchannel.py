@@ -115,25 +115,44 @@ def chain_depths(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
     return chain_maxima(nodes, own)
 
 
-def displacement_scale(
-    channel: Channel,
+def displacement_scales(
+    chans: list[Channel],
     probes: Probes,
     arms: np.ndarray,
     rest_world: np.ndarray,
     parents: np.ndarray,
-) -> float:
-    """Probe displacement per unit of channel error (see the module docstring)."""
-    node = channel.node
-    if channel.path in ("rotation", "scale"):
-        return float(arms[node])
-    if channel.path == "translation":
-        parent = parents[node]
-        return float(np.linalg.norm(rest_world[parent, :3, :3], 2)) if parent >= 0 else 1.0
-    largest = 0.0
-    for mesh in probes.meshes:
-        if mesh.node == node and mesh.morph_deltas is not None:
-            largest = max(largest, float(np.linalg.norm(mesh.morph_deltas, axis=-1).max()))
-    return largest * float(np.linalg.norm(rest_world[node, :3, :3], 2))
+) -> np.ndarray:
+    """Probe displacement per unit of channel error [len(chans)] (see the module
+    docstring): the lever arm for rotations and scales, the parent's world scale (its
+    largest singular value at rest) for translations, the largest morph delta times the
+    node's world scale for weights."""
+    nodes = np.array([c.node for c in chans], dtype=np.int64)
+    paths = np.array([c.path for c in chans])
+    scales = np.zeros(nodes.size)
+    turning = (paths == "rotation") | (paths == "scale")
+    scales[turning] = arms[nodes[turning]]
+    moving = np.flatnonzero(paths == "translation")
+    parent = parents[nodes[moving]]
+    scales[moving] = 1.0
+    framed = parent >= 0
+    scales[moving[framed]] = _spectral_norms(rest_world[parent[framed], :3, :3])
+    morphing = np.flatnonzero(paths == "weights")
+    if morphing.size:
+        largest: dict[int, float] = {}
+        for mesh in probes.meshes:
+            if mesh.morph_deltas is not None:
+                extent = float(np.linalg.norm(mesh.morph_deltas, axis=-1).max(initial=0.0))
+                largest[mesh.node] = max(largest.get(mesh.node, 0.0), extent)
+        extents = np.array([largest.get(int(n), 0.0) for n in nodes[morphing]])
+        scales[morphing] = extents * _spectral_norms(rest_world[nodes[morphing], :3, :3])
+    return scales
+
+
+def _spectral_norms(matrices: np.ndarray) -> np.ndarray:
+    """The largest singular value of each matrix [M, 3, 3] → [M]."""
+    if not matrices.shape[0]:
+        return np.zeros(0)
+    return np.linalg.norm(matrices, ord=2, axis=(1, 2))
 
 
 def channel_error(

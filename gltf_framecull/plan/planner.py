@@ -13,7 +13,6 @@ import numpy as np
 
 from ..anim import criteria
 from ..anim.pose import joint_positions, pose, tracked_nodes
-from ..anim.rewrite import is_dense
 from ..anim.sample import Sampler, channels, frame_grid, read_samplers
 from ..anim.select import (
     removal_rank,
@@ -25,14 +24,17 @@ from ..gltf.document import Asset
 from ..measure.evaluator import AnimationEvaluator
 from ..measure.metrics import Poser
 from ..options import Options
+from .hold import held_values
 from .share import per_channel_samplers, sampler_bytes
 from .state import (
     SELECTION_MARGIN,
     AnimationPlan,
     Geometry,
-    length_matters,
+    dense_samplers,
+    drop_quantization,
     new_samplers,
     quantizable,
+    release_held,
     repair_fit,
 )
 
@@ -106,7 +108,7 @@ def _evaluator(asset: Asset, plan: AnimationPlan, geometry: Geometry) -> Animati
     """The error oracle of a plan's dense and quantized samplers."""
     return AnimationEvaluator(
         asset, plan.index, geometry.parents, geometry.probes, plan.samplers, plan.frames,
-        plan.dense, plan.quantized,
+        plan.dense, plan.quantized, plan.held,
     )
 
 
@@ -188,25 +190,29 @@ def _plan_within_bound(
 ) -> None:
     """Fill `plan` (all frames kept) in the error-bounded mode: its dense samplers, its
     kept frames and, unless `keys` is "shared", its own keys per sampler when they win."""
-    samplers, frames = plan.samplers, plan.frames
+    samplers = plan.samplers
     limit = bound * SELECTION_MARGIN
-    plan.dense = {
-        i for i, s in samplers.items() if is_dense(s, frames.size) and not length_matters(s)
-    }
+    plan.held = held_values(asset, plan, geometry, limit)
+    plan.dense = dense_samplers(samplers, plan.frames) - plan.held.keys()
     if not options.no_quantize:
         plan.quantized = quantizable(asset, plan)
     evaluator = _evaluator(asset, plan, geometry)
     splines = {i for i in plan.dense if samplers[i].interpolation == "CUBICSPLINE"}
-    if (splines or plan.quantized) and evaluator.all_frames_error(limit) > limit:
+    if (splines or plan.quantized or plan.held) and evaluator.all_frames_error(limit) > limit:
         # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE;
-        # or the bound is too tight for 16-bit rotations: keep floats.
+        # or the bound is too tight for held channels or 16-bit rotations: keep them as
+        # they are, or floats.
+        changed = bool(splines)  # since the error was last measured
         if splines:
             plan.dense -= splines
             plan.quantized = {i: k for i, k in plan.quantized.items() if i not in splines}
-        evaluator = _evaluator(asset, plan, geometry)
-        if plan.quantized and evaluator.all_frames_error(limit) > limit:
-            plan.quantized = {}
             evaluator = _evaluator(asset, plan, geometry)
+        for undo in (release_held, drop_quantization):
+            if changed and evaluator.all_frames_error(limit) <= limit:
+                break
+            changed = undo(plan)
+            if changed:
+                evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
     if keys != "per-channel":

@@ -62,18 +62,19 @@ def channel_curves(
     chans = channels(asset.gltf["animations"][plan.index])
     depths = perchannel.chain_depths(asset.gltf, chans)
     groups: dict[tuple[str, int], list[tuple[int, np.ndarray, float]]] = {}
-    for channel in chans:
+    chans = [
+        channel
+        for channel in chans
+        if (sampler := plan.samplers[channel.sampler]).interpolation == "LINEAR"
+        and not lossless[channel.sampler].constant
+        and sampler.times.size >= 3
+        and not length_matters(sampler)
+    ]
+    scales = perchannel.displacement_scales(
+        chans, geometry.probes, geometry.arms, geometry.rest, geometry.parents
+    )
+    for channel, scale in zip(chans, scales.tolist(), strict=True):
         sampler = plan.samplers[channel.sampler]
-        if (
-            sampler.interpolation != "LINEAR"
-            or lossless[channel.sampler].constant
-            or sampler.times.size < 3
-            or length_matters(sampler)
-        ):
-            continue
-        scale = perchannel.displacement_scale(
-            channel, geometry.probes, geometry.arms, geometry.rest, geometry.parents
-        )
         key_rank = rank[
             np.clip(np.searchsorted(plan.frames, sampler.times), 0, plan.frames.size - 1)
         ]

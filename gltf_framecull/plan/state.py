@@ -14,11 +14,20 @@ import numpy as np
 from ..anim.fit import fit_samplers
 from ..anim.quantize import SHORT, stored_values, weight_component
 from ..anim.quaternion import are_unit
-from ..anim.rewrite import NewSampler, is_constant, rewrite_sampler, values_at
-from ..anim.sample import Sampler
+from ..anim.rewrite import (
+    NewSampler,
+    is_constant,
+    is_dense,
+    rest_value,
+    rewrite_sampler,
+    values_at,
+)
+from ..anim.sample import Sampler, channels, read_samplers
 from ..anim.select import Selection
 from ..gltf.accessors import FLOAT, is_normalized
 from ..gltf.document import Asset
+from ..gltf.problems import AssetError
+from ..gltf.scene import animation_targets
 from ..measure.probes import Probes
 
 SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
@@ -38,6 +47,7 @@ class AnimationPlan:
     fitted: bool = False  # kept keys' values fitted to every frame (anim/fit.py)
     pinned: np.ndarray | None = None  # [F] bool, set when fitted: keys kept as they were
     quantized: dict[int, int] = field(default_factory=dict)  # sampler → normalized type
+    held: dict[int, np.ndarray] = field(default_factory=dict)  # sampler → its one value (hold.py)
     sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
     deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
 
@@ -59,18 +69,47 @@ def unprocessable(asset: Asset, animation: dict[str, Any]) -> str:
         return "has no channels"
     if any("node" not in t for t in targets):
         return "has channels without a node target (e.g. KHR_animation_pointer)"
-    repeated = [k for k, n in Counter((t["node"], t.get("path")) for t in targets).items() if n > 1]
-    if repeated:
-        node, path = repeated[0]
-        return (
-            f"animates the same target more than once ({len(repeated)} targets, e.g. node {node} "
-            f"{path}), which glTF forbids"
-        )
     nodes = asset.gltf.get("nodes", [])
     for t in targets:
         if not 0 <= t["node"] < len(nodes):
             return f"targets node {t['node']}, which does not exist"
+    repeated = repeated_targets(animation)
+    if repeated and not _repeats_agree(asset, animation):
+        node, path = repeated[0]
+        return (
+            f"animates the same target more than once with different keys ({len(repeated)} "
+            f"targets, e.g. node {node} {path}), which glTF forbids"
+        )
     return ""
+
+
+def repeated_targets(animation: dict[str, Any]) -> list[tuple[int, str]]:
+    """The (node, path) targets that more than one channel of `animation` drives."""
+    targets = [c.get("target", {}) for c in animation.get("channels", [])]
+    counts = Counter((t.get("node"), t.get("path")) for t in targets)
+    return [target for target, count in counts.items() if count > 1]
+
+
+def _repeats_agree(asset: Asset, animation: dict[str, Any]) -> bool:
+    """Every repeated target's channels play the same keys (times, values, interpolation):
+    then every reading of the repeat (the first, the last, or three.js's average of them)
+    is the same motion, and the repeats can be dropped (`drop_redundant_channels`). False
+    when the keys cannot be read (the animation is then left as it is)."""
+    try:
+        samplers = read_samplers(asset, animation)
+    except AssetError:
+        return False
+    first: dict[tuple[int, str], Sampler] = {}
+    for channel in channels(animation):
+        sampler = samplers[channel.sampler]
+        seen = first.setdefault((channel.node, channel.path), sampler)
+        if seen is not sampler and not (
+            seen.interpolation == sampler.interpolation
+            and np.array_equal(seen.times, sampler.times)
+            and np.array_equal(seen.values, sampler.values)
+        ):
+            return False
+    return True
 
 
 def new_samplers(
@@ -79,7 +118,8 @@ def new_samplers(
     """The samplers the plan's kept frames give (eq. 3), by sampler index: each sampler
     resampled at the kept frames, or with its own keys (lossless: only constant values and
     STEP keys that change nothing dropped) when `lossless_all` or, bounded, when it is not
-    dense (the measure does not cover a sparse sampler's frames)."""
+    dense (the measure does not cover a sparse sampler's frames); the `held` ones as one
+    constant key of their held value."""
     animation = asset.gltf["animations"][plan.index]
     kept_times = plan.frames[plan.kept]
     new = {}
@@ -92,6 +132,14 @@ def new_samplers(
             is_normalized(output),
             lossless=lossless_all or (bounded and sampler_index not in plan.dense),
         )
+        if sampler_index in plan.held:
+            new[sampler_index] = replace(
+                new[sampler_index],
+                times=kept_times[:1],
+                values=plan.held[sampler_index][None],
+                interpolation="LINEAR",
+                constant=True,
+            )
     if plan.fitted and not lossless_all:
         _fit(plan, new, kept_times)
     return stored_as(new, plan.quantized)
@@ -123,18 +171,46 @@ def length_matters(sampler: Sampler) -> bool:
     return sampler.path == "rotation" and not are_unit(sampler.key_values, LENGTH_TOLERANCE)
 
 
+def dense_samplers(samplers: dict[int, Sampler], frames: np.ndarray) -> set[int]:
+    """The samplers rebuilt from the kept frames [F]: a key at every frame (`is_dense`),
+    and not rotations whose length matters."""
+    return {i for i, s in samplers.items() if is_dense(s, frames.size) and not length_matters(s)}
+
+
+def release_held(plan: AnimationPlan) -> bool:
+    """Write the held samplers as they are again (rebuilt from the kept frames where dense);
+    False when none was held."""
+    if not plan.held:
+        return False
+    held = {i: plan.samplers[i] for i in plan.held}
+    plan.dense |= dense_samplers(held, plan.frames)
+    plan.held = {}
+    return True
+
+
+def drop_quantization(plan: AnimationPlan) -> bool:
+    """Keep every sampler's values as floats; False when none was quantized."""
+    if not plan.quantized:
+        return False
+    plan.quantized = {}
+    return True
+
+
 def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
     """The samplers that can be written as normalized 16-bit integers, with the component
     type: rotations (SHORT) and morph weights in [0, 1] or [−1, 1] (UNSIGNED_SHORT, SHORT)
-    stored as float, not constant (a constant keeps its exact value, maybe the rest value),
-    and written as LINEAR or STEP keys (CUBICSPLINE tangents are not values)."""
+    stored as float, not held, not a constant whose channel will be dropped (it keeps
+    its exact value, the node's rest value), and written as LINEAR or STEP keys
+    (CUBICSPLINE tangents are not values)."""
     animation = asset.gltf["animations"][plan.index]
+    at_rest = _constant_at_rest(asset, animation, plan.samplers)
     found = {}
     for index, sampler in plan.samplers.items():
         output = asset.gltf["accessors"][animation["samplers"][index]["output"]]
         if (
             output.get("componentType", FLOAT) != FLOAT
-            or is_constant(sampler)
+            or index in at_rest
+            or index in plan.held
             or (sampler.interpolation == "CUBICSPLINE" and index not in plan.dense)
         ):
             continue
@@ -145,13 +221,38 @@ def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
     return found
 
 
+def _constant_at_rest(
+    asset: Asset, animation: dict[str, Any], samplers: dict[int, Sampler]
+) -> set[int]:
+    """The constant samplers whose channel will be dropped: their value is their node's
+    rest value (in float32) and no other animation drives that node property."""
+    nodes = asset.gltf.get("nodes", [])
+    drivers = asset.decoded.get("drivers")  # animations per target, once per asset
+    if drivers is None:
+        every = asset.gltf.get("animations", [])
+        drivers = Counter(t for other in every for t in animation_targets(other))
+        asset.decoded["drivers"] = drivers
+    found = set()
+    for channel in channels(animation):
+        sampler = samplers[channel.sampler]
+        rest = rest_value(nodes[channel.node], channel.path)
+        if (
+            rest is not None
+            and drivers[(channel.node, channel.path)] == 1
+            and is_constant(sampler)
+            and np.array_equal(sampler.key_values[0].astype(np.float32), rest.astype(np.float32))
+        ):
+            found.add(channel.sampler)
+    return found
+
+
 def stored_as(new: dict[int, NewSampler], quantized: dict[int, int]) -> dict[int, NewSampler]:
     """The samplers with those in `quantized` as normalized integers of their component
     type, their values as they decode (the writer encodes them back to the same codes)."""
     result = dict(new)
     for index in quantized.keys() & new.keys():
         sampler, kind = new[index], quantized[index]
-        if not sampler.constant and sampler.interpolation != "CUBICSPLINE":
+        if sampler.interpolation != "CUBICSPLINE":
             values = stored_values(sampler.path, sampler.values, kind)
             result[index] = replace(sampler, values=values, component_type=kind, normalized=True)
     return result
