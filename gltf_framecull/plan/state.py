@@ -74,10 +74,12 @@ def unprocessable(asset: Asset, animation: dict[str, Any]) -> str:
         if not 0 <= t["node"] < len(nodes):
             return f"targets node {t['node']}, which does not exist"
     repeated = repeated_targets(animation)
-    if repeated and not _repeats_agree(asset, animation):
+    agree = _repeats_agree(asset, animation) if repeated else True
+    if not agree:
         node, path = repeated[0]
+        keys = "different keys" if agree is False else "keys that cannot be read"
         return (
-            f"animates the same target more than once with different keys ({len(repeated)} "
+            f"animates the same target more than once with {keys} ({len(repeated)} "
             f"targets, e.g. node {node} {path}), which glTF forbids"
         )
     return ""
@@ -90,15 +92,15 @@ def repeated_targets(animation: dict[str, Any]) -> list[tuple[int, str]]:
     return [target for target, count in counts.items() if count > 1]
 
 
-def _repeats_agree(asset: Asset, animation: dict[str, Any]) -> bool:
+def _repeats_agree(asset: Asset, animation: dict[str, Any]) -> bool | None:
     """Every repeated target's channels play the same keys (times, values, interpolation):
     then every reading of the repeat (the first, the last, or three.js's average of them)
-    is the same motion, and the repeats can be dropped (`drop_redundant_channels`). False
+    is the same motion, and the repeats can be dropped (`drop_redundant_channels`). None
     when the keys cannot be read (the animation is then left as it is)."""
     try:
         samplers = read_samplers(asset, animation)
     except AssetError:
-        return False
+        return None
     first: dict[tuple[int, str], Sampler] = {}
     for channel in channels(animation):
         sampler = samplers[channel.sampler]
