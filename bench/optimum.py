@@ -14,6 +14,7 @@ from gltf_framecull import Options
 from gltf_framecull.anim.sample import frame_grid, read_samplers
 from gltf_framecull.measure.evaluator import AnimationEvaluator
 from gltf_framecull.plan import state as plan_state
+from gltf_framecull.plan.perchannel import lever_arms
 from gltf_framecull.plan.planner import plan_animation
 
 
@@ -37,9 +38,10 @@ def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator
     (anim/fit.py) meet the bound with fewer frames than this optimum."""
     mode = Options.make(keys="shared", exact_keys=True)
     bound = mode.bound(original.size)
-    geometry = plan_state.Geometry(original.parents, original.rest, original.probes, None)
+    arms = lever_arms(original.probes, original.rest, original.parents)
+    geometry = plan_state.Geometry(original.parents, original.rest, original.probes, arms)
     plan = plan_animation(original.asset, index, mode, geometry, bound)
-    evaluator = AnimationEvaluator(
+    evaluator = AnimationEvaluator(  # what the selection measured: held and quantized keys too
         original.asset,
         index,
         original.parents,
@@ -47,6 +49,8 @@ def shared_plan(original: Original, index: int) -> tuple[int, AnimationEvaluator
         plan.samplers,
         plan.frames,
         plan.dense,
+        plan.quantized,
+        plan.held,
     )
     return int(plan.kept.sum()), evaluator, bound * plan_state.SELECTION_MARGIN
 

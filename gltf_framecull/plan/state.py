@@ -54,7 +54,8 @@ class AnimationPlan:
 
 @dataclass(frozen=True)
 class Geometry:
-    """What the error bound is measured on: probes, rest pose [N, 4, 4], lever arms [N]."""
+    """What the error bound is measured on: probes, rest pose [N, 4, 4], lever arms [N]
+    (perchannel.lever_arms; needed in the error-bounded mode, None otherwise)."""
 
     parents: np.ndarray
     rest: np.ndarray
