@@ -42,16 +42,20 @@ def held_values(
 ) -> dict[int, np.ndarray]:
     """{sampler: value [C]} the samplers of `plan` to hold at one value (float32-exact),
     within HOLD_SHARE of `limit` (scene units) by the estimate of the module docstring:
-    LINEAR or STEP float samplers that drive one channel, their keys unit quaternions
-    where they are rotations; constant ones only at the rest value."""
+    LINEAR or STEP float samplers that drive one channel, of a target no other channel
+    drives (`drop_redundant_channels` keeps one of the repeats, the evaluator plays
+    another), their keys unit quaternions where they are rotations; constant ones only at
+    the rest value."""
     animation = asset.gltf["animations"][plan.index]
     chans = channels(animation)
     users = Counter(channel.sampler for channel in chans)
+    drives = Counter((channel.node, channel.path) for channel in chans)
     accessors, specs = asset.gltf["accessors"], animation["samplers"]
     chans = [
         channel
         for channel in chans
         if users[channel.sampler] == 1
+        and drives[(channel.node, channel.path)] == 1  # a repeat is written once: not held
         and plan.samplers[channel.sampler].interpolation != "CUBICSPLINE"
         and accessors[specs[channel.sampler]["output"]].get("componentType", FLOAT) == FLOAT
     ]
