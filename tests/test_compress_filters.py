@@ -181,3 +181,35 @@ def test_compressed_keys_are_the_smaller_of_per_channel_and_shared(
     strict = max(vertex_error(source, out, a, per_interval=8) for a in range(animations))
     assert strict <= report.error_bound
     assert_valid_output(source, out)
+
+
+def test_exponent_bits_are_lowered_on_their_own(
+    synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """After the ladder of paired bits, the EXPONENTIAL bits of each animation are searched
+    again alone (filters.refine_exponents): chain.glb's translations and scales need fewer
+    mantissa bits than the ladder pairs with its rotations' bits. The file is smaller than
+    the ladder's, and the bound still holds by the reference's every-vertex measure and as
+    three.js poses the file."""
+    from gltf_framecull.pipeline import steps
+
+    source = synthetic / "chain.glb"
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
+    with monkeypatch.context() as patch:
+        patch.setattr(steps, "refine_exponents", lambda run, build_and_measure: None)
+        ladder = cull(source, tmp_path / "ladder.glb", compress="meshopt")
+    out = tmp_path / "refined.glb"
+    report = cull(source, out, compress="meshopt")
+    assert "EXPONENTIAL" in filtered_views(document(out))
+    assert report.animation_bytes_after < ladder.animation_bytes_after
+    assert [a.keys_after for a in report.animations] == [a.keys_after for a in ladder.animations]
+    for animation in report.animations:
+        strict = vertex_error(source, out, animation.index, per_interval=8)
+        assert strict <= report.error_bound
+    worst = max(report.animations, key=lambda a: a.max_vertex_error)
+    times = Reference(source).measured_times(worst.index)
+    for time in times[np.linspace(0, times.size - 1, 3).astype(int)]:
+        posed = three_posed(out, worst.index, float(time))
+        distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
+        assert distance.max() <= report.error_bound + 1e-5 * report.model_size
+    assert_valid_output(source, out)

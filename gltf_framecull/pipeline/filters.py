@@ -10,6 +10,13 @@ searched together, in about log2(len(LEVELS)) trials. Each keeps the coarsest le
 held (fewer bits: fewer bytes, the frames being the same), or no filter when none held;
 no frame is put back for a filter. The file is then built and measured once more, and kept
 if it is smaller than the file without filters.
+
+The ladder ties the two kinds' bits together, and translations often need far fewer
+mantissa bits than its pairing gives them. So once the pipeline has chosen its output
+(`refine_exponents`, on that run only), each animation's EXPONENTIAL bits are searched
+again on their own, from 1 up to the ladder's, its QUATERNION bits as chosen: the same
+bisection, kept when every refined animation still holds the bound and the file is
+smaller.
 """
 
 from __future__ import annotations
@@ -41,21 +48,58 @@ def choose_filters(run: Any, build_and_measure: Callable[[Any], None]) -> None:
     animations = {animation for animation, _ in filter_kinds(run.built.asset.gltf).values()}
     ranges = {a: (0, len(LEVELS) - 1) for a in animations if _holds(run, a)}
     lossless = _snapshot(run)
-    chosen: dict[int, tuple[int, int]] = {}
+    chosen = _bisect(run, ranges, lambda _, level: LEVELS[level], {}, build_and_measure)
+    _finish(run, base, chosen, lossless, build_and_measure)
+
+
+def refine_exponents(run: Any, build_and_measure: Callable[[Any], None]) -> None:
+    """Lower each filtered animation's EXPONENTIAL bits of `run` (built and measured with
+    the bits `choose_filters` chose) on their own, its QUATERNION bits kept; the result kept
+    when every refined animation holds the bound and the file is smaller, else `run` is
+    left as it was."""
+    if run.compression is None or not run.compression.filters or not searches_filters(run):
+        return
+    start, before = dict(run.compression.filters), _snapshot(run)
+    ranges = {a: (1, bits[1] - 1) for a, bits in start.items() if bits[1] > 1}
+    lowered = _bisect(run, ranges, lambda a, bits: (start[a][0], bits), start, build_and_measure)
+    refined = {**start, **lowered}
+    if lowered:
+        run.compression = replace(run.compression, filters=refined)
+        build_and_measure(run)
+        if all(_holds(run, a) for a in refined) and len(run.glb) < len(before["glb"]):
+            return
+    run.compression = replace(run.compression, filters=start)
+    for name, value in before.items():
+        setattr(run, name, value)
+
+
+def _bisect(
+    run: Any,
+    ranges: dict[int, tuple[int, int]],
+    bits: Callable[[int, int], tuple[int, int]],
+    fixed: dict[int, tuple[int, int]],
+    build_and_measure: Callable[[Any], None],
+) -> dict[int, tuple[int, int]]:
+    """{animation: bits(animation, k)} for the smallest k of each animation's (low, high)
+    range whose filter bits hold the bound (none: left out), every animation searched at the
+    middle of its range in the same trial (they are measured on their own); the animations
+    not searched keep `fixed`. Leaves `run` built and measured at the last trial."""
+    held: dict[int, tuple[int, int]] = {}
+    ranges = dict(ranges)
     while ranges:
-        trial = {a: LEVELS[(low + high) // 2] for a, (low, high) in ranges.items()}
-        run.compression = replace(base, filters={**chosen, **trial})
+        trial = {a: bits(a, (low + high) // 2) for a, (low, high) in ranges.items()}
+        run.compression = replace(run.compression, filters={**fixed, **held, **trial})
         build_and_measure(run)
         for animation, (low, high) in list(ranges.items()):
             middle = (low + high) // 2
             if _holds(run, animation):
-                chosen[animation], high = trial[animation], middle - 1
+                held[animation], high = trial[animation], middle - 1
             else:
                 low = middle + 1
             ranges[animation] = (low, high)
             if low > high:
                 del ranges[animation]
-    _finish(run, base, chosen, lossless, build_and_measure)
+    return held
 
 
 def _finish(run: Any, base: Any, chosen: dict, lossless: dict, build_and_measure: Any) -> None:

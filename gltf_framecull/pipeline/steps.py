@@ -40,7 +40,7 @@ from ..plan.state import (
 )
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
-from .filters import choose_filters, searches_filters
+from .filters import choose_filters, refine_exponents, searches_filters
 from .magnitude import check_measurable
 from .passthrough import input_bytes
 
@@ -148,7 +148,8 @@ def plan_and_measure(run: Run) -> Run:
     writes the smaller file depends on the keys; and where some animation chose per-channel
     keys (by their uncompressed bytes), once more with those on shared frames, which often
     compress smaller (one input and one filtered view per path). The run of the smallest
-    GLB is returned (each measured within the bound by its own final measure)."""
+    GLB is returned (each measured within the bound by its own final measure), its
+    EXPONENTIAL filter bits lowered on their own where that holds (`refine_exponents`)."""
     best: Run | None = None
     filtered = searches_filters(run)
     for share in FRAME_SHARES if filtered else (1.0,):
@@ -162,6 +163,8 @@ def plan_and_measure(run: Run) -> Run:
             measure_and_repair(each)
             if best is None or len(each.glb) < len(best.glb):
                 best = each
+    if filtered:
+        refine_exponents(best, _build_and_measure)
     return best
 
 
