@@ -45,6 +45,17 @@ def assert_filters_follow_the_paths(doc: dict) -> None:
             assert accessor["componentType"] == 5126
 
 
+def assert_three_within_bound(source: Path, out: Path, report, animation: int, count: int) -> None:
+    """As three.js (its own MeshoptDecoder) poses `out`, at `count` of the animation's
+    measured times spread over the clip, no vertex is further from the source than the bound
+    (to 1e-5 of the size: three.js poses in float32)."""
+    times = Reference(source).measured_times(animation)
+    for time in times[np.linspace(0, times.size - 1, count).astype(int)]:
+        posed = three_posed(out, animation, float(time))
+        distance = np.linalg.norm(posed - three_posed(source, animation, float(time)), axis=1)
+        assert distance.max() <= report.error_bound + 1e-5 * report.model_size
+
+
 # (chain.glb's shared frames: filtered, its file is 16 bytes larger than lossless, which is
 # then kept, filters.py `_finish`)
 @pytest.mark.parametrize("name", ["multi.glb", "Fox.glb"])
@@ -75,11 +86,7 @@ def test_filters_shrink_the_keys_within_the_bound(
     worst = max(report.animations, key=lambda a: a.max_vertex_error)
     for animation in report.animations if name != "Fox.glb" else [worst]:  # (Fox: seconds)
         assert vertex_error(source, out, animation.index) <= report.error_bound
-    times = Reference(source).measured_times(worst.index)
-    for time in times[np.linspace(0, times.size - 1, 2).astype(int)]:
-        posed = three_posed(out, worst.index, float(time))
-        distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
-        assert distance.max() <= report.error_bound + 1e-5 * report.model_size
+    assert_three_within_bound(source, out, report, worst.index, 2)
     assert_valid_output(source, out)
     again = cull(out, tmp_path / "again.glb", compress="meshopt", keys="shared")
     assert again.status == "already processed"
@@ -207,9 +214,5 @@ def test_exponent_bits_are_lowered_on_their_own(
         strict = vertex_error(source, out, animation.index, per_interval=8)
         assert strict <= report.error_bound
     worst = max(report.animations, key=lambda a: a.max_vertex_error)
-    times = Reference(source).measured_times(worst.index)
-    for time in times[np.linspace(0, times.size - 1, 3).astype(int)]:
-        posed = three_posed(out, worst.index, float(time))
-        distance = np.linalg.norm(posed - three_posed(source, worst.index, float(time)), axis=1)
-        assert distance.max() <= report.error_bound + 1e-5 * report.model_size
+    assert_three_within_bound(source, out, report, worst.index, 3)
     assert_valid_output(source, out)
