@@ -175,8 +175,9 @@ def length_matters(sampler: Sampler) -> bool:
 
 
 def dense_samplers(samplers: dict[int, Sampler], frames: np.ndarray) -> set[int]:
-    """The samplers rebuilt from the kept frames [F]: a key at every frame (`is_dense`),
-    and not rotations whose length matters."""
+    """The samplers rebuilt from the kept frames [F]: LINEAR or CUBICSPLINE, not constant,
+    with keys on more than half of the frames (`is_dense`), and not rotations whose length
+    matters (`length_matters`)."""
     return {i for i, s in samplers.items() if is_dense(s, frames.size) and not length_matters(s)}
 
 
