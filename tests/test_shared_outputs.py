@@ -37,9 +37,12 @@ def test_equal_outputs_share_one_accessor(synthetic: Path, tmp_path: Path) -> No
     outputs = _hold_outputs(out)  # both still there: other animations drive those rotations
     assert outputs[2] == outputs[3]
     asset = read_asset(out)
-    samplers = read_samplers(asset, asset.gltf["animations"][HOLD])
-    for sampler in samplers.values():
-        assert np.isfinite(sampler.values).all()
+    animation = asset.gltf["animations"][HOLD]
+    samplers = read_samplers(asset, animation)
+    for channel in animation["channels"]:
+        if channel["target"]["node"] in (2, 3) and channel["target"]["path"] == "rotation":
+            keys = samplers[channel["sampler"]].key_values  # what both channels play
+            np.testing.assert_array_equal(keys, np.tile([0.0, 0.0, 0.0, 1.0], (len(keys), 1)))
     for index in range(len(report.animations)):
         assert vertex_error(source, out, index, per_interval=8) <= report.error_bound
     assert_valid_output(source, out)

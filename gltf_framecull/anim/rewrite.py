@@ -157,6 +157,15 @@ def rest_value(node: dict[str, Any], path: str) -> np.ndarray | None:
     return np.array(node.get(path, defaults[path]), float) if path in defaults else None
 
 
+def at_rest(node: dict[str, Any], path: str, value: np.ndarray) -> bool:
+    """`value` [C] is the node's own rest value of `path`, equal in float32 (so a channel
+    holding it for the whole clip changes nothing where no other animation drives it)."""
+    rest = rest_value(node, path)
+    return rest is not None and np.array_equal(
+        np.asarray(value).astype(np.float32), rest.astype(np.float32)
+    )
+
+
 def drop_redundant_channels(
     doc: dict[str, Any],
     animation_index: int,
@@ -179,16 +188,14 @@ def drop_redundant_channels(
         if "node" in target and key in seen:
             continue  # a repeat of a target
         seen.add(key)
-        rest = None
-        if sampler is not None and "node" in target:
-            rest = rest_value(doc["nodes"][target["node"]], target.get("path", ""))
         droppable = (
-            rest is not None
+            sampler is not None
+            and "node" in target
             and sampler.constant
             and sampler.component_type == FLOAT
             and users[channel["sampler"]] == 1
-            and (target["node"], target["path"]) not in driven_elsewhere
-            and np.array_equal(sampler.values[0].astype(np.float32), rest.astype(np.float32))
+            and key not in driven_elsewhere
+            and at_rest(doc["nodes"][target["node"]], target.get("path", ""), sampler.values[0])
         )
         if not droppable:
             keep_channels.append(channel)

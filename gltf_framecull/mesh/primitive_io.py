@@ -122,7 +122,7 @@ def _weights(sets: list[Stored], rows: np.ndarray) -> list[np.ndarray]:
     weights = np.where(total > 0, weights / np.where(total > 0, total, 1.0), weights)
     types = {(s.accessor["componentType"], is_normalized(s.accessor)) for s in sets}
     kind = next(iter(types))
-    if len(types) == 1 and kind[0] in NORMALIZED_DIVISOR and kind[1]:
+    if len(types) == 1 and kind[1]:  # normalized (is_normalized: a normalizable type)
         divisor = NORMALIZED_DIVISOR[kind[0]]
         scaled = weights * divisor
         units = np.floor(scaled)

@@ -32,7 +32,7 @@ from ..anim.sample import channels
 from ..gltf.accessors import FLOAT
 from ..gltf.document import Asset
 from .perchannel import channel_error, displacement_scales
-from .state import LENGTH_TOLERANCE, AnimationPlan, Geometry
+from .state import LENGTH_TOLERANCE, AnimationPlan, Geometry, repeated_targets
 
 HOLD_SHARE = 0.05  # of the selection's limit, for all held channels of one animation
 
@@ -49,13 +49,13 @@ def held_values(
     animation = asset.gltf["animations"][plan.index]
     chans = channels(animation)
     users = Counter(channel.sampler for channel in chans)
-    drives = Counter((channel.node, channel.path) for channel in chans)
+    repeated = set(repeated_targets(animation))  # a repeat is written once: not held
     accessors, specs = asset.gltf["accessors"], animation["samplers"]
     chans = [
         channel
         for channel in chans
         if users[channel.sampler] == 1
-        and drives[(channel.node, channel.path)] == 1  # a repeat is written once: not held
+        and (channel.node, channel.path) not in repeated
         and plan.samplers[channel.sampler].interpolation != "CUBICSPLINE"
         and accessors[specs[channel.sampler]["output"]].get("componentType", FLOAT) == FLOAT
     ]

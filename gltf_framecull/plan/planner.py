@@ -202,17 +202,17 @@ def _plan_within_bound(
         # LINEAR keys cannot follow these curves within the bound: keep them CUBICSPLINE;
         # or the bound is too tight for held channels or 16-bit rotations: keep them as
         # they are, or floats.
-        changed = bool(splines)  # since the error was last measured
+        over = True
         if splines:
             plan.dense -= splines
             plan.quantized = {i: k for i, k in plan.quantized.items() if i not in splines}
             evaluator = _evaluator(asset, plan, geometry)
-        for undo in (release_held, drop_quantization):
-            if changed and evaluator.all_frames_error(limit) <= limit:
-                break
-            changed = undo(plan)
-            if changed:
-                evaluator = _evaluator(asset, plan, geometry)
+            over = evaluator.all_frames_error(limit) > limit
+        if over and release_held(plan):
+            evaluator = _evaluator(asset, plan, geometry)
+            over = evaluator.all_frames_error(limit) > limit
+        if over and drop_quantization(plan):
+            evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
     if keys != "per-channel":

@@ -16,9 +16,9 @@ from ..anim.quantize import SHORT, stored_values, weight_component
 from ..anim.quaternion import are_unit
 from ..anim.rewrite import (
     NewSampler,
+    at_rest,
     is_constant,
     is_dense,
-    rest_value,
     rewrite_sampler,
     values_at,
 )
@@ -228,8 +228,8 @@ def quantizable(asset: Asset, plan: AnimationPlan) -> dict[int, int]:
 def _constant_at_rest(
     asset: Asset, animation: dict[str, Any], samplers: dict[int, Sampler]
 ) -> set[int]:
-    """The constant samplers whose channel will be dropped: their value is their node's
-    rest value (in float32) and no other animation drives that node property."""
+    """The constant samplers whose channel `drop_redundant_channels` will drop: their value
+    is their node's rest value (`at_rest`) and no other animation drives that property."""
     nodes = asset.gltf.get("nodes", [])
     drivers = asset.decoded.get("drivers")  # animations per target, once per asset
     if drivers is None:
@@ -239,12 +239,10 @@ def _constant_at_rest(
     found = set()
     for channel in channels(animation):
         sampler = samplers[channel.sampler]
-        rest = rest_value(nodes[channel.node], channel.path)
         if (
-            rest is not None
-            and drivers[(channel.node, channel.path)] == 1
+            drivers[(channel.node, channel.path)] == 1
             and is_constant(sampler)
-            and np.array_equal(sampler.key_values[0].astype(np.float32), rest.astype(np.float32))
+            and at_rest(nodes[channel.node], channel.path, sampler.key_values[0])
         ):
             found.add(channel.sampler)
     return found
