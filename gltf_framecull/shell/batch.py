@@ -15,15 +15,12 @@ leave it as it is. No file is processed to find out.
 
 from __future__ import annotations
 
-import multiprocessing
-import multiprocessing.context
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..gltf.document import read_asset
 from ..gltf.record import why_process
@@ -128,12 +125,19 @@ def check_one(source: Path, settings: dict[str, Any]) -> FileResult:
     return FileResult(str(source), str(source), status, reason=reason, seconds=seconds)
 
 
+if TYPE_CHECKING:
+    import multiprocessing.context
+    from concurrent.futures import Executor, Future
+
+
 def _run(
     executor: Executor,
     pairs: list[tuple[Path, Path]],
     options: Options,
     on_result: Callable[[FileResult], None] | None,
 ) -> list[FileResult]:
+    from concurrent.futures import as_completed  # here: one file needs no process pool
+
     futures: dict[Future[FileResult], int] = {
         executor.submit(run_one, source, target, options): i
         for i, (source, target) in enumerate(pairs)
@@ -155,6 +159,8 @@ def _run(
 def _context() -> multiprocessing.context.BaseContext:
     """Workers forked from a clean server process where there is one: this process may
     run threads (a progress display) that a plain fork would copy mid-flight."""
+    import multiprocessing
+
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else None)
 
@@ -192,6 +198,8 @@ def cull_many(
             if on_result is not None:
                 on_result(results[-1])
         return results
+    from concurrent.futures import ProcessPoolExecutor
+
     with ProcessPoolExecutor(max_workers=workers, mp_context=_context()) as pool:
         return _run(pool, pairs, options, on_result)
 

@@ -12,15 +12,17 @@ import json
 import sys
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..options import Options
 from ..results import FileResult
 from . import batch
 from .batch import ALREADY, FAILED, PROCESSED, WOULD_CHANGE
 from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, EXIT_WOULD_CHANGE, error_line
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 
 def _percent(after: int, before: int) -> str:
