@@ -231,6 +231,25 @@ STRUCTURE = [
     ("/accessors/0/sparse", {"count": 1, "indices": {"bufferView": 4, "componentType": 5123},
                              "values": {"bufferView": 4, "byteOffset": 428}},
      "/accessors/0/sparse/values: data ends at byte 440"),
+    ("/accessors/0/sparse", {"count": 2, "indices": {"bufferView": 4, "componentType": 5123,
+                                                     "byteOffset": 2}, "values": {"bufferView": 4}},
+     "/accessors/0/sparse/indices: the indices are not strictly increasing"),  # 5, 1
+    ("/accessors/0/sparse", {"count": 2, "indices": {"bufferView": 4, "componentType": 5123,
+                                                     "byteOffset": 4}, "values": {"bufferView": 4}},
+     "/accessors/0/sparse/indices: the indices are not strictly increasing"),  # 1, 1
+    ("/accessors/0/sparse", {"count": 1, "indices": {"bufferView": 4, "componentType": 5125},
+                             "values": {"bufferView": 4}},
+     "/accessors/0/sparse/indices: index 327680 is past the accessor's 40 elements"),  # 0, 5
+    ("/meshes/0/primitives/0/extensions", {"KHR_draco_mesh_compression": 5},
+     "/primitives/0/extensions/KHR_draco_mesh_compression: a number where an extension object"),
+    ("/nodes/1/extensions", {"EXT_mesh_gpu_instancing": None},
+     "/nodes/1/extensions/EXT_mesh_gpu_instancing: null where an extension object belongs"),
+    ("/nodes/1/extensions", {"EXT_mesh_gpu_instancing": {"attributes": [0]}},
+     "/nodes/1/extensions/EXT_mesh_gpu_instancing/attributes: an array where an object"),
+    ("/nodes/1/extensions", 5, "/nodes/1/extensions: a number where an object belongs"),
+    ("/animations/0/samplers/0/extensions", {"KHR_x~/y": "a"},
+     "/animations/0/samplers/0/extensions/KHR_x~0~1y: a string where an extension object"),
+    ("/nodes/1/extras", {"extensions": 7, "a": [{"extensions": []}]}, ""),  # the application's
     ("/extensionsRequired", ["EXT_unknown_thing"], "/extensionsRequired/0: EXT_unknown_thing"),
     ("/extensionsRequired", ["KHR_draco_mesh_compression"], ""),  # decoded (test_compressed.py)
     ("/extensionsRequired", ["EXT_meshopt_compression"], ""),

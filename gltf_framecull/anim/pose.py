@@ -58,9 +58,12 @@ def node_matrices(gltf: dict[str, Any]) -> dict[int, np.ndarray]:
     }
 
 
-# Hierarchies deeper than this are composed by pointer jumping (`_compose_by_doubling`):
-# a level at a time is one pass per level, too many passes for a chain of thousands.
+# Hierarchies deeper than this, or of more nodes than LARGE_HIERARCHY, are composed with
+# their still runs folded (`_compose_folded`): a level at a time is one pass per level, too
+# many passes for a chain of thousands, and a still run of thousands of nodes (a long chain
+# under one joint, a scene of static props) need not be multiplied again at every frame.
 DEEP_LEVELS = 64
+LARGE_HIERARCHY = 1024
 
 
 def world_matrices(
@@ -68,32 +71,104 @@ def world_matrices(
 ) -> np.ndarray:
     """World matrices [F, N, 4, 4] of every node: parent world · local, root first
     (renormalize: see `trs_matrices`)."""
-    world = trs_matrices(local, renormalize)
     fixed, levels = _hierarchy(asset, parents)
+    if len(levels) > DEEP_LEVELS or parents.size > LARGE_HIERARCHY:
+        return _compose_folded(asset, local, parents, fixed, renormalize)
+    world = trs_matrices(local, renormalize)
     for index, matrix in fixed.items():
         world[:, index] = matrix
-    if len(levels) > DEEP_LEVELS:
-        return _compose_by_doubling(world, parents)
     for level in levels[1:]:
         world[:, level] = world[:, parents[level]] @ world[:, level]
     return world
 
 
-def _compose_by_doubling(local: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """World matrices [F, N, 4, 4] from local ones by pointer jumping: each node holds the
-    product of the locals from below its current ancestor down to itself, and every pass
-    multiplies in that ancestor's product and jumps to its ancestor, so a chain of depth D
-    takes ⌈log2 D⌉ passes over all nodes instead of D passes over one level each (the same
-    products, grouped otherwise: equal to rounding)."""
+def _compose_by_doubling(local: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World matrices [F, N, 4, 4] from local ones by pointer jumping, and the root [N] of
+    every node's tree: each node holds the product of the locals from below its current
+    ancestor down to itself, and every pass multiplies in that ancestor's product and jumps
+    to its ancestor, so a chain of depth D takes ⌈log2 D⌉ passes over all nodes instead of
+    D passes over one level each (the same products, grouped otherwise: equal to
+    rounding)."""
     world = local.copy()
     ancestor = parents.astype(np.int64, copy=True)
+    root = np.arange(parents.size)
     while True:
         climbing = np.flatnonzero(ancestor >= 0)
         if not climbing.size:
-            return world
+            return world, root
         above = ancestor[climbing]
         world[:, climbing] = world[:, above] @ world[:, climbing]
+        root[climbing] = root[above]
         ancestor[climbing] = ancestor[above]
+
+
+def _compose_folded(
+    asset: Asset,
+    local: LocalTransforms,
+    parents: np.ndarray,
+    fixed: dict[int, np.ndarray],
+    renormalize: bool,
+) -> np.ndarray:
+    """World matrices [F, N, 4, 4] with the still runs folded: a node whose T/R/S is the
+    same in every row (or that has a `matrix`) is still; the still nodes between two moving
+    ones (or below a root) form runs whose products (`fold`, from the run's top down to each
+    node) are taken once, on one row. Only the moving nodes' local matrices are made per
+    row, and composed, each as world(moving ancestor) · fold(parent's run) · local, level by
+    level or by doubling; every still node is world(its run's anchor) · fold in one product
+    (the same products, grouped otherwise: equal to rounding). The folds are kept per asset
+    for the still nodes' matrices they were made of (`_folds`)."""
+    parts = (local.translation, local.rotation, local.scale)
+    moving = np.logical_or.reduce([np.any(v != v[:1], axis=(0, 2)) for v in parts])  # [N]
+    moving[list(fixed)] = False
+    first = trs_matrices(LocalTransforms(*(v[:1] for v in parts)), renormalize)  # [1, N, 4, 4]
+    for index, matrix in fixed.items():
+        first[:, index] = matrix
+    has_parent = parents >= 0
+    above_still = has_parent & ~moving[np.maximum(parents, 0)]
+    runs = np.where(~moving & above_still, parents, -1)  # still nodes, linked to still parents
+    fold, top = _folds(asset, first, runs, ~moving)  # [1, N, 4, 4]: run top → node
+    anchor = np.where(has_parent[top], parents[top], -1)  # still node: its run's moving parent
+    movers = np.flatnonzero(moving)
+    slot = np.full(parents.size, -1)
+    slot[movers] = np.arange(movers.size)
+    posed = trs_matrices(LocalTransforms(*(v[:, movers] for v in parts)), renormalize)
+    parent = parents[movers]
+    through = np.flatnonzero((parent >= 0) & ~moving[np.maximum(parent, 0)])
+    posed[:, through] = fold[:, parent[through]] @ posed[:, through]
+    up = parent.copy()
+    up[through] = anchor[parent[through]]  # [V] a moving node or -1
+    compact = np.where(up >= 0, slot[np.maximum(up, 0)], -1)
+    levels = depth_levels(compact)
+    if len(levels) > DEEP_LEVELS:
+        posed = _compose_by_doubling(posed, compact)[0]
+    else:
+        for level in levels[1:]:
+            posed[:, level] = posed[:, compact[level]] @ posed[:, level]
+    world = np.empty((posed.shape[0], parents.size, 4, 4))
+    world[:, movers] = posed
+    still = np.flatnonzero(~moving)
+    world[:, still] = fold[:, still]
+    hung = still[anchor[still] >= 0]
+    world[:, hung] = posed[:, slot[anchor[hung]]] @ fold[:, hung]
+    return world
+
+
+FOLDS_KEPT = 4  # the folds of this many sets of still matrices are kept per asset
+
+
+def _folds(
+    asset: Asset, first: np.ndarray, runs: np.ndarray, still: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`_compose_by_doubling(first, runs)`, once per asset for the same still nodes [N] bool,
+    runs and still nodes' matrices (a pose's slices of rows share their still nodes; only
+    the still nodes' folds are used)."""
+    key = (still.tobytes(), runs.tobytes(), first[:, still].tobytes())
+    kept = asset.decoded.setdefault("folds", {})
+    if key not in kept:
+        if len(kept) >= FOLDS_KEPT:
+            kept.pop(next(iter(kept)))
+        kept[key] = _compose_by_doubling(first, runs)
+    return kept[key]
 
 
 def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], list]:

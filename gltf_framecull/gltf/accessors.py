@@ -20,6 +20,7 @@ from . import draco
 from .document import Asset, AssetError
 from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, column_layout, element_size
 from .meshopt import view_data
+from .problems import pointer
 
 __all__ = ["COMPONENT_DTYPES", "TYPE_COMPONENTS", "element_size"]
 
@@ -38,31 +39,37 @@ def _buffer_view_bytes(asset: Asset, view_index: int) -> tuple[bytes, int, int, 
     one's decoded bytes."""
     views = asset.gltf.get("bufferViews", [])
     if not 0 <= view_index < len(views):
-        raise AssetError(asset.path, f"bufferView {view_index} does not exist")
+        raise AssetError(asset.path, f"bufferView {view_index} does not exist", "/bufferViews")
     view = views[view_index]
     decoded = view_data(asset, view_index)
     if decoded is not None:
         return decoded, 0, len(decoded), view.get("byteStride")
     buffer_index = view.get("buffer", -1)
     if not 0 <= buffer_index < len(asset.buffers):
-        raise AssetError(asset.path, f"bufferView {view_index} names missing buffer")
+        raise AssetError(asset.path, "names a missing buffer", pointer("bufferViews", view_index))
     offset, length = view.get("byteOffset", 0), view.get("byteLength", 0)
     if offset + length > len(asset.buffers[buffer_index]):
-        raise AssetError(asset.path, f"bufferView {view_index} runs past its buffer")
+        raise AssetError(asset.path, "runs past its buffer", pointer("bufferViews", view_index))
     return asset.buffers[buffer_index], offset, length, view.get("byteStride")
 
 
 def _read_elements(
-    asset: Asset, view_index: int, byte_offset: int, count: int, accessor: dict[str, Any]
+    asset: Asset,
+    view_index: int,
+    byte_offset: int,
+    count: int,
+    accessor: dict[str, Any],
+    where: str,
 ) -> np.ndarray:
-    """Raw components [count, n] in storage dtype from a bufferView (strided or packed)."""
+    """Raw components [count, n] in storage dtype from a bufferView (strided or packed), for
+    the accessor (or sparse part) at JSON pointer `where`."""
     dtype = COMPONENT_DTYPES[accessor["componentType"]]
     columns, rows, column_bytes = column_layout(accessor["type"], dtype.itemsize)
     size = columns * column_bytes
     data, view_offset, view_length, stride = _buffer_view_bytes(asset, view_index)
     stride = stride or size
     if count and byte_offset + stride * (count - 1) + size > view_length:
-        raise AssetError(asset.path, f"accessor data runs past bufferView {view_index}")
+        raise AssetError(asset.path, f"its data runs past bufferView {view_index}", where)
     raw = np.ndarray(
         shape=(count, size),
         dtype=np.uint8,
@@ -111,21 +118,21 @@ def read_accessor(asset: Asset, index: int, *, raw: bool = False) -> np.ndarray:
 def _decode(asset: Asset, index: int, raw: bool) -> np.ndarray:
     accessors = asset.gltf.get("accessors", [])
     if not 0 <= index < len(accessors):
-        raise AssetError(asset.path, f"accessor {index} does not exist")
+        raise AssetError(asset.path, f"accessor {index} does not exist", "/accessors")
     accessor = accessors[index]
     try:
         dtype = COMPONENT_DTYPES[accessor["componentType"]]
         components = TYPE_COMPONENTS[accessor["type"]]
         count = int(accessor["count"])
     except KeyError as exc:
-        raise AssetError(asset.path, f"accessor {index} has a bad or missing {exc}") from exc
+        raise AssetError(asset.path, f"bad or missing {exc}", pointer("accessors", index)) from exc
     stored = draco.decoded_values(asset, index)  # its bufferView, if any, is a fallback
     if stored is not None:
         values = stored.copy()
     elif "bufferView" in accessor:
-        values = _read_elements(
-            asset, accessor["bufferView"], accessor.get("byteOffset", 0), count, accessor
-        )
+        at = pointer("accessors", index)
+        view, offset = accessor["bufferView"], accessor.get("byteOffset", 0)
+        values = _read_elements(asset, view, offset, count, accessor, at)
     else:
         values = np.zeros((count, components), dtype)
     sparse = accessor.get("sparse") if stored is None else None
@@ -134,14 +141,18 @@ def _decode(asset: Asset, index: int, raw: bool) -> np.ndarray:
         n = int(sparse["count"])
         index_info, value_info = sparse["indices"], sparse["values"]
         index_accessor = {"componentType": index_info["componentType"], "type": "SCALAR"}
-        positions = _read_elements(
-            asset, index_info["bufferView"], index_info.get("byteOffset", 0), n, index_accessor
-        )[:, 0].astype(np.int64)
-        if n and (positions.max() >= count or np.any(np.diff(positions) <= 0)):
-            raise AssetError(asset.path, f"accessor {index} has bad sparse indices")
-        values[positions] = _read_elements(
-            asset, value_info["bufferView"], value_info.get("byteOffset", 0), n, accessor
-        )
+        where = pointer("accessors", index, "sparse", "indices")
+        view, offset = index_info["bufferView"], index_info.get("byteOffset", 0)
+        positions = _read_elements(asset, view, offset, n, index_accessor, where)
+        positions = positions[:, 0].astype(np.int64)
+        if n and positions.max() >= count:
+            problem = f"index {positions.max()} is past the accessor's {count} elements"
+            raise AssetError(asset.path, problem, where)
+        if np.any(np.diff(positions) <= 0):
+            raise AssetError(asset.path, "the indices are not strictly increasing", where)
+        view, offset = value_info["bufferView"], value_info.get("byteOffset", 0)
+        at = pointer("accessors", index, "sparse", "values")
+        values[positions] = _read_elements(asset, view, offset, n, accessor, at)
     if raw:
         return values
     result = values.astype(np.float64)

@@ -48,8 +48,10 @@ def depth_levels(parents: np.ndarray, asset: Asset | None = None) -> list[np.nda
     if np.any(depth < 0):
         where = asset.path if asset else "hierarchy"
         raise AssetError(where, "the node hierarchy has a cycle", "/nodes")
+    if not depth.size:
+        return []
     order = np.argsort(depth, kind="stable")
-    ends = np.cumsum(np.bincount(depth)) if depth.size else np.zeros(0, np.int64)
+    ends = np.cumsum(np.bincount(depth))
     starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
     return [order[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True) if b > a]
 

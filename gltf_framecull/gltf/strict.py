@@ -17,7 +17,7 @@ from typing import Any
 
 from . import draco, meshopt
 from .layout import COMPONENT_DTYPES, TYPE_COMPONENTS, element_size
-from .problems import AssetError
+from .problems import AssetError, pointer
 from .source import IMAGE_TYPES, confined_file
 
 # Extensions whose objects hold no accessor or bufferView index the repack cannot see, so a
@@ -177,11 +177,29 @@ class _Check:
         for name in ("extensionsUsed", "extensionsRequired"):
             self.array(doc, name, "", of=str)
         self.obj(doc, "extensions", "")
+        self.extension_objects()
         self.index(doc, "scene", "", "scenes")
         for i, name in enumerate(doc.get("extensionsRequired", [])):
             keepable = name in KEEPABLE_EXTENSIONS or name in COMPRESSED
             if not keepable and not name.startswith("KHR_materials_"):
                 self.fail(f"/extensionsRequired/{i}", f"{name} is required but not supported")
+
+    def extension_objects(self) -> None:
+        """Every `extensions` of the document is an object of objects (the schema's
+        extension.schema.json), wherever it stands; `extras` are the application's."""
+        pending: list[tuple[Any, str]] = [(self.doc, "")]
+        while pending:
+            value, where = pending.pop()
+            named = isinstance(value, dict)
+            for key, item in value.items() if named else enumerate(value):
+                at = where + pointer(key)
+                if named and key == "extensions":
+                    for name, body in self.obj(value, key, where).items():
+                        if not isinstance(body, dict):
+                            belongs = "where an extension object belongs"
+                            self.fail(at + pointer(name), f"{json_kind(body)} {belongs}")
+                if isinstance(item, dict | list) and key != "extras":
+                    pending.append((item, at))
 
     def buffers(self) -> None:
         for i, buffer in enumerate(self.items("buffers")):
@@ -301,10 +319,10 @@ class _Check:
                     self.fail(f"{where}/rotation", "values too large to measure")
             self.numbers(node, "weights", where, None)
             instancing = (self.obj(node, "extensions", where) or {}).get("EXT_mesh_gpu_instancing")
-            attributes = instancing.get("attributes", {}) if isinstance(instancing, dict) else {}
-            at = f"{where}/extensions/EXT_mesh_gpu_instancing/attributes"
-            for name in attributes if isinstance(attributes, dict) else ():
-                self.index(attributes, name, at, "accessors")
+            at = f"{where}/extensions/EXT_mesh_gpu_instancing"
+            attributes = self.obj(instancing, "attributes", at) if instancing is not None else None
+            for name in attributes or {}:
+                self.index(attributes, name, f"{at}/attributes", "accessors")
         for i, skin in enumerate(self.items("skins")):
             where = f"/skins/{i}"
             joints = self.array(skin, "joints", where, of=None)

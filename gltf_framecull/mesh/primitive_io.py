@@ -29,6 +29,7 @@ from ..gltf.accessors import (
 )
 from ..gltf.document import Asset, AssetError
 from ..gltf.primitives import TRIANGLES, influence_sets, read_indices, triangle_list
+from ..gltf.problems import pointer
 
 if TYPE_CHECKING:
     from .unweld import Unwelded  # a type only: this module does not load the simplifier
@@ -87,9 +88,8 @@ def read_stored(asset: Asset, index: int, count: int) -> Stored:
         read_accessor(asset, index),
     )
     if stored.raw.shape[0] != count:
-        raise AssetError(
-            asset.path, f"accessor {index} has {stored.raw.shape[0]} elements, not {count}"
-        )
+        problem = f"has {stored.raw.shape[0]} elements, not the {count} of its primitive"
+        raise AssetError(asset.path, problem, pointer("accessors", index))
     return stored
 
 
@@ -290,14 +290,16 @@ def read_primitive(asset: Asset, primitive: dict[str, Any]) -> ReadPrimitive:
         {n: read_stored(asset, i, count) for n, i in t.items()}
         for t in primitive.get("targets", [])
     ]
-    for k, found in enumerate([attributes, *targets]):
+    sources = [primitive["attributes"], *primitive.get("targets", [])]
+    for found, source in zip([attributes, *targets], sources, strict=True):
         for name, stored in found.items():
             if not np.isfinite(stored.decoded).all():  # blending would spread them
-                owner = f"target {k - 1} {name}" if k else f"attribute {name}"
-                raise AssetError(asset.path, f"{owner} holds values that are not finite")
+                where = pointer("accessors", source[name])
+                raise AssetError(asset.path, f"{name} holds values that are not finite", where)
     flat = read_indices(asset, primitive, count)
     if flat.size and (flat.max() >= count or flat.min() < 0):
-        raise AssetError(asset.path, "primitive indices point past its vertices")
+        where = pointer("accessors", primitive["indices"])
+        raise AssetError(asset.path, f"indices point past the {count} vertices", where)
     return ReadPrimitive(attributes, targets, triangle_list(flat, TRIANGLES))
 
 
