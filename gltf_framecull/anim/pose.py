@@ -118,7 +118,7 @@ def _compose_folded(
     (the same products, grouped otherwise: equal to rounding). The folds are kept per asset
     for the still nodes' matrices they were made of (`_folds`)."""
     parts = (local.translation, local.rotation, local.scale)
-    moving = np.logical_or.reduce([np.any(v != v[:1], axis=(0, 2)) for v in parts])  # [N]
+    moving = np.logical_or.reduce([_varies(v) for v in parts])  # [N]
     moving[list(fixed)] = False
     first = trs_matrices(LocalTransforms(*(v[:1] for v in parts)), renormalize)  # [1, N, 4, 4]
     for index, matrix in fixed.items():
@@ -151,6 +151,16 @@ def _compose_folded(
     hung = still[anchor[still] >= 0]
     world[:, hung] = posed[:, slot[anchor[hung]]] @ fold[:, hung]
     return world
+
+
+def _varies(values: np.ndarray) -> np.ndarray:
+    """[N] the nodes whose values [F, N, C] are not the same in every row (rows compared
+    flat: one reduction over contiguous memory)."""
+    rows, count = values.shape[:2]
+    if rows < 2 or count == 0:
+        return np.zeros(count, bool)
+    differ = (values[1:] != values[:1]).reshape(rows - 1, -1).any(axis=0)
+    return differ.reshape(count, -1).any(axis=1)
 
 
 FOLDS_KEPT = 4  # the folds of this many sets of still matrices are kept per asset

@@ -191,15 +191,16 @@ class _Check:
         while pending:
             value, where = pending.pop()
             named = isinstance(value, dict)
+            if not named and not isinstance(value[0], dict | list):
+                continue  # glTF's arrays hold one kind: these numbers or strings hold no object
             for key, item in value.items() if named else enumerate(value):
-                at = where + pointer(key)
                 if named and key == "extensions":
                     for name, body in self.obj(value, key, where).items():
                         if not isinstance(body, dict):
                             belongs = "where an extension object belongs"
-                            self.fail(at + pointer(name), f"{json_kind(body)} {belongs}")
-                if isinstance(item, dict | list) and key != "extras":
-                    pending.append((item, at))
+                            self.fail(where + pointer(key, name), f"{json_kind(body)} {belongs}")
+                if isinstance(item, dict | list) and item and key != "extras":
+                    pending.append((item, where + pointer(key)))
 
     def buffers(self) -> None:
         for i, buffer in enumerate(self.items("buffers")):
