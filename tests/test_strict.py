@@ -193,6 +193,18 @@ def test_non_finite_numbers_are_refused(capsys, synthetic, tmp_path, literal, po
     assert_refused(capsys, source, tmp_path / "out.glb", f"{pointer}: number is not finite")
 
 
+@pytest.mark.parametrize("key", ["extensions", "ext\\u0065nsions"])
+def test_extension_objects_are_checked_however_spelled(capsys, synthetic, tmp_path, key):
+    """The reader skips its walk over `extensions` when the JSON text names none: a key
+    spelled with a \\u escape is still the same key, and still checked."""
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    doc["nodes"][1]["@@"] = {"EXT_mesh_gpu_instancing": 5}
+    text = json.dumps(doc).replace('"@@"', f'"{key}"')
+    source = json_text_glb(tmp_path / "in.glb", text, binary)
+    expected = "/nodes/1/extensions/EXT_mesh_gpu_instancing: a number where an extension"
+    assert_refused(capsys, source, tmp_path / "out.glb", expected)
+
+
 def test_no_empty_top_level_arrays_are_written(tmp_path: Path) -> None:
     doc = {"asset": {"version": "2.0"}, "accessors": [], "bufferViews": [], "nodes": [{}]}
     asset = Asset(tmp_path / "a.gltf", doc, [], tmp_path)

@@ -99,11 +99,12 @@ def parse_asset(path: Path, data: bytes) -> Asset:
     data (meshopt.py, draco.py) and what needs the bytes (semantics.py)."""
     if data[:4] == GLB_MAGIC:
         doc, binary = parse_glb(path, data)
+        text = data[20 : 20 + int.from_bytes(data[12:16], "little")]  # the JSON chunk
         pretty = False
     else:
-        doc, binary = parse_json(path, data), None
+        doc, binary, text = parse_json(path, data), None, data
         pretty = re.search(rb'^\s*[{\[]\s*\n\s+"', data[:256]) is not None
-    check_document(path, doc)
+    check_document(path, doc, text)
     check_semantics(path, doc)
     buffers = [_buffer_bytes(path, doc, i, binary) for i in range(len(doc.get("buffers", [])))]
     embedded = bool(buffers) and all(

@@ -177,7 +177,6 @@ class _Check:
         for name in ("extensionsUsed", "extensionsRequired"):
             self.array(doc, name, "", of=str)
         self.obj(doc, "extensions", "")
-        self.extension_objects()
         self.index(doc, "scene", "", "scenes")
         for i, name in enumerate(doc.get("extensionsRequired", [])):
             keepable = name in KEEPABLE_EXTENSIONS or name in COMPRESSED
@@ -186,21 +185,22 @@ class _Check:
 
     def extension_objects(self) -> None:
         """Every `extensions` of the document is an object of objects (the schema's
-        extension.schema.json), wherever it stands; `extras` are the application's."""
-        pending: list[tuple[Any, str]] = [(self.doc, "")]
+        extension.schema.json), wherever it stands; `extras` are the application's. glTF's
+        arrays hold one kind, so an array of numbers or strings is not looked into."""
+        pending: list[tuple[Any, tuple]] = [(self.doc, ())]  # (value, its path of keys)
         while pending:
-            value, where = pending.pop()
-            named = isinstance(value, dict)
-            if not named and not isinstance(value[0], dict | list):
-                continue  # glTF's arrays hold one kind: these numbers or strings hold no object
+            value, path = pending.pop()
+            named = type(value) is dict
             for key, item in value.items() if named else enumerate(value):
                 if named and key == "extensions":
-                    for name, body in self.obj(value, key, where).items():
+                    for name, body in self.obj(value, key, pointer(*path)).items():
                         if not isinstance(body, dict):
                             belongs = "where an extension object belongs"
-                            self.fail(where + pointer(key, name), f"{json_kind(body)} {belongs}")
-                if isinstance(item, dict | list) and item and key != "extras":
-                    pending.append((item, where + pointer(key)))
+                            self.fail(pointer(*path, key, name), f"{json_kind(body)} {belongs}")
+                kind = type(item)
+                nested = kind is dict or (kind is list and item and type(item[0]) in (dict, list))
+                if nested and key != "extras":
+                    pending.append((item, (*path, key)))
 
     def buffers(self) -> None:
         for i, buffer in enumerate(self.items("buffers")):
@@ -379,9 +379,13 @@ class _Check:
                     self.index(info, "index", f"{at}/{key}", "textures", required=True)
 
 
-def check_document(path: Path, doc: dict[str, Any]) -> None:
-    """Refuse (AssetError with a JSON pointer) a document the tool cannot read safely."""
+def check_document(path: Path, doc: dict[str, Any], text: bytes | None = None) -> None:
+    """Refuse (AssetError with a JSON pointer) a document the tool cannot read safely.
+    `text`: its JSON text, when the caller has it; the walk over every `extensions` is
+    skipped when the text names none (no "extensions", and no \\u escape that could spell it)."""
     check = _Check(path, doc)
+    if text is None or b"extensions" in text or b"\\u" in text:
+        check.extension_objects()
     check.top_level()
     check.buffers()
     check.buffer_views()
