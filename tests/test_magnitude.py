@@ -38,6 +38,8 @@ JSON_EDITS = [  # (fixture, edit, pointer): numbers of the JSON (float64)
     ("chain.glb", ("/nodes/0/translation", [0, 0, 1e308]), "/nodes/0/translation"),
     ("chain.glb", ("/nodes/0/scale", [1e200] * 3), "/nodes/0/scale"),
     ("chain.glb", ("/nodes/2/translation", [0, 1e300, 0]), "/nodes/2/translation"),
+    # the root at the limit itself, its children's 0.25 steps tip node 2 over: the root
+    ("chain.glb", ("/nodes/0/translation", [1e15, 0, 0]), "/nodes/0/translation"),
     ("chain.glb", _scales, "/nodes/2/scale"),  # 2 · 1e10 · 1e10 at node 2
     ("chain.glb", _matrix, "/nodes/0/matrix"),
     ("chain.glb", ("/nodes/0/rotation", [1e300, 0, 0, 1e300]), "/nodes/0/rotation"),

@@ -223,7 +223,9 @@ def _world(bounds: _Rest, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _check_nodes(asset: Asset, bounds: _Rest, parents, linear, reach) -> None:
     """The shallowest node whose world transform exceeds the limit is refused, by the
-    source of its own scale or translation (its parent is still measurable)."""
+    source of the largest term of its world scale or translation: along its path to the
+    root, the largest own scale, or the largest translation as its parent's scale moves
+    it (a child that tips a root already at the limit over it names the root)."""
     over = ~((linear <= MEASURABLE) & (reach <= MEASURABLE))
     if not over.any():
         return
@@ -232,7 +234,14 @@ def _check_nodes(asset: Asset, bounds: _Rest, parents, linear, reach) -> None:
         if found.size:
             node = int(found.min())
             key = "S" if not linear[node] <= MEASURABLE else "T"
-            raise AssetError(asset.path, TOO_LARGE, bounds.sources[key][node] or f"/nodes/{node}")
+            path = [node]
+            while parents[path[-1]] >= 0:
+                path.append(int(parents[path[-1]]))
+            above = np.array([linear[parents[k]] if parents[k] >= 0 else 1.0 for k in path])
+            terms = bounds.scale[path] if key == "S" else above * bounds.move[path]
+            culprit = path[int(np.argmax(terms))]  # the first of equal terms: the deepest
+            where = bounds.sources[key][culprit] or f"/nodes/{culprit}"
+            raise AssetError(asset.path, TOO_LARGE, where)
 
 
 def _check_meshes(asset: Asset, bounds: _Rest, linear, reach) -> None:
