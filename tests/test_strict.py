@@ -262,6 +262,7 @@ STRUCTURE = [
     ("/animations/0/samplers/0/extensions", {"KHR_x~/y": "a"},
      "/animations/0/samplers/0/extensions/KHR_x~0~1y: a string where an extension object"),
     ("/nodes/1/extras", {"extensions": 7, "a": [{"extensions": []}]}, ""),  # the application's
+    ("/nodes/1/extensions", {"VENDOR_x": {"extensions": [".png"]}}, ""),  # the extension's
     ("/extensionsRequired", ["EXT_unknown_thing"], "/extensionsRequired/0: EXT_unknown_thing"),
     ("/extensionsRequired", ["KHR_draco_mesh_compression"], ""),  # decoded (test_compressed.py)
     ("/extensionsRequired", ["EXT_meshopt_compression"], ""),

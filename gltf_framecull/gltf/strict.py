@@ -184,9 +184,11 @@ class _Check:
                 self.fail(f"/extensionsRequired/{i}", f"{name} is required but not supported")
 
     def extension_objects(self) -> None:
-        """Every `extensions` of the document is an object of objects (the schema's
-        extension.schema.json), wherever it stands; `extras` are the application's. glTF's
-        arrays hold one kind, so an array of numbers or strings is not looked into."""
+        """Every `extensions` of the document's glTF objects is an object of objects (the
+        schema's extension.schema.json). What an extension object holds is its extension's
+        (the ones read are checked by their readers), and `extras` are the application's:
+        neither is looked into. glTF's arrays hold one kind, so an array of numbers or
+        strings is not looked into either."""
         pending: list[tuple[Any, tuple]] = [(self.doc, ())]  # (value, its path of keys)
         while pending:
             value, path = pending.pop()
@@ -199,7 +201,7 @@ class _Check:
                             self.fail(pointer(*path, key, name), f"{json_kind(body)} {belongs}")
                 kind = type(item)
                 nested = kind is dict or (kind is list and item and type(item[0]) in (dict, list))
-                if nested and key != "extras":
+                if nested and key not in ("extras", "extensions"):
                     pending.append((item, (*path, key)))
 
     def buffers(self) -> None:
