@@ -12,9 +12,7 @@ DEMO_OUT := build/demo
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	# compat: the checkout on sys.path through a .pth file, without an import hook that
-	# every start of the tool would load
-	$(BIN)/pip install --quiet --config-settings editable_mode=compat -e '.[test]'
+	$(BIN)/pip install --quiet -e '.[test]'
 	touch $@
 
 $(NODE_TOOLS): tests/js/package.json tests/js/package-lock.json
