@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from gltf_framecull.gltf.document import glb_bytes
-from gltf_framecull.gltf.framing import parse_glb
+from gltf_framecull.gltf.framing import glb_chunks, parse_json
 from gltf_framecull.shell import cli
 
 Doc = dict[str, Any]
@@ -19,8 +19,8 @@ Doc = dict[str, Any]
 
 def glb_parts(path: Path) -> tuple[Doc, bytes]:
     """The JSON document and BIN chunk of a GLB file."""
-    doc, binary = parse_glb(path, path.read_bytes())
-    return doc, binary or b""
+    text, binary = glb_chunks(path, path.read_bytes())
+    return parse_json(path, text), binary or b""
 
 
 def write_glb(path: Path, doc: Doc, binary: bytes) -> Path:

@@ -77,9 +77,18 @@ def world_matrices(
     world = trs_matrices(local, renormalize)
     for index, matrix in fixed.items():
         world[:, index] = matrix
+    return _compose(world, parents, levels)
+
+
+def _compose(local: np.ndarray, parents: np.ndarray, levels: list[np.ndarray]) -> np.ndarray:
+    """World matrices [F, N, 4, 4] from local ones [F, N, 4, 4] (composed in place) of a
+    forest `parents` [N] with depth `levels`: a level at a time, or by doubling when there
+    are more than DEEP_LEVELS."""
+    if len(levels) > DEEP_LEVELS:
+        return _compose_by_doubling(local, parents)[0]
     for level in levels[1:]:
-        world[:, level] = world[:, parents[level]] @ world[:, level]
-    return world
+        local[:, level] = local[:, parents[level]] @ local[:, level]
+    return local
 
 
 def _compose_by_doubling(local: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,12 +147,7 @@ def _compose_folded(
     up = parent.copy()
     up[through] = anchor[parent[through]]  # [V] a moving node or -1
     compact = np.where(up >= 0, slot[np.maximum(up, 0)], -1)
-    levels = depth_levels(compact)
-    if len(levels) > DEEP_LEVELS:
-        posed = _compose_by_doubling(posed, compact)[0]
-    else:
-        for level in levels[1:]:
-            posed[:, level] = posed[:, compact[level]] @ posed[:, level]
+    posed = _compose(posed, compact, depth_levels(compact))
     world = np.empty((posed.shape[0], parents.size, 4, 4))
     world[:, movers] = posed
     still = np.flatnonzero(~moving)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from . import draco, meshopt
-from .framing import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, parse_glb, parse_json
+from .framing import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, glb_chunks, parse_json
 from .problems import AssetError, pointer
 from .semantics import check_contents, check_semantics
 from .source import (
@@ -98,12 +98,12 @@ def parse_asset(path: Path, data: bytes) -> Asset:
     framing, the whole document's structure (strict.py), the buffers, then the compressed
     data (meshopt.py, draco.py) and what needs the bytes (semantics.py)."""
     if data[:4] == GLB_MAGIC:
-        doc, binary = parse_glb(path, data)
-        text = data[20 : 20 + int.from_bytes(data[12:16], "little")]  # the JSON chunk
+        text, binary = glb_chunks(path, data)
         pretty = False
     else:
-        doc, binary, text = parse_json(path, data), None, data
+        text, binary = data, None
         pretty = re.search(rb'^\s*[{\[]\s*\n\s+"', data[:256]) is not None
+    doc = parse_json(path, text)
     check_document(path, doc, text)
     check_semantics(path, doc)
     buffers = [_buffer_bytes(path, doc, i, binary) for i in range(len(doc.get("buffers", [])))]

@@ -165,8 +165,9 @@ def _chunks(path: Path, data: bytes) -> list[tuple[int, bytes]]:
     return chunks
 
 
-def parse_glb(path: Path, data: bytes) -> tuple[dict[str, Any], bytes | None]:
-    """The JSON document and BIN chunk (None without one) of GLB bytes."""
+def glb_chunks(path: Path, data: bytes) -> tuple[bytes, bytes | None]:
+    """The JSON chunk's text and the BIN chunk (None without one) of GLB bytes, the framing
+    checked."""
     if len(data) < 20:
         raise AssetError(path, "file is too short to be a GLB")
     magic, version, length = struct.unpack_from("<4sII", data, 0)
@@ -185,4 +186,4 @@ def parse_glb(path: Path, data: bytes) -> tuple[dict[str, Any], bytes | None]:
     if CHUNK_BIN in kinds and kinds.index(CHUNK_BIN) != 1:
         raise AssetError(path, "GLB BIN chunk does not follow the JSON chunk")
     binary = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == CHUNK_BIN else None
-    return parse_json(path, chunks[0][1]), binary
+    return chunks[0][1], binary

@@ -163,7 +163,8 @@ class _Check:
             self.fail(f"{where}/{key}", f"has {len(values)} numbers, not {size}")
 
     def top_level(self) -> None:
-        """JSON types of the top-level properties, the asset version, the extensions."""
+        """JSON types of the top-level properties, the asset version, the extensions
+        required (every `extensions` object: `extension_objects`)."""
         doc = self.doc
         asset = self.obj(doc, "asset", "", required=True)
         version = asset.get("version")
@@ -172,11 +173,9 @@ class _Check:
         for name in TOP_LISTS:
             for i, item in enumerate(self.array(doc, name, "")):
                 self.string(item, "name", f"/{name}/{i}")
-                self.obj(item, "extensions", f"/{name}/{i}")
         self.counts = {name: len(doc.get(name, [])) for name in TOP_LISTS}
         for name in ("extensionsUsed", "extensionsRequired"):
             self.array(doc, name, "", of=str)
-        self.obj(doc, "extensions", "")
         self.index(doc, "scene", "", "scenes")
         for i, name in enumerate(doc.get("extensionsRequired", [])):
             keepable = name in KEEPABLE_EXTENSIONS or name in COMPRESSED
@@ -292,7 +291,6 @@ class _Check:
                 self.fail(f"{where}/primitives", "a mesh needs at least one primitive")
             for j, primitive in enumerate(primitives):
                 at = f"{where}/primitives/{j}"
-                self.obj(primitive, "extensions", at)
                 attributes = self.obj(primitive, "attributes", at, required=True)
                 for name in attributes:
                     self.index(attributes, name, f"{at}/attributes", "accessors")
@@ -321,7 +319,7 @@ class _Check:
                 if length == float("inf"):
                     self.fail(f"{where}/rotation", "values too large to measure")
             self.numbers(node, "weights", where, None)
-            instancing = (self.obj(node, "extensions", where) or {}).get("EXT_mesh_gpu_instancing")
+            instancing = node.get("extensions", {}).get("EXT_mesh_gpu_instancing")
             at = f"{where}/extensions/EXT_mesh_gpu_instancing"
             attributes = self.obj(instancing, "attributes", at) if instancing is not None else None
             for name in attributes or {}:

@@ -29,6 +29,10 @@ from ..pipeline import cull
 from ..results import FileResult, FileStatus
 from .errors import EXIT_INTERNAL, classify, debug_trace
 
+if TYPE_CHECKING:  # the process pool is imported where a batch runs one
+    import multiprocessing.context
+    from concurrent.futures import Executor, Future
+
 SUFFIXES = (".glb", ".gltf")
 PROCESSED, ALREADY, FAILED = FileStatus.PROCESSED, FileStatus.ALREADY, FileStatus.FAILED
 UP_TO_DATE, WOULD_CHANGE = FileStatus.UP_TO_DATE, FileStatus.WOULD_CHANGE
@@ -123,11 +127,6 @@ def check_one(source: Path, settings: dict[str, Any]) -> FileResult:
     status = WOULD_CHANGE if reason else UP_TO_DATE
     seconds = time.perf_counter() - started
     return FileResult(str(source), str(source), status, reason=reason, seconds=seconds)
-
-
-if TYPE_CHECKING:
-    import multiprocessing.context
-    from concurrent.futures import Executor, Future
 
 
 def _run(
