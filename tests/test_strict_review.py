@@ -6,9 +6,11 @@ from __future__ import annotations
 import json
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from strict_cases import assert_refused, edited, glb_parts, json_text_glb, run, set_path
 
-from gltf_framecull.gltf.framing import longest_digit_run
+from gltf_framecull.gltf.framing import longest_digit_run, nesting_depth
 
 HUGE = "1" + "0" * 400  # an integer literal beyond float64 (OverflowError in numpy before)
 
@@ -39,6 +41,40 @@ def test_integers_within_float64_stay_integers(capsys, synthetic, tmp_path) -> N
 
 def test_longest_digit_run() -> None:
     assert [longest_digit_run(t) for t in (b"", b"ab", b"a12b3456c", b"7" * 400)] == [0, 0, 4, 400]
+
+
+def _depth_by_characters(text: str) -> int:
+    """The nesting depth of JSON text, one character at a time (the reference)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for char in text:
+        if in_string:
+            in_string = escaped or char != '"'
+            escaped = not escaped and char == "\\"
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
+
+
+_TRICKY = st.text(alphabet='[]{}"\\\\ab\u00e9\u2028', max_size=8)  # brackets, quotes in strings
+_JSON = st.recursive(
+    st.none() | st.integers() | _TRICKY,
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(_TRICKY, inner, max_size=4),
+    max_leaves=30,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_JSON, st.booleans())
+def test_nesting_depth_skips_strings(value, ascii_only) -> None:
+    """Brackets inside strings, escaped quotes and backslashes do not count."""
+    text = json.dumps(value, ensure_ascii=ascii_only)
+    assert nesting_depth(text.encode()) == _depth_by_characters(text)
 
 
 @pytest.mark.parametrize("uri", ["//[x/a.png", "http://[::1"])

@@ -5,6 +5,8 @@ continuity of a key sequence. Batched over leading axes; plain numpy.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -41,20 +43,46 @@ def slerp(
         return slerp_as_threejs(q0, q1, u)
     if not unit:
         q0, q1 = normalize(q0), normalize(q1)
+    return slerp_on(q0, q1, u, arcs(q0, q1))
+
+
+@dataclass(frozen=True)
+class Arcs:
+    """What slerp needs of a pair of unit quaternions [...], whatever the fraction: the
+    angle between them (radians, in [0, π/2] the shorter way), its sine, and the sign
+    (±1) that takes the second one onto the shorter arc."""
+
+    angle: np.ndarray
+    sin_angle: np.ndarray
+    sign: np.ndarray
+
+    def take(self, index: np.ndarray) -> Arcs:
+        """The arcs of some of the pairs (indexing the leading axis)."""
+        return Arcs(self.angle[index], self.sin_angle[index], self.sign[index])
+
+
+def arcs(q0: np.ndarray, q1: np.ndarray) -> Arcs:
+    """The arcs [...] between unit quaternions q0, q1 [..., 4] (taken once per key
+    interval, then used at every time in it: `slerp_on`)."""
     d = np.einsum("...i,...i->...", q0, q1)
-    sign = np.where(d < 0.0, -1.0, 1.0)
     cos_angle = np.minimum(np.abs(d), 1.0)
     sin_angle = np.sqrt(1.0 - cos_angle * cos_angle)
-    angle = np.arctan2(sin_angle, cos_angle)
+    return Arcs(np.arctan2(sin_angle, cos_angle), sin_angle, np.where(d < 0.0, -1.0, 1.0))
+
+
+def slerp_on(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, arc: Arcs) -> np.ndarray:
+    """Slerp [..., 4] of unit quaternions q0, q1 [..., 4] at fractions u (broadcastable to
+    q0.shape[:-1]) along their arcs `arc` [...] (`arcs(q0, q1)`)."""
+    angle, sin_angle = arc.angle, arc.sin_angle
     small = sin_angle < 1e-6
     if small.any():
         safe = np.where(small, 1.0, sin_angle)
         w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
-        w1 = np.where(small, u, np.sin(u * angle) / safe) * sign
+        w1 = np.where(small, u, np.sin(u * angle) / safe) * arc.sign
         return normalize(w0[..., None] * q0 + w1[..., None] * q1)
     # unit keys at an angle: the slerp of unit quaternions is unit, nothing to normalize
     w0 = np.sin((1.0 - u) * angle) / sin_angle
-    w1 = np.sin(u * angle) * (sign / sin_angle)
+    w1 = np.sin(u * angle) * (arc.sign / sin_angle)
     return w0[..., None] * q0 + w1[..., None] * q1
 
 

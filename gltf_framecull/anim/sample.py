@@ -15,7 +15,7 @@ import numpy as np
 
 from ..gltf.accessors import FLOAT, is_normalized, read_accessor
 from ..gltf.document import Asset, AssetError
-from .quaternion import normalize, slerp
+from .quaternion import arcs, normalize, slerp, slerp_on
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
 # The output formats glTF 2.0 allows per path (§3.11, animation samplers): translations and
@@ -152,6 +152,15 @@ def _segments(times: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return k, u
 
 
+def _slerp_keys(keys: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """LINEAR rotations [F, 4 · S] at fractions u [F] of the intervals k [F] of the keys
+    [K, 4 · S], when there are fewer intervals than times: each key normalized, and each
+    interval's arc taken, once rather than at every time (the same bits as `interpolate`)."""
+    q = normalize(keys.reshape(keys.shape[0], -1, 4))
+    arc = arcs(q[:-1], q[1:]).take(k)
+    return slerp_on(q[k], q[k + 1], u[:, None], arc).reshape(k.size, -1)
+
+
 def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndarray:
     """Evaluate a sampler at times t [F] (seconds) → values [F, C] (for rotations C may be
     4 · S: S samplers with the same keys side by side, anim/stack.py).
@@ -170,10 +179,11 @@ def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndar
         return values[k]
     k, u = _segments(sampler.times, t)
     if sampler.interpolation == "LINEAR":
-        unit = renormalize and sampler.path == "rotation" and t.size > values.shape[0]
-        if unit:  # each key normalized once rather than twice per time: the same bits
-            values = normalize(values.reshape(values.shape[0], -1, 4)).reshape(values.shape)
-        return interpolate(sampler.path, values[k], values[k + 1], u, renormalize, unit)
+        if renormalize and sampler.path == "rotation" and t.size:
+            first, last = int(k.min()), int(k.max()) + 1  # the keys the times use
+            if last - first < t.size:
+                return _slerp_keys(values[first : last + 1], k - first, u)
+        return interpolate(sampler.path, values[k], values[k + 1], u, renormalize)
     span = (sampler.times[k + 1] - sampler.times[k])[:, None]
     u = u[:, None]
     u2, u3 = u * u, u * u * u

@@ -24,15 +24,20 @@ CHUNK_BIN = 0x004E4942
 MAX_DEPTH = 200  # JSON nesting levels; glTF itself needs fewer than 15
 _ESCAPE = re.compile(rb"\\.", re.DOTALL)
 FLOAT_DIGITS = 309  # an integer of this many digits may be beyond float64 (1.8e308)
-_STEPS = np.zeros(256, dtype=np.int8)  # +1 for [ and {, -1 for ] and }
-_STEPS[[0x5B, 0x7B]], _STEPS[[0x5D, 0x7D]] = 1, -1
+_MARKS = np.zeros(256, dtype=np.int8)  # 1 for ", 2 for [ and {, 3 for ] and }
+_MARKS[0x22], _MARKS[[0x5B, 0x7B]], _MARKS[[0x5D, 0x7D]] = 1, 2, 3
 
 
 def nesting_depth(text: bytes) -> int:
-    """The deepest nesting of arrays and objects in JSON `text` (strings skipped)."""
-    codes = np.frombuffer(_ESCAPE.sub(b"", text), dtype=np.uint8)
-    outside = np.cumsum(codes == 0x22, dtype=np.int32) % 2 == 0  # even quotes before: not a string
-    steps = np.where(outside, _STEPS[codes], 0)
+    """The deepest nesting of arrays and objects in JSON `text` (strings skipped): escapes
+    removed, then only the quotes and brackets looked at, in order."""
+    if b"\\" in text:
+        text = _ESCAPE.sub(b"", text)
+    marks = _MARKS[np.frombuffer(text, dtype=np.uint8)]
+    marks = marks[marks != 0]
+    quote = marks == 1
+    outside = np.cumsum(quote, dtype=np.int32) % 2 == 0  # even quotes up to here: not a string
+    steps = np.where(outside & ~quote, np.where(marks == 2, 1, -1), 0)
     return int(np.cumsum(steps, dtype=np.int32).max(initial=0))
 
 

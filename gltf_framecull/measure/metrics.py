@@ -88,9 +88,10 @@ class Poser:
         self.asset, self.index, self.parents, self.probes = asset, index, parents, probes
         self.animation = animation
         self.samplers = read_samplers(asset, animation)
-        self.stack = ChannelStack.of(asset.gltf, self.samplers, channels(animation))
+        chans = channels(animation)
+        self.stack = ChannelStack.of(asset.gltf, self.samplers, chans)
         self.bones = bone_points(probes)
-        self.tracked = tracked_nodes(asset.gltf, channels(animation))
+        self.tracked = tracked_nodes(asset.gltf, chans)
         nodes = len(asset.gltf.get("nodes", []))
         largest = max((f.shape[0] for f in self.bones.forms), default=0)
         width = 16 * nodes + 40 * self.bones.size + 6 * position_probes(probes).count + largest
