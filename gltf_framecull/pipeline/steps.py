@@ -22,7 +22,7 @@ from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
 from ..gltf.record import NO_RECORD, stamp
 from ..gltf.scene import node_parents
-from ..measure.metrics import PointError, vertex_error
+from ..measure.metrics import PointError, keep_poses, kept_poses, vertex_error
 from ..measure.probes import build_probes, model_size
 from ..mesh import Decimation, animated_poses, decimate_asset
 from ..options import Options
@@ -41,6 +41,7 @@ from ..plan.state import (
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
 from .filters import choose_filters, refine_exponents, searches_filters
+from .fork import ahead
 from .magnitude import check_measurable
 from .passthrough import input_bytes
 
@@ -103,6 +104,20 @@ def _matrix_targets(asset: Asset, index: int) -> None:
             raise AssetError(asset.path, f"animates node {node}, which has a matrix", where)
 
 
+def _key_count(asset: Asset, indices: list[int]) -> int:
+    """The key times of the animations' samplers, summed (their input accessors' counts as
+    the JSON gives them; what is not a count counts 0)."""
+    accessors = asset.gltf.get("accessors", [])
+    total = 0
+    for index in indices:
+        for sampler in asset.gltf["animations"][index].get("samplers", []):
+            source = sampler.get("input") if isinstance(sampler, dict) else None
+            if isinstance(source, int) and 0 <= source < len(accessors):
+                count = accessors[source].get("count") if isinstance(accessors[source], dict) else 0
+                total += count if isinstance(count, int) else 0
+    return total
+
+
 def plan(run: Run) -> None:
     """A plan per animation that can be processed; a report (and warning) for every one.
     An animation the tool cannot decode refuses the file (AssetError), or with
@@ -116,16 +131,26 @@ def plan(run: Run) -> None:
         measurable = set(each)
     except AssetError:
         measurable = set()
+    bound = None if run.bound is None else run.bound * run.frame_share
+
+    def planned(index: int) -> AnimationPlan:
+        _matrix_targets(original, index)
+        if index not in measurable:
+            check_measurable(original, parents, probes, index)
+        return plan_animation(original, index, run.options, run.geometry, bound)
+
+    def planned_elsewhere(index: int) -> tuple[AnimationPlan, dict]:
+        return planned(index), kept_poses(original, index)  # the poses for the measure
+
+    done = ahead(planned_elsewhere, each, _key_count(original, each))
     for index, animation in enumerate(animations):
         name = animation.get("name") or f"animation {index}"
         reason = unprocessable(original, animation)
         if not reason:
             try:
-                _matrix_targets(original, index)
-                if index not in measurable:
-                    check_measurable(original, parents, probes, index)
-                bound = None if run.bound is None else run.bound * run.frame_share
-                run.plans.append(plan_animation(original, index, run.options, run.geometry, bound))
+                if index in done:
+                    keep_poses(original, index, done[index][1], probes)
+                run.plans.append(done[index][0] if index in done else planned(index))
                 if repeats := repeated_targets(animation):
                     run.warnings.append(
                         f"animation {name!r} repeats {len(repeats)} targets with the same "
@@ -220,9 +245,13 @@ def _build_and_measure(run: Run) -> None:
     run.readback.source_dir = run.built.asset.source_dir
     probes = run.geometry.probes
     with decoded_once(run.readback):
-        run.errors = {
-            p.index: vertex_error(run.original, run.readback, p.index, probes) for p in run.plans
-        }
+
+        def measured(index: int) -> PointError:
+            return vertex_error(run.original, run.readback, index, probes)
+
+        indices = [p.index for p in run.plans]
+        done = ahead(measured, indices, _key_count(run.original, indices))
+        run.errors = {i: done[i] if i in done else measured(i) for i in indices}
 
 
 def measure_and_repair(run: Run) -> None:
