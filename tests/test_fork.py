@@ -1,5 +1,5 @@
-"""Animations planned and measured in forked processes (pipeline/fork.py): the same bytes,
-the same refusals, as one by one."""
+"""Tasks spread over forked copies (gltf_framecull/fork.py): the same results, the same
+bytes, the same refusals, as one by one."""
 
 from __future__ import annotations
 
@@ -9,43 +9,68 @@ from pathlib import Path
 import pytest
 from strict_cases import edited_floats, glb_parts, run
 
-from gltf_framecull.pipeline import fork, steps
+from gltf_framecull import fork
+from gltf_framecull.pipeline import steps
 
 
-def _pid_or_raise(item: int) -> int:
-    if item == 3:
-        raise ValueError("item 3 fails")
-    return os.getpid()
+def _pid_or_raise(item: int) -> tuple[int, int]:
+    if item == 5:
+        raise ValueError("item 5 fails")
+    return item, os.getpid()
 
 
-def test_ahead_runs_in_other_processes_and_leaves_failures_to_the_caller(monkeypatch) -> None:
+def test_spread_runs_later_items_in_a_copy_and_raises_in_order(monkeypatch) -> None:
     monkeypatch.setattr(fork, "cores", lambda: 2)
-    done = fork.ahead(_pid_or_raise, [0, 1, 2, 3, 4], fork.FORK_MIN_KEYS)
-    assert sorted(done) == [0, 1, 2, 4]  # the failing item is the caller's to run and raise
-    assert os.getpid() not in done.values()
+    found = []
+    with (
+        pytest.raises(ValueError, match="item 5 fails"),
+        fork.spread(_pid_or_raise, list(range(7)), True) as result,
+    ):
+        for item in range(7):
+            found.append(result(item))
+    assert [item for item, _ in found] == [0, 1, 2, 3, 4]  # in order, up to the failing one
+    assert {pid for _, pid in found[:4]} == {os.getpid()}  # the first run here: 0 to 3
+    assert found[4][1] != os.getpid()  # the second run (4 to 6) in a copy; 5 failed there
 
 
-def test_ahead_does_nothing_where_forking_does_not_pay(monkeypatch) -> None:
+def test_spread_runs_everything_here_where_forking_does_not_pay(monkeypatch) -> None:
     monkeypatch.setattr(fork, "cores", lambda: 2)
-    assert fork.ahead(_pid_or_raise, [0, 1], fork.FORK_MIN_KEYS - 1) == {}  # too little work
-    assert fork.ahead(_pid_or_raise, [0], 10**9) == {}  # one task
+    for items, pays in (([0, 1, 2], False), ([0], True)):
+        with fork.spread(_pid_or_raise, items, pays) as result:
+            assert {result(i)[1] for i in items} == {os.getpid()}
     monkeypatch.setattr(fork, "cores", lambda: 1)
-    assert fork.ahead(_pid_or_raise, [0, 1], 10**9) == {}  # one core
+    with fork.spread(_pid_or_raise, [0, 1], True) as result:
+        assert {result(i)[1] for i in (0, 1)} == {os.getpid()}
+
+
+@pytest.mark.parametrize(
+    ("weights", "count", "expected"),
+    [
+        ([1, 1, 1, 1], 2, [(0, 2), (2, 4)]),
+        ([1, 1, 1], 2, [(0, 2), (2, 3)]),
+        ([10, 1, 1, 1], 2, [(0, 1), (1, 4)]),
+        ([1, 1, 1, 10], 2, [(0, 3), (3, 4)]),
+        ([5, 0, 0], 3, [(0, 1), (1, 2), (2, 3)]),  # none empty
+        ([0, 0], 2, [(0, 1), (1, 2)]),
+    ],
+)
+def test_runs_share_the_weight(weights, count, expected) -> None:
+    assert [(r.start, r.stop) for r in fork._runs(weights, count)] == expected
 
 
 def _forced(monkeypatch, forking: bool) -> list[int]:
-    """Fork whatever the work (forking) or never; the sizes of what came back forked."""
+    """Fork whatever the work (forking) or never; the items each copy made was given."""
     monkeypatch.setattr(fork, "cores", lambda: 2)
-    monkeypatch.setattr(fork, "FORK_MIN_KEYS", 0 if forking else 10**12)
-    sizes: list[int] = []
+    monkeypatch.setattr(steps, "FORK_MIN_KEYS", 0 if forking else 10**12)
+    copies: list[int] = []
+    made = fork._Copy.__init__
 
-    def counted(task, items, keys):
-        found = fork.ahead(task, items, keys)
-        sizes.append(len(found))
-        return found
+    def counted(self, task, items) -> None:
+        copies.append(len(items))
+        made(self, task, items)
 
-    monkeypatch.setattr(steps, "ahead", counted)
-    return sizes
+    monkeypatch.setattr(fork._Copy, "__init__", counted)
+    return copies
 
 
 @pytest.mark.parametrize("flags", [(), ("--compress", "meshopt"), ("--keep", "0.5")])
@@ -54,11 +79,11 @@ def test_forked_animations_write_the_same_bytes(
 ) -> None:
     outputs = []
     for forking in (False, True):
-        sizes = _forced(monkeypatch, forking)
+        copies = _forced(monkeypatch, forking)
         out = tmp_path / f"out_{forking}.glb"
         code, lines = run(capsys, synthetic / "multi.glb", out, *flags)
         assert code == 0, lines
-        assert (max(sizes) > 0) == forking  # plans and measures did come from other processes
+        assert bool(copies) == forking  # plans and measures did come from copies
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
 
@@ -68,7 +93,7 @@ def test_forked_animations_refuse_as_one_by_one(
     capsys, monkeypatch, synthetic: Path, tmp_path: Path, keep_invalid: bool
 ) -> None:
     """The second animation's last sampler has key times that do not increase (found when
-    it is planned, not by the reader)."""
+    it is planned, in the copy, not by the reader)."""
     doc, _ = glb_parts(synthetic / "multi.glb")
     times = doc["animations"][1]["samplers"][4]["input"]
     assert all(s["input"] != times for s in doc["animations"][0]["samplers"])

@@ -19,6 +19,7 @@ from ..anim.quaternion import normalize, slerp
 from ..anim.sample import Sampler, evaluation_parts, subdivide
 from ..anim.select import span_rows
 from ..anim.stack import Stacked
+from ..fork import spread
 from ..gltf.document import Asset
 from .metrics import Posed, Poser, pose_errors, same_samplers
 from .probes import Probes
@@ -147,11 +148,15 @@ class AnimationEvaluator(Poser):
         animation plays `samplers` (with `limit`: exact above it, a bound ≤ limit at or
         below it), sampled a slice of rows at a time."""
         rows = np.arange(self.times.size) if rows is None else rows
-        errors = [
-            self.error_at(rows[part], self.stack.sample(samplers, self.times[rows[part]]), limit)
-            for part in self.slices(rows.size)
-        ]
-        return np.concatenate(errors) if errors else np.zeros(0)
+        parts = self.slices(rows.size)
+
+        def errors(k: int) -> np.ndarray:
+            picked = rows[parts[k]]
+            return self.error_at(picked, self.stack.sample(samplers, self.times[picked]), limit)
+
+        with spread(errors, range(len(parts)), self.fork_pays(rows.size)) as result:
+            found = [result(k) for k in range(len(parts))]  # slices on the other cores too
+        return np.concatenate(found) if found else np.zeros(0)
 
     def all_frames_error(self, limit: float | None = None) -> float:
         """The error when every frame is kept: what LINEAR keys at every frame cost (zero
@@ -214,8 +219,15 @@ class AnimationEvaluator(Poser):
     ) -> np.ndarray:
         """[R] the probe error at evaluation rows [R], each interpolated between its kept
         frames before [R] and after [R] (`reconstruct`), a slice of rows at a time."""
-        distance = np.empty(rows.size)
-        for part in self.slices(rows.size):
+        parts = self.slices(rows.size)
+
+        def errors(k: int) -> np.ndarray:
+            part = parts[k]
             values = self.reconstruct(rows[part], before[part], after[part])
-            distance[part] = self.error_at(rows[part], values, limit)
+            return self.error_at(rows[part], values, limit)
+
+        distance = np.empty(rows.size)
+        with spread(errors, range(len(parts)), self.fork_pays(rows.size)) as result:
+            for k, part in enumerate(parts):  # slices on the other cores too
+                distance[part] = result(k)
         return distance

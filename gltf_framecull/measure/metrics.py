@@ -28,6 +28,7 @@ from ..anim.sample import (
     subdivide,
 )
 from ..anim.stack import ChannelStack, Stacked
+from ..fork import spread
 from ..gltf.document import Asset
 from ..gltf.scene import node_parents
 from .bones import BonePoints, largest_errors
@@ -36,6 +37,7 @@ from .probes import Probes
 
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
+FORK_MIN_SLICES = 4  # slices of rows below which measuring them in forked copies does not pay
 # Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed, Stacked values)}
 POSES_KEY = "poses"
 
@@ -117,6 +119,13 @@ class Poser:
     def slices(self, rows: int) -> list[slice]:
         """Slices of `rows` evaluation rows small enough to pose at once."""
         return [slice(start, min(start + self.step, rows)) for start in range(0, rows, self.step)]
+
+    def fork_pays(self, rows: int) -> bool:
+        """Posing `rows` evaluation rows is worth spreading over forked copies a slice at a
+        time (gltf_framecull/fork.py): FORK_MIN_SLICES full slices or more (measured: the
+        jumps clip's measures of 3 slices ran 2-5% slower forked, the 100 × 10,000 clip, of
+        27, 20% faster)."""
+        return rows >= FORK_MIN_SLICES * self.step
 
     def fits_cache(self, rows: int) -> bool:
         """The poses of `rows` evaluation rows fit CACHE_BYTES."""
@@ -219,22 +228,29 @@ def vertex_error(
     joints = 0.0
     # unit keys pose the same both ways: the original posed once unless its own keys differ
     cached = {m: sides[0].poses_at(times, m if differ[0] else True) for m in modes}
-    for part in sides[0].slices(times.size):
-        t = times[part]
+    parts = sides[0].slices(times.size)
+
+    def errors(k: int) -> tuple[np.ndarray, float]:
+        """The largest probe error at each time of slice k, and of the tracked joints."""
+        t, worst, joints = times[parts[k]], np.zeros(parts[k].stop - parts[k].start), 0.0
         reference = None
         for renormalize in modes:
             whole = cached[renormalize]
             if whole is not None:
-                reference = whole.take(part)
+                reference = whole.take(parts[k])
             elif reference is None or differ[0]:
                 reference = _pose_at(sides[0], t, renormalize)
             posed = _pose_at(sides[1], t, renormalize)
-            per_time[part] = np.maximum(
-                per_time[part], pose_errors(sides[0].bones, reference, posed)
-            )
+            worst = np.maximum(worst, pose_errors(sides[0].bones, reference, posed))
             if reference.joints.shape[1]:
                 moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
                 joints = max(joints, float(moved.max()))
+        return worst, joints
+
+    with spread(errors, range(len(parts)), sides[0].fork_pays(times.size)) as result:
+        for k, part in enumerate(parts):  # slices on the other cores too
+            per_time[part], moved = result(k)
+            joints = max(joints, moved)
     return PointError(times, per_time, float(per_time.max(initial=0.0)), joints)
 
 

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid
 from ..anim.stack import rest_transforms
+from ..fork import FORK_MIN_KEYS, spread
 from ..gltf.accessors import decoded_once
 from ..gltf.compress import Compression, compression_for
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
@@ -41,7 +43,6 @@ from ..plan.state import (
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
 from .filters import choose_filters, refine_exponents, searches_filters
-from .fork import ahead
 from .magnitude import check_measurable
 from .passthrough import input_bytes
 
@@ -139,31 +140,40 @@ def plan(run: Run) -> None:
             check_measurable(original, parents, probes, index)
         return plan_animation(original, index, run.options, run.geometry, bound)
 
-    def planned_elsewhere(index: int) -> tuple[AnimationPlan, dict]:
+    def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
         return planned(index), kept_poses(original, index)  # the poses for the measure
 
-    done = ahead(planned_elsewhere, each, _key_count(original, each))
-    for index, animation in enumerate(animations):
-        name = animation.get("name") or f"animation {index}"
-        reason = unprocessable(original, animation)
-        if not reason:
-            try:
-                if index in done:
-                    keep_poses(original, index, done[index][1], probes)
-                run.plans.append(done[index][0] if index in done else planned(index))
-                if repeats := repeated_targets(animation):
-                    run.warnings.append(
-                        f"animation {name!r} repeats {len(repeats)} targets with the same "
-                        "keys (glTF forbids repeats): each written once"
-                    )
-            except AssetError as exc:
-                if not run.options.keep_invalid:
-                    raise
-                reason = f"cannot be read ({exc.problem})"
-        if reason:
-            run.warnings.append(f"animation {name!r} {reason}; left unchanged")
-        status = AnimationStatus.UNCHANGED if reason else AnimationStatus.CULLED
-        run.reports.append(AnimationReport(index, name, status, 0, 0, 0, 0, note=reason))
+    keys = [_key_count(original, [i]) for i in each]
+    with spread(planned_with_poses, each, sum(keys) >= FORK_MIN_KEYS, keys) as result:
+        for index, animation in enumerate(animations):
+            _plan_one(run, index, animation, result)
+
+
+def _plan_one(
+    run: Run, index: int, animation: dict[str, Any], planned: Callable[[int], tuple]
+) -> None:
+    """Plan one animation (planned(index) → the plan and the original's poses it made), or
+    leave it unchanged, with its report and warnings."""
+    name = animation.get("name") or f"animation {index}"
+    reason = unprocessable(run.original, animation)
+    if not reason:
+        try:
+            found, poses = planned(index)
+            keep_poses(run.original, index, poses, run.geometry.probes)
+            run.plans.append(found)
+            if repeats := repeated_targets(animation):
+                run.warnings.append(
+                    f"animation {name!r} repeats {len(repeats)} targets with the same "
+                    "keys (glTF forbids repeats): each written once"
+                )
+        except AssetError as exc:
+            if not run.options.keep_invalid:
+                raise
+            reason = f"cannot be read ({exc.problem})"
+    if reason:
+        run.warnings.append(f"animation {name!r} {reason}; left unchanged")
+    status = AnimationStatus.UNCHANGED if reason else AnimationStatus.CULLED
+    run.reports.append(AnimationReport(index, name, status, 0, 0, 0, 0, note=reason))
 
 
 def plan_and_measure(run: Run) -> Run:
@@ -250,8 +260,9 @@ def _build_and_measure(run: Run) -> None:
             return vertex_error(run.original, run.readback, index, probes)
 
         indices = [p.index for p in run.plans]
-        done = ahead(measured, indices, _key_count(run.original, indices))
-        run.errors = {i: done[i] if i in done else measured(i) for i in indices}
+        keys = [_key_count(run.original, [i]) for i in indices]
+        with spread(measured, indices, sum(keys) >= FORK_MIN_KEYS, keys) as result:
+            run.errors = {i: result(i) for i in indices}
 
 
 def measure_and_repair(run: Run) -> None:
