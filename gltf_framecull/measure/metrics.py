@@ -14,6 +14,7 @@ this frame cost?", is answered on the same poses by measure/evaluator.py.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -37,7 +38,8 @@ from .probes import Probes
 
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
-FORK_MIN_SLICES = 4  # slices of rows below which measuring them in forked copies does not pay
+SLICE_GROUPS = 4  # more than one slice of rows: a multiple of this many
+FORK_MIN_STEPS = 2  # rows, in `Poser.step`s, below which forked copies do not pay
 # Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed, Stacked values)}
 POSES_KEY = "poses"
 
@@ -117,15 +119,20 @@ class Poser:
         self.step = max(1, ROW_FLOATS // max(width, 1))  # rows posed at once
 
     def slices(self, rows: int) -> list[slice]:
-        """Slices of `rows` evaluation rows small enough to pose at once."""
-        return [slice(start, min(start + self.step, rows)) for start in range(0, rows, self.step)]
+        """Slices of `rows` evaluation rows small enough to pose at once: one, or a multiple
+        of SLICE_GROUPS of about equal size (so that they share evenly between 2 or 4 cores,
+        `fork_pays`; the number does not depend on the machine)."""
+        if rows <= self.step:
+            return [slice(0, rows)] if rows else []
+        count = -(-rows // self.step)
+        count += -count % SLICE_GROUPS
+        bounds = [rows * k // count for k in range(count + 1)]
+        return [slice(a, b) for a, b in pairwise(bounds) if b > a]
 
     def fork_pays(self, rows: int) -> bool:
         """Posing `rows` evaluation rows is worth spreading over forked copies a slice at a
-        time (gltf_framecull/fork.py): FORK_MIN_SLICES full slices or more (measured: the
-        jumps clip's measures of 3 slices ran 2-5% slower forked, the 100 × 10,000 clip, of
-        27, 20% faster)."""
-        return rows >= FORK_MIN_SLICES * self.step
+        time (gltf_framecull/fork.py): FORK_MIN_STEPS full steps of rows or more."""
+        return rows >= FORK_MIN_STEPS * self.step
 
     def fits_cache(self, rows: int) -> bool:
         """The poses of `rows` evaluation rows fit CACHE_BYTES."""
