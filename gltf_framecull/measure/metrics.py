@@ -183,8 +183,15 @@ class Poser:
         return None if posed is None else posed.joints[::parts]
 
     def pose_all(self, values: Stacked, renormalize: bool = True) -> Posed:
-        """`pose` of every row of `values`, a slice of rows at a time."""
-        posed = [self.pose(values.take(part), renormalize) for part in self.slices(values.rows)]
+        """`pose` of every row of `values`, a slice of rows at a time (on the other cores
+        too)."""
+        parts = self.slices(values.rows)
+
+        def posed_part(k: int) -> Posed:
+            return self.pose(values.take(parts[k]), renormalize)
+
+        with spread(posed_part, range(len(parts)), self.fork_pays(values.rows)) as result:
+            posed = [result(k) for k in range(len(parts))]
         fields = Posed.__dataclass_fields__
         return Posed(*(np.concatenate([getattr(p, k) for p in posed]) for k in fields))
 
