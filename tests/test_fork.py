@@ -10,6 +10,7 @@ import pytest
 from strict_cases import edited_floats, glb_parts, run
 
 from gltf_framecull import fork
+from gltf_framecull.measure import metrics
 from gltf_framecull.pipeline import steps
 
 
@@ -113,3 +114,22 @@ def test_forked_animations_refuse_as_one_by_one(
         assert code == 2 and written is None
         expected = "/animations/1/samplers/4/input: key times are negative or not strictly"
         assert expected in lines[0], lines
+
+
+@pytest.mark.parametrize("flags", [(), ("--compress", "meshopt")])
+def test_row_slices_in_copies_write_the_same_bytes(
+    capsys, monkeypatch, synthetic: Path, tmp_path: Path, flags
+) -> None:
+    """One animation, its rows cut into many small slices: measured here, or in copies."""
+    monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
+    outputs = []
+    for forking in (False, True):
+        copies = _forced(monkeypatch, forking)
+        monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # no animation in a copy
+        monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2 if forking else 10**9)
+        out = tmp_path / f"out_{forking}.glb"
+        code, lines = run(capsys, synthetic / "chain.glb", out, *flags)
+        assert code == 0, lines
+        assert bool(copies) == forking  # some slices were measured in copies
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]
