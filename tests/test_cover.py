@@ -10,8 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from reference import Reference, load_document, vertex_error
+from strict_cases import glb_parts
 
 from gltf_framecull import cull
+from gltf_framecull.gltf.scene import evaluation_rows
+from gltf_framecull.measure import cover
 from gltf_framecull.measure.cover import (
     below_mask,
     hull_indices,
@@ -53,7 +56,7 @@ def test_hull_points_bound_every_blended_vertex() -> None:
     weights = rng.dirichlet(np.ones(joints_per_vertex), size=vertices)
     weights[:50, 1:] = 0.0  # some vertices held by one joint alone
     weights[:50, 0] = 1.0
-    sets = joint_hull_sets(joints, weights, positions, joint_count)
+    sets = joint_hull_sets(joints, weights, positions, joint_count, evaluated=1)
     for _ in range(20):
         maps = np.stack([_affine(rng, 0.01) for _ in range(joint_count)])
         homogeneous = np.c_[positions, np.ones(vertices)]
@@ -175,3 +178,20 @@ def test_a_zero_tangent_spline_is_checked_between_its_keys(synthetic: Path, tmp_
     assert report.max_vertex_error >= strict / 1.026
     measured = vertex_error(source, tmp_path / "out.glb", 0)  # the documented times
     assert report.max_vertex_error == pytest.approx(measured, rel=1e-6, abs=1e-12)
+
+
+def test_hulls_pay_from_enough_points_and_rows() -> None:
+    """Hulls from HULL_FROM_POINTS points and HULL_FROM_WORK points × evaluation rows."""
+    points, work = cover.HULL_FROM_POINTS, cover.HULL_FROM_WORK
+    assert cover.hulls_pay(points, -(-work // points))
+    assert not cover.hulls_pay(points, work // points - 1)
+    assert not cover.hulls_pay(points - 1, 10**12)
+
+
+def test_evaluation_rows_count_frames_and_midpoints(synthetic) -> None:
+    """multi.glb (fixtures/README.md): Sync's input has 61 keys, MixedRates' longest 61:
+    2 × 61 − 1 rows each. What is not a count counts nothing."""
+    doc, _ = glb_parts(synthetic / "multi.glb")
+    assert evaluation_rows(doc) == 2 * (2 * 61 - 1)
+    doc["animations"][1]["samplers"] = [{"input": "x"}, 7, {"input": 10**9}]
+    assert evaluation_rows(doc) == 2 * 61 - 1

@@ -113,3 +113,19 @@ def chain_maxima(nodes: list[dict[str, Any]], own: np.ndarray) -> np.ndarray:
         children = nodes[index].get("children", [])
         below[index] = max((own[c] + below[c] for c in children), default=0)
     return np.maximum(above + below, 1)
+
+
+def evaluation_rows(gltf: dict[str, Any]) -> int:
+    """About how many rows the animations are evaluated at, all together: each one's frames
+    and midpoints, its frames counted by its longest input accessor (what is not a count
+    counts 0)."""
+    accessors, rows = gltf.get("accessors", []), 0
+    for animation in gltf.get("animations", []):
+        counts = [0]
+        for sampler in animation.get("samplers", []) if isinstance(animation, dict) else []:
+            source = sampler.get("input") if isinstance(sampler, dict) else None
+            if isinstance(source, int) and 0 <= source < len(accessors):
+                count = accessors[source].get("count") if isinstance(accessors[source], dict) else 0
+                counts.append(count if isinstance(count, int) else 0)
+        rows += max(2 * max(counts) - 1, 0)
+    return rows
