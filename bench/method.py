@@ -34,21 +34,23 @@ input or output, each counted once, and of each accessor, its elements and its s
 indices and values: as the **compressed** byteLength of its bufferView's
 EXT_meshopt_compression or KHR_meshopt_compression extension when that bufferView carries
 one (a compressed bufferView shared by several such accessors counted once), otherwise as
-count × element size (the decoded size, as stored uncompressed); **file bytes** = the size of
-the file as written, plus any external buffer file; **wall s** = wall time of the whole
-process, from spawn to exit; **peak MiB** = its peak resident set size (`wait4` rusage), both
-taken by a bare Python launcher, so that the benchmark's own memory is not counted in the
-child's; **max error** = the largest distance of a probe point (skinned vertices, rigid
-vertices under animated nodes, virtual points around bare animated nodes;
+count × element size (the decoded size, as stored uncompressed); **file bytes** = the size
+of the file as written, plus any external buffer file; **wall s** = wall time of the whole
+process, from spawn to exit, for gltf-framecull (default), gltf-transform resample and
+gltfpack (the rows the time targets compare) the shortest of 3 runs in a row, for the other
+rows one run; **peak MiB** = its peak resident set size (`wait4` rusage; of 3 runs, the
+largest), both taken by a bare Python launcher, so that the benchmark's own memory is not
+counted in the child's; **max error** = the largest distance of a probe point (skinned
+vertices, rigid vertices under animated nodes, virtual points around bare animated nodes;
 `gltf_framecull.measure.probes`) between the original and the output, at every frame time of
-the original and every midpoint between frames, over all animations, in scene units and as
-% of the model size (the rest bounding-box diagonal); **reports** (notes of gltf-framecull's
+the original and every midpoint between frames, over all animations, in scene units and as %
+of the model size (the rest bounding-box diagonal); **reports** (notes of gltf-framecull's
 rows) = the max vertex error gltf-framecull itself reports; **strict error**
 (gltf-framecull's default and `--compress meshopt` outputs) = the same error re-measured by
 independent code, `tests/reference.py`'s `vertex_error` (its own GLB and accessor decoding,
-meshoptimizer's decoder for compressed bufferViews, scipy's Slerp, the spec's Hermite formula,
-its own forward kinematics, morphing and skinning; no gltf_framecull code), on **every
-vertex** of every mesh node, at 8 evenly spaced times in every frame interval of the
+meshoptimizer's decoder for compressed bufferViews, scipy's Slerp, the spec's Hermite
+formula, its own forward kinematics, morphing and skinning; no gltf_framecull code), on
+**every vertex** of every mesh node, at 8 evenly spaced times in every frame interval of the
 original (¹: in every 4th interval only), played both as the spec says and, where rotation
 keys are not unit (16-bit keys), as three.js plays them (its slerpFlat and Matrix4.compose
 of the keys as stored, written from three.js's source and checked against three.js), the

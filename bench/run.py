@@ -28,6 +28,7 @@ import shutil
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,8 @@ from peers import (  # noqa: E402
     MESHOPT,
     RESAMPLE,
     ROOT,
+    TIMED_TOOLS,
+    TIMING_RUNS,
     TOOL_ORDER,
     discover,
     run_process,
@@ -75,6 +78,16 @@ def run_tool(
     safe = "".join(c if c.isalnum() else "_" for c in f"{original.name}-{tool}")
     dst = out_dir / f"{safe}.glb"
     row.process = run_process(tool_command(tool, original.path, dst, bound))
+    if tool in TIMED_TOOLS and row.process.returncode == 0:  # the shortest of TIMING_RUNS
+        again = out_dir / f"{safe}.again.glb"
+        for _ in range(TIMING_RUNS - 1):
+            rerun = run_process(tool_command(tool, original.path, again, bound))
+            if rerun.returncode == 0:
+                row.process = replace(
+                    row.process,
+                    wall=min(row.process.wall, rerun.wall),
+                    peak_mib=max(row.process.peak_mib, rerun.peak_mib),
+                )
     if row.process.returncode != 0 or not dst.exists():
         lines = row.process.output.strip().splitlines() or [""]
         row.failure = f"exit {row.process.returncode}: {lines[-1][:120]}"
