@@ -115,17 +115,22 @@ def chain_maxima(nodes: list[dict[str, Any]], own: np.ndarray) -> np.ndarray:
     return np.maximum(above + below, 1)
 
 
+def input_counts(gltf: dict[str, Any], index: int) -> list[int]:
+    """The key counts of animation `index`'s samplers, as their input accessors' `count`
+    says in the JSON (a sampler whose input or count is not one counts 0)."""
+    accessors, counts = gltf.get("accessors", []), []
+    animation = gltf.get("animations", [])[index]
+    for sampler in animation.get("samplers", []) if isinstance(animation, dict) else []:
+        source = sampler.get("input") if isinstance(sampler, dict) else None
+        known = isinstance(source, int) and 0 <= source < len(accessors)
+        accessor = accessors[source] if known else None
+        count = accessor.get("count") if isinstance(accessor, dict) else 0
+        counts.append(count if isinstance(count, int) else 0)
+    return counts
+
+
 def evaluation_rows(gltf: dict[str, Any]) -> int:
     """About how many rows the animations are evaluated at, all together: each one's frames
-    and midpoints, its frames counted by its longest input accessor (what is not a count
-    counts 0)."""
-    accessors, rows = gltf.get("accessors", []), 0
-    for animation in gltf.get("animations", []):
-        counts = [0]
-        for sampler in animation.get("samplers", []) if isinstance(animation, dict) else []:
-            source = sampler.get("input") if isinstance(sampler, dict) else None
-            if isinstance(source, int) and 0 <= source < len(accessors):
-                count = accessors[source].get("count") if isinstance(accessors[source], dict) else 0
-                counts.append(count if isinstance(count, int) else 0)
-        rows += max(2 * max(counts) - 1, 0)
-    return rows
+    and midpoints, its frames counted by its longest input (`input_counts`)."""
+    animations = range(len(gltf.get("animations", [])))
+    return sum(max(2 * max(input_counts(gltf, i), default=0) - 1, 0) for i in animations)

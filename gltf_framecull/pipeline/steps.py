@@ -23,7 +23,7 @@ from ..gltf.document import Asset, AssetError, parse_asset, serialize
 from ..gltf.primitives import triangle_count
 from ..gltf.prune import animation_bytes
 from ..gltf.record import NO_RECORD, stamp
-from ..gltf.scene import node_parents
+from ..gltf.scene import input_counts, node_parents
 from ..measure.metrics import PointError, keep_poses, kept_poses, vertex_error
 from ..measure.probes import build_probes, model_size
 from ..mesh import Decimation, animated_poses, decimate_asset
@@ -105,20 +105,6 @@ def _matrix_targets(asset: Asset, index: int) -> None:
             raise AssetError(asset.path, f"animates node {node}, which has a matrix", where)
 
 
-def _key_count(asset: Asset, indices: list[int]) -> int:
-    """The key times of the animations' samplers, summed (their input accessors' counts as
-    the JSON gives them; what is not a count counts 0)."""
-    accessors = asset.gltf.get("accessors", [])
-    total = 0
-    for index in indices:
-        for sampler in asset.gltf["animations"][index].get("samplers", []):
-            source = sampler.get("input") if isinstance(sampler, dict) else None
-            if isinstance(source, int) and 0 <= source < len(accessors):
-                count = accessors[source].get("count") if isinstance(accessors[source], dict) else 0
-                total += count if isinstance(count, int) else 0
-    return total
-
-
 def plan(run: Run) -> None:
     """A plan per animation that can be processed; a report (and warning) for every one.
     An animation the tool cannot decode refuses the file (AssetError), or with
@@ -143,7 +129,7 @@ def plan(run: Run) -> None:
     def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
         return planned(index), kept_poses(original, index)  # the poses for the measure
 
-    keys = [_key_count(original, [i]) for i in each]
+    keys = [sum(input_counts(original.gltf, i)) for i in each]
     with spread(planned_with_poses, each, sum(keys) >= FORK_MIN_KEYS, keys) as result:
         for index, animation in enumerate(animations):
             _plan_one(run, index, animation, result)
@@ -260,7 +246,7 @@ def _build_and_measure(run: Run) -> None:
             return vertex_error(run.original, run.readback, index, probes)
 
         indices = [p.index for p in run.plans]
-        keys = [_key_count(run.original, [i]) for i in indices]
+        keys = [sum(input_counts(run.original.gltf, i)) for i in indices]
         with spread(measured, indices, sum(keys) >= FORK_MIN_KEYS, keys) as result:
             run.errors = {i: result(i) for i in indices}
 
