@@ -19,7 +19,6 @@ from ..anim.quaternion import normalize, slerp
 from ..anim.sample import Sampler, evaluation_parts, subdivide
 from ..anim.select import span_rows
 from ..anim.stack import Stacked
-from ..fork import spread
 from ..gltf.document import Asset
 from .metrics import Posed, Poser, pose_errors, same_samplers
 from .probes import Probes
@@ -148,14 +147,12 @@ class AnimationEvaluator(Poser):
         animation plays `samplers` (with `limit`: exact above it, a bound ≤ limit at or
         below it), sampled a slice of rows at a time."""
         rows = np.arange(self.times.size) if rows is None else rows
-        parts = self.slices(rows.size)
 
-        def errors(k: int) -> np.ndarray:
-            picked = rows[parts[k]]
+        def errors(part: slice) -> np.ndarray:
+            picked = rows[part]
             return self.error_at(picked, self.stack.sample(samplers, self.times[picked]), limit)
 
-        with spread(errors, range(len(parts)), self.fork_pays(rows.size)) as result:
-            found = [result(k) for k in range(len(parts))]  # slices on the other cores too
+        found = [e for _, e in self.per_slice(rows.size, errors)]
         return np.concatenate(found) if found else np.zeros(0)
 
     def all_frames_error(self, limit: float | None = None) -> float:
@@ -219,15 +216,12 @@ class AnimationEvaluator(Poser):
     ) -> np.ndarray:
         """[R] the probe error at evaluation rows [R], each interpolated between its kept
         frames before [R] and after [R] (`reconstruct`), a slice of rows at a time."""
-        parts = self.slices(rows.size)
 
-        def errors(k: int) -> np.ndarray:
-            part = parts[k]
+        def errors(part: slice) -> np.ndarray:
             values = self.reconstruct(rows[part], before[part], after[part])
             return self.error_at(rows[part], values, limit)
 
         distance = np.empty(rows.size)
-        with spread(errors, range(len(parts)), self.fork_pays(rows.size)) as result:
-            for k, part in enumerate(parts):  # slices on the other cores too
-                distance[part] = result(k)
+        for part, error in self.per_slice(rows.size, errors):
+            distance[part] = error
         return distance

@@ -13,8 +13,10 @@ this frame cost?", is answered on the same poses by measure/evaluator.py.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import TypeVar
 
 import numpy as np
 
@@ -42,6 +44,7 @@ SLICE_GROUPS = 4  # more than one slice of rows: a multiple of this many
 FORK_MIN_STEPS = 2  # rows, in `Poser.step`s, below which forked copies do not pay
 # Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed, Stacked values)}
 POSES_KEY = "poses"
+Result = TypeVar("Result")
 
 
 @dataclass(frozen=True)
@@ -121,7 +124,7 @@ class Poser:
     def slices(self, rows: int) -> list[slice]:
         """Slices of `rows` evaluation rows small enough to pose at once: one, or a multiple
         of SLICE_GROUPS of about equal size (so that they share evenly between 2 or 4 cores,
-        `fork_pays`; the number does not depend on the machine)."""
+        `per_slice`; the number does not depend on the machine)."""
         if rows <= self.step:
             return [slice(0, rows)] if rows else []
         count = -(-rows // self.step)
@@ -129,10 +132,13 @@ class Poser:
         bounds = [rows * k // count for k in range(count + 1)]
         return [slice(a, b) for a, b in pairwise(bounds) if b > a]
 
-    def fork_pays(self, rows: int) -> bool:
-        """Posing `rows` evaluation rows is worth spreading over forked copies a slice at a
-        time (gltf_framecull/fork.py): FORK_MIN_STEPS full steps of rows or more."""
-        return rows >= FORK_MIN_STEPS * self.step
+    def per_slice(self, rows: int, task: Callable[[slice], Result]) -> list[tuple[slice, Result]]:
+        """(slice, task(slice)) for each of `slices(rows)`, in order: on the other cores too
+        (forked copies, gltf_framecull/fork.py) from FORK_MIN_STEPS full steps of rows."""
+        parts = self.slices(rows)
+        pays = rows >= FORK_MIN_STEPS * self.step
+        with spread(lambda k: task(parts[k]), range(len(parts)), pays) as result:
+            return [(part, result(k)) for k, part in enumerate(parts)]
 
     def fits_cache(self, rows: int) -> bool:
         """The poses of `rows` evaluation rows fit CACHE_BYTES."""
@@ -183,15 +189,9 @@ class Poser:
         return None if posed is None else posed.joints[::parts]
 
     def pose_all(self, values: Stacked, renormalize: bool = True) -> Posed:
-        """`pose` of every row of `values`, a slice of rows at a time (on the other cores
-        too)."""
-        parts = self.slices(values.rows)
-
-        def posed_part(k: int) -> Posed:
-            return self.pose(values.take(parts[k]), renormalize)
-
-        with spread(posed_part, range(len(parts)), self.fork_pays(values.rows)) as result:
-            posed = [result(k) for k in range(len(parts))]
+        """`pose` of every row of `values`, a slice of rows at a time (`per_slice`)."""
+        found = self.per_slice(values.rows, lambda part: self.pose(values.take(part), renormalize))
+        posed = [p for _, p in found]
         fields = Posed.__dataclass_fields__
         return Posed(*(np.concatenate([getattr(p, k) for p in posed]) for k in fields))
 
@@ -242,29 +242,26 @@ def vertex_error(
     joints = 0.0
     # unit keys pose the same both ways: the original posed once unless its own keys differ
     cached = {m: sides[0].poses_at(times, m if differ[0] else True) for m in modes}
-    parts = sides[0].slices(times.size)
 
-    def errors(k: int) -> tuple[np.ndarray, float]:
-        """The largest probe error at each time of slice k, and of the tracked joints."""
-        t, worst, joints = times[parts[k]], np.zeros(parts[k].stop - parts[k].start), 0.0
+    def errors(part: slice) -> tuple[np.ndarray, float]:
+        """The largest probe error at each time of the slice, and of the tracked joints."""
+        t, worst, joint = times[part], np.zeros(part.stop - part.start), 0.0
         reference = None
         for renormalize in modes:
             whole = cached[renormalize]
             if whole is not None:
-                reference = whole.take(parts[k])
+                reference = whole.take(part)
             elif reference is None or differ[0]:
                 reference = _pose_at(sides[0], t, renormalize)
             posed = _pose_at(sides[1], t, renormalize)
             worst = np.maximum(worst, pose_errors(sides[0].bones, reference, posed))
             if reference.joints.shape[1]:
                 moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
-                joints = max(joints, float(moved.max()))
-        return worst, joints
+                joint = max(joint, float(moved.max()))
+        return worst, joint
 
-    with spread(errors, range(len(parts)), sides[0].fork_pays(times.size)) as result:
-        for k, part in enumerate(parts):  # slices on the other cores too
-            per_time[part], moved = result(k)
-            joints = max(joints, moved)
+    for part, (worst, joint) in sides[0].per_slice(times.size, errors):
+        per_time[part], joints = worst, max(joints, joint)
     return PointError(times, per_time, float(per_time.max(initial=0.0)), joints)
 
 
