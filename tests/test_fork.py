@@ -6,10 +6,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 from strict_cases import edited_floats, glb_parts, run
 
-from gltf_framecull import fork
+from gltf_framecull import fork, read_asset
+from gltf_framecull.anim.stack import Stacked
 from gltf_framecull.measure import metrics
 from gltf_framecull.pipeline import steps
 
@@ -133,3 +135,20 @@ def test_row_slices_in_copies_write_the_same_bytes(
         assert bool(copies) == forking  # some slices were measured in copies
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
+
+
+def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> None:
+    """A plan made in a copy brings back the original's poses only for the probes it was
+    asked about; ones the process keeps already are left as they are."""
+    asset = read_asset(synthetic / "chain.glb")
+    mine, other = object(), object()
+    times = np.arange(3.0)
+    values = Stacked(np.zeros((3, 1, 4)), np.zeros((3, 2)))
+    asset.decoded[metrics.POSES_KEY] = {(0, True): (times, other, "posed", values)}
+    assert metrics.kept_poses(asset, 0, mine) == {}
+    metrics.keep_poses(asset, 0, {True: (times, "posed in a copy", values)}, mine)
+    entry = asset.decoded[metrics.POSES_KEY][(0, True)]
+    assert entry[1] is mine and entry[2] == "posed in a copy"
+    assert metrics.kept_poses(asset, 0, mine) == {True: (times, "posed in a copy", values)}
+    metrics.keep_poses(asset, 0, {True: (times, "again", values)}, mine)
+    assert asset.decoded[metrics.POSES_KEY][(0, True)] is entry

@@ -86,21 +86,27 @@ def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
     return subdivide(frames, evaluation_parts(samplers))
 
 
-def kept_poses(asset: Asset, index: int) -> dict[bool, tuple]:
-    """The original's poses of one animation that `Poser.poses_at` keeps in `asset`, by
-    renormalize, without their probes (to be carried to another process: `keep_poses`)."""
+def kept_poses(asset: Asset, index: int, probes: Probes) -> dict[bool, tuple]:
+    """The original's poses of one animation that `Poser.poses_at` keeps in `asset` for
+    these probes, by renormalize, without the probes (to be carried to another process:
+    `keep_poses`)."""
     kept = asset.decoded.get(POSES_KEY, {})
-    return {mode: (e[0], e[2], e[3]) for (i, mode), e in kept.items() if i == index}
+    return {
+        mode: (e[0], e[2], e[3]) for (i, mode), e in kept.items() if i == index and e[1] is probes
+    }
 
 
 def keep_poses(asset: Asset, index: int, poses: dict[bool, tuple], probes: Probes) -> None:
-    """Keep poses of animation `index` that `kept_poses` took from a copy of `asset` (the
-    same probes, at the same times), as `Poser.poses_at` would have kept them."""
+    """Keep the poses of animation `index` that `kept_poses` took, for these probes, from a
+    copy of `asset`, as `Poser.poses_at` would have kept them (ones it keeps already are
+    left as they are)."""
     cache = asset.decoded.setdefault(POSES_KEY, {})
     for mode, (times, whole, values) in poses.items():
-        for array in (values.rotation, values.other):
-            array.setflags(write=False)
-        cache[(index, mode)] = (times, probes, whole, values)
+        held = cache.get((index, mode))
+        if held is None or held[1] is not probes or not np.array_equal(held[0], times):
+            for array in (values.rotation, values.other):
+                array.setflags(write=False)
+            cache[(index, mode)] = (times, probes, whole, values)
 
 
 class Poser:

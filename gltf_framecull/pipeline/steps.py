@@ -127,7 +127,7 @@ def plan(run: Run) -> None:
         return plan_animation(original, index, run.options, run.geometry, bound)
 
     def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
-        return planned(index), kept_poses(original, index)  # the poses for the measure
+        return planned(index), kept_poses(original, index, probes)  # for the measure
 
     keys = [sum(input_counts(original.gltf, i)) for i in each]
     with spread(planned_with_poses, each, sum(keys) >= FORK_MIN_KEYS, keys) as result:
