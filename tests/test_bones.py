@@ -67,10 +67,9 @@ def test_hulls_and_distinct_points_give_the_same_bound(monkeypatch: pytest.Monke
     positions = np.concatenate([rng.normal(size=(vertices - 50, 3)), np.zeros((50, 3))])
     joints = rng.integers(0, joint_count, (vertices, 2))
     weights = rng.dirichlet(np.ones(2), size=vertices)
-    plain = cover.joint_hull_sets(joints, weights, positions, joint_count, evaluated=1)
+    plain = cover.joint_hull_sets(joints, weights, positions, joint_count)
     monkeypatch.setattr(cover, "HULL_FROM_POINTS", 0)
-    monkeypatch.setattr(cover, "HULL_FROM_WORK", 0)
-    hulled = cover.joint_hull_sets(joints, weights, positions, joint_count, evaluated=1)
+    hulled = cover.joint_hull_sets(joints, weights, positions, joint_count)
     assert [k for k, _, _ in plain] == [k for k, _, _ in hulled]
     for (_, every, s), (_, hull, t) in zip(plain, hulled, strict=True):
         assert s == t and len(hull) < len(every) <= vertices - 49

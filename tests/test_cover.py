@@ -13,8 +13,7 @@ from reference import Reference, load_document, vertex_error
 from strict_cases import glb_parts
 
 from gltf_framecull import cull
-from gltf_framecull.gltf.scene import evaluation_rows
-from gltf_framecull.measure import cover
+from gltf_framecull.gltf.scene import input_counts
 from gltf_framecull.measure.cover import (
     below_mask,
     hull_indices,
@@ -56,7 +55,7 @@ def test_hull_points_bound_every_blended_vertex() -> None:
     weights = rng.dirichlet(np.ones(joints_per_vertex), size=vertices)
     weights[:50, 1:] = 0.0  # some vertices held by one joint alone
     weights[:50, 0] = 1.0
-    sets = joint_hull_sets(joints, weights, positions, joint_count, evaluated=1)
+    sets = joint_hull_sets(joints, weights, positions, joint_count)
     for _ in range(20):
         maps = np.stack([_affine(rng, 0.01) for _ in range(joint_count)])
         homogeneous = np.c_[positions, np.ones(vertices)]
@@ -180,18 +179,12 @@ def test_a_zero_tangent_spline_is_checked_between_its_keys(synthetic: Path, tmp_
     assert report.max_vertex_error == pytest.approx(measured, rel=1e-6, abs=1e-12)
 
 
-def test_hulls_pay_from_enough_points_and_rows() -> None:
-    """Hulls from HULL_FROM_POINTS points and HULL_FROM_WORK points × evaluation rows."""
-    points, work = cover.HULL_FROM_POINTS, cover.HULL_FROM_WORK
-    assert cover.hulls_pay(points, -(-work // points))
-    assert not cover.hulls_pay(points, work // points - 1)
-    assert not cover.hulls_pay(points - 1, 10**12)
 
-
-def test_evaluation_rows_count_frames_and_midpoints(synthetic) -> None:
-    """multi.glb (fixtures/README.md): Sync's input has 61 keys, MixedRates' longest 61:
-    2 × 61 − 1 rows each. What is not a count counts nothing."""
+def test_input_counts_are_the_samplers_key_counts(synthetic) -> None:
+    """multi.glb (fixtures/README.md): Sync's four samplers share one input of 61 keys;
+    MixedRates has inputs of 61, 49 and 5 keys. What is not a count counts 0."""
     doc, _ = glb_parts(synthetic / "multi.glb")
-    assert evaluation_rows(doc) == 2 * (2 * 61 - 1)
+    assert input_counts(doc, 0) == [61] * 4
+    assert sorted(input_counts(doc, 1)) == [5, 49, 49, 61, 61]
     doc["animations"][1]["samplers"] = [{"input": "x"}, 7, {"input": 10**9}]
-    assert evaluation_rows(doc) == 2 * 61 - 1
+    assert input_counts(doc, 1) == [0, 0, 0]

@@ -127,10 +127,3 @@ def input_counts(gltf: dict[str, Any], index: int) -> list[int]:
         count = accessor.get("count") if isinstance(accessor, dict) else 0
         counts.append(count if isinstance(count, int) else 0)
     return counts
-
-
-def evaluation_rows(gltf: dict[str, Any]) -> int:
-    """About how many rows the animations are evaluated at, all together: each one's frames
-    and midpoints, its frames counted by its longest input (`input_counts`)."""
-    animations = range(len(gltf.get("animations", [])))
-    return sum(max(2 * max(input_counts(gltf, i), default=0) - 1, 0) for i in animations)

@@ -35,19 +35,10 @@ from ..anim.pose import runs
 from ..gltf.scene import depth_levels
 
 VIRTUAL_DISTANCE_REL = 0.02  # a camera's or light's axes: of the model's rest diagonal
-# Hulls from this many points of one skin (vertex-joint pairs) or one rigid mesh, and from
-# this many of them times the rows the animations are evaluated at: below either, measuring
-# every point costs less than importing Qhull (0.25-0.4 s) and hulling (see docs/method.md;
-# on Quaternius' Adventurer, 26,000 pairs over 24 short clips, about 2,400 rows, the run was
-# 0.25 s shorter without hulls). The bound is the same either way: hulls only drop interior
-# points.
+# Hulls from this many points of one skin (vertex-joint pairs) or one rigid mesh: below it,
+# measuring every point costs less than importing Qhull (0.4 s) and hulling (see
+# docs/method.md); the bound is the same either way, hulls only drop interior points.
 HULL_FROM_POINTS = 20_000
-HULL_FROM_WORK = 100_000_000
-
-
-def hulls_pay(points: int, rows: int) -> bool:
-    """Hull a set of `points` points measured at `rows` evaluation rows in all."""
-    return points >= HULL_FROM_POINTS and points * rows >= HULL_FROM_WORK
 FLAT_REL = 1e-9  # a point set thinner than this × its extent is flat (hull in its plane)
 
 
@@ -89,16 +80,12 @@ def extreme_points(points: np.ndarray, hull: bool) -> np.ndarray:
 
 
 def joint_hull_sets(
-    joints: np.ndarray,
-    weights: np.ndarray,
-    positions: np.ndarray,
-    joint_count: int,
-    evaluated: int,
+    joints: np.ndarray, weights: np.ndarray, positions: np.ndarray, joint_count: int
 ) -> list[tuple[int, np.ndarray, float]]:
     """Per joint k of a skin that some vertex weighs (w > 0): (k, points [H, 3] among the
     vertices it influences that include all their hull vertices (`extreme_points`), S_k the
     largest weight sum among them). joints, weights: [V, K] influences; positions [V, 3] in
-    mesh space; evaluated: the evaluation rows of all animations (`hulls_pay`)."""
+    mesh space."""
     sums = weights.sum(axis=1)
     used = weights > 0
     rows = np.repeat(np.arange(joints.shape[0]), joints.shape[1])[used.ravel()]
@@ -107,7 +94,7 @@ def joint_hull_sets(
     rows, owners = rows[valid], owners[valid]
     order = np.argsort(owners, kind="stable")
     rows, owners = rows[order], owners[order]
-    found, hulled = [], hulls_pay(owners.size, evaluated)
+    found, hulled = [], owners.size >= HULL_FROM_POINTS
     for start, end in runs(owners):
         members = np.unique(rows[start:end])
         kept = members[extreme_points(positions[members], hulled)]

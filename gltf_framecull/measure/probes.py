@@ -23,15 +23,15 @@ from ..anim.pose import skin_stacked, skin_vertices, transform_points
 from ..gltf.accessors import read_accessor
 from ..gltf.document import Asset
 from ..gltf.primitives import read_influences
-from ..gltf.scene import animated_nodes, evaluation_rows, node_parents, subtree
+from ..gltf.scene import animated_nodes, node_parents, subtree
 
 if TYPE_CHECKING:
     from .bones import BonePoints
     from .groups import PositionProbes
 from .cover import (
+    HULL_FROM_POINTS,
     below_mask,
     extreme_points,
-    hulls_pay,
     joint_hull_sets,
     reach_below,
     virtual_offsets,
@@ -176,7 +176,7 @@ def build_probes(
         animated_weights=weighted, vertices=sum(m.positions.shape[0] for m in chosen),
     )
     if cover:
-        probes.meshes = _covering_points(probes, evaluation_rows(gltf))
+        probes.meshes = _covering_points(probes)
     parents = node_parents(asset)
     probes.virtual_nodes = _bare_nodes(gltf, moving, chosen, joints, parents)
     reach = reach_below(parents, rest_world)
@@ -186,15 +186,14 @@ def build_probes(
     return probes
 
 
-def _covering_points(probes: Probes, rows: int) -> list[MeshPoints]:
+def _covering_points(probes: Probes) -> list[MeshPoints]:
     """Morphing meshes as they are; every other skinned mesh of one skin as the hull points
-    of each joint's vertices (one point set per skin); each rigid mesh by its hull (hulls
-    where they pay for `rows` evaluation rows: cover.hulls_pay)."""
+    of each joint's vertices (one point set per skin); each rigid mesh by its hull."""
     found = list(probes.morphed_meshes())
     by_skin: dict[int, list[MeshPoints]] = {}
     for mesh in probes.static_meshes():
         if mesh.skin is None:
-            hull = extreme_points(mesh.positions, hulls_pay(mesh.positions.shape[0], rows))
+            hull = extreme_points(mesh.positions, mesh.positions.shape[0] >= HULL_FROM_POINTS)
             found.append(replace(mesh, positions=mesh.positions[hull], morph_deltas=None))
         else:
             by_skin.setdefault(mesh.skin, []).append(mesh)
@@ -203,7 +202,7 @@ def _covering_points(probes: Probes, rows: int) -> list[MeshPoints]:
         joints = np.concatenate([_padded(m.joints, width) for m in meshes])
         weights = np.concatenate([_padded(m.weights, width) for m in meshes])
         positions = np.concatenate([m.positions for m in meshes])
-        sets = joint_hull_sets(joints, weights, positions, probes.skin_joints[skin].size, rows)
+        sets = joint_hull_sets(joints, weights, positions, probes.skin_joints[skin].size)
         if not sets:
             continue
         hull_joints = np.concatenate([np.full((h.shape[0], 1), k) for k, h, _ in sets])
