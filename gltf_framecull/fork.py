@@ -15,8 +15,8 @@ here or there, on two cores or on sixteen.
 Copies are forked only where the caller says it pays and where it is safe: on Linux, in a
 process of one thread that is not itself a pool's worker (a batch's), with two cores or
 more, for two items or more; otherwise every task runs here, in order. A fork costs this
-process a fault on each page it writes afterwards, tens of ms for a large one, so callers
-ask for it only for work of hundreds of ms.
+process a fault on each page it writes while the copy lives (measured: 12 ms over a pass
+that writes 80 MB of arrays), so callers ask for it only for work of about 100 ms or more.
 """
 
 from __future__ import annotations
@@ -35,9 +35,10 @@ from typing import Any, TypeVar
 Result = TypeVar("Result")
 
 # Key times of a file's animations' samplers, summed, below which forking their plans and
-# measures costs more than it saves: measured on the shared fixtures, Fox (3 animations,
-# 2,646 keys) and bird (4, 1,455) took 20 ms longer forked, RobotExpressive (14, 6,089)
-# 0.13 s less, Knight (76, 90,748) 0.6 s less.
+# measures costs more than it saves. Measured with a first, pool-based version on the shared
+# fixtures: Fox (3 animations, 2,646 keys) and bird (4, 1,455) took 20 ms longer forked,
+# RobotExpressive (14, 6,089) 0.13 s less, Knight (76, 90,748) 0.6 s less; with this version
+# Fox and bird were within the machine's noise either way.
 FORK_MIN_KEYS = 4_000
 _MISSING = object()
 _in_copy = False  # set in a forked copy, which forks no copies of its own
