@@ -120,14 +120,13 @@ def plan(run: Run) -> None:
         measurable = set()
     bound = None if run.bound is None else run.bound * run.frame_share
 
-    def planned(index: int) -> AnimationPlan:
+    def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
+        """The plan, and the original's poses it made (which the final measure uses)."""
         _matrix_targets(original, index)
         if index not in measurable:
             check_measurable(original, parents, probes, index)
-        return plan_animation(original, index, run.options, run.geometry, bound)
-
-    def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
-        return planned(index), kept_poses(original, index, probes)  # for the measure
+        found = plan_animation(original, index, run.options, run.geometry, bound)
+        return found, kept_poses(original, index, probes)
 
     keys = [sum(input_counts(original.gltf, i)) for i in each]
     with spread(planned_with_poses, each, sum(keys) >= FORK_MIN_KEYS, keys) as result:
