@@ -4,13 +4,14 @@ raised something other than the reader's error, or blew up memory from a small f
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from strict_cases import assert_refused, edited, glb_parts, json_text_glb, run, set_path
 
-from gltf_framecull.gltf.framing import longest_digit_run, nesting_depth
+from gltf_framecull.gltf.framing import has_digit_run, nesting_depth
 
 HUGE = "1" + "0" * 400  # an integer literal beyond float64 (OverflowError in numpy before)
 
@@ -39,8 +40,18 @@ def test_integers_within_float64_stay_integers(capsys, synthetic, tmp_path) -> N
     assert written["extras"]["big"] == 10**307
 
 
-def test_longest_digit_run() -> None:
-    assert [longest_digit_run(t) for t in (b"", b"ab", b"a12b3456c", b"7" * 400)] == [0, 0, 4, 400]
+def test_has_digit_run_by_hand() -> None:
+    assert [has_digit_run(t, 4) for t in (b"", b"ab", b"a12b3456c", b"a12b345c", b"7" * 400)] == [
+        False, False, True, False, True,
+    ]  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=64), st.integers(min_value=0, max_value=8))
+def test_has_digit_run_matches_a_regex(text, length) -> None:
+    """Against the longest run of [0-9] found by a regular expression, on any bytes."""
+    longest = max((len(run) for run in re.findall(rb"[0-9]+", text)), default=0)
+    assert has_digit_run(text, length) == (longest >= length)
 
 
 def _depth_by_characters(text: str) -> int:

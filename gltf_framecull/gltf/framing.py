@@ -41,12 +41,13 @@ def nesting_depth(text: bytes) -> int:
     return int(np.cumsum(steps, dtype=np.int32).max(initial=0))
 
 
-def longest_digit_run(text: bytes) -> int:
-    """The most consecutive ASCII digits in `text` (a linear scan)."""
-    codes = np.frombuffer(text, dtype=np.uint8)
-    breaks = np.flatnonzero((codes < 0x30) | (codes > 0x39))
-    edges = np.concatenate([[-1], breaks, [codes.size]])
-    return int(np.diff(edges).max(initial=1)) - 1
+_DIGIT_MARKS = bytes(0x31 if 0x30 <= code <= 0x39 else 0x30 for code in range(256))
+
+
+def has_digit_run(text: bytes, length: int) -> bool:
+    """Whether `text` holds `length` consecutive ASCII digits: every byte mapped to "1"
+    (a digit) or "0", then one substring search (linear, no array the size of the text)."""
+    return length <= 0 or b"1" * length in text.translate(_DIGIT_MARKS)
 
 
 class _NotFinite(float):
@@ -134,7 +135,7 @@ def parse_json(path: Path, text: bytes) -> dict[str, Any]:
 
     # Integers are looked at only when one may overflow a float64 (a hook for every
     # integer would cost a call each).
-    long_digits = longest_digit_run(text) >= FLOAT_DIGITS
+    long_digits = has_digit_run(text, FLOAT_DIGITS)
     try:
         doc = json.loads(
             text.decode("utf-8"), parse_float=number, parse_constant=constant,
