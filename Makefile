@@ -9,7 +9,7 @@ DEMO_OUT := build/demo
 
 .PHONY: demo test lint fixtures bench bench-decimate clean chromium
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py gltf_framecull/_kernels.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'

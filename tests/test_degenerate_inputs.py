@@ -115,56 +115,46 @@ def test_spline_rotation_through_zero_is_processed(synthetic: Path, tmp_path: Pa
     _processed(source, tmp_path / "out.glb")
 
 
-@pytest.mark.parametrize("still_share", [0.0, 0.9])
-def test_deep_and_large_hierarchies_compose_folded(monkeypatch, still_share: float) -> None:
-    """A chain of thousands of nodes (a fuzzed file had 100,000) is composed with its still
-    runs folded and the moving nodes composed by pointer jumping, in ⌈log2 depth⌉ passes:
-    the world matrices equal the level-by-level product (to rounding), on a deep chain with
-    branches, and on a small rig whose path is forced; with most nodes still (their local
-    matrix the same in every row: long still runs under moving nodes and below the root)
-    and with none; two nodes with a `matrix` among them."""
+def test_deep_hierarchies_compose_root_first() -> None:
+    """A chain of thousands of nodes (a fuzzed file had 100,000), with branches and two
+    `matrix` nodes: the world matrices are the products of the local ones from the root
+    down, as a level-by-level reference (scipy's rotation matrices, NumPy's products)
+    computes them; and one row (the rest pose) alone."""
+    from scipy.spatial.transform import Rotation
+
     from gltf_framecull.anim import pose
     from gltf_framecull.anim.stack import LocalTransforms
     from gltf_framecull.gltf.document import Asset
+    from gltf_framecull.gltf.scene import depth_levels
 
     rng = np.random.default_rng(4)
     for count in (3000, 40):
         parents = np.arange(-1, count - 1)
         parents[rng.choice(np.arange(2, count), count // 10, replace=False)] = 0  # branches
         rotation = rng.normal(size=(3, count, 4))
-        rotation /= np.linalg.norm(rotation, axis=-1, keepdims=True)
         translation = rng.normal(0, 0.01, (3, count, 3))
-        still = rng.random(count) < still_share
-        rotation[:, still] = rotation[:1, still]
-        translation[:, still] = translation[:1, still]
-        local = LocalTransforms(translation, rotation, np.ones((3, count, 3)))
+        scale = rng.uniform(0.9, 1.1, (3, count, 3))
+        local = LocalTransforms(translation, rotation, scale)
+        expected = np.zeros((3, count, 4, 4))
+        rotations = Rotation.from_quat(rotation.reshape(-1, 4)).as_matrix()
+        expected[..., :3, :3] = rotations.reshape(3, count, 3, 3) * scale[..., None, :]
+        expected[..., :3, 3], expected[..., 3, 3] = translation, 1.0
         nodes = [{} for _ in range(count)]
-        for index in (5, count // 2):  # `matrix` nodes: still whatever their T/R/S rows say
+        for index in (5, count // 2):  # `matrix` nodes: their T/R/S rows are not used
             matrix = np.eye(4)
             matrix[:3, :3] = rng.normal(size=(3, 3))
             matrix[:3, 3] = rng.normal(size=3)
             nodes[index]["matrix"] = matrix.T.ravel().tolist()
+            expected[:, index] = matrix
+        for level in depth_levels(parents)[1:]:
+            expected[:, level] = expected[:, parents[level]] @ expected[:, level]
         doc = {"asset": {"version": "2.0"}, "nodes": nodes}
         asset = Asset(Path("deep.gltf"), doc, [], Path("."))
-        monkeypatch.setattr(pose, "DEEP_LEVELS", 10**9)
-        monkeypatch.setattr(pose, "LARGE_HIERARCHY", 10**9)
-        by_levels = pose.world_matrices(asset, local, parents)
-        monkeypatch.setattr(pose, "DEEP_LEVELS", 0)
-        folded = pose.world_matrices(asset, local, parents)
-        np.testing.assert_allclose(folded, by_levels, rtol=0, atol=1e-9)
-        monkeypatch.setattr(pose, "DEEP_LEVELS", 10**9)
-        monkeypatch.setattr(pose, "LARGE_HIERARCHY", 0)  # folded, moving nodes level-wise
-        np.testing.assert_allclose(pose.world_matrices(asset, local, parents), by_levels,
+        np.testing.assert_allclose(pose.world_matrices(asset, local, parents), expected,
                                    rtol=0, atol=1e-9)  # fmt: skip
-        moved = LocalTransforms(translation + still[:, None], rotation, np.ones((3, count, 3)))
-        monkeypatch.setattr(pose, "LARGE_HIERARCHY", 10**9)
-        expected = pose.world_matrices(asset, moved, parents)
-        monkeypatch.setattr(pose, "LARGE_HIERARCHY", 0)  # the same still nodes, other values
-        np.testing.assert_allclose(pose.world_matrices(asset, moved, parents), expected,
+        rest = LocalTransforms(translation[:1], rotation[:1], scale[:1])
+        np.testing.assert_allclose(pose.world_matrices(asset, rest, parents), expected[:1],
                                    rtol=0, atol=1e-9)  # fmt: skip
-        rest = LocalTransforms(translation[:1], rotation[:1], np.ones((1, count, 3)))
-        np.testing.assert_allclose(pose.world_matrices(asset, rest, parents), by_levels[:1],
-                                   rtol=0, atol=1e-9)  # fmt: skip  (one row: nothing moves)
 
 
 @pytest.mark.parametrize("name", ["chain.glb", "multi.glb", "rigid.gltf"])

@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 import pytest
 from conftest import ANIMATED_SYNTHETIC, JS_DIR, MOCAP_ASSETS, REAL_ASSETS
+from scipy.spatial.transform import Rotation
 
 from gltf_framecull import Asset, read_asset
 from gltf_framecull.anim.pose import node_matrices, pose, world_matrices
-from gltf_framecull.anim.quaternion import quaternion_matrices
 from gltf_framecull.anim.sample import (
     Sampler,
     channels,
@@ -149,7 +149,10 @@ def three_model_world(
         local.rotation[:, node] = three_rotation(samplers[index], times)
     n2 = np.sum(local.rotation**2, axis=-1)[..., None, None]
     world = np.zeros((*local.rotation.shape[:2], 4, 4))
-    rotation = (1 - n2) * np.eye(3) + n2 * quaternion_matrices(local.rotation)
+    frames, count = local.rotation.shape[:2]
+    unit = Rotation.from_quat(local.rotation.reshape(-1, 4)).as_matrix()
+    unit = unit.reshape(frames, count, 3, 3)
+    rotation = (1 - n2) * np.eye(3) + n2 * unit
     world[..., :3, :3] = rotation * local.scale[..., None, :]
     world[..., :3, 3] = local.translation
     world[..., 3, 3] = 1.0

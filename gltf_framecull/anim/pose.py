@@ -1,9 +1,9 @@
 """Forward kinematics: local transforms and the node hierarchy → world matrices; and linear
 blend skinning with glTF's joint matrices.
 
-The one FK implementation of the project, batched over frames: the only Python loop is
-over the depth levels of the hierarchy, or, deeper than DEEP_LEVELS, over the ⌈log2 depth⌉
-passes of pointer jumping (the same products, grouped otherwise).
+The one FK implementation of the project, batched over frames: the local matrices and the
+parent · child products are compiled loops (`kernels.trs`, `kernels.compose`: one pass over
+the nodes in parent-first order, whatever the depth).
 
 The one skinning of the project: v' = Σ_k w_k · M_{j_k} · v with the joint matrices
 M_j = world(joint_j) · inverseBind_j. Three evaluation orders of that formula are used,
@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from .. import kernels
 from ..gltf.document import Asset
 from ..gltf.scene import depth_levels
-from .quaternion import quaternion_matrices
 from .sample import Channel, Sampler, channels, read_samplers
 from .stack import LocalTransforms, local_transforms
 
@@ -40,13 +40,7 @@ def runs(sorted_values: np.ndarray) -> list[tuple[int, int]]:
 def trs_matrices(local: LocalTransforms, renormalize: bool = True) -> np.ndarray:
     """Local matrices T · R · S [F, N, 4, 4] from translation, rotation and scale (with
     renormalize=False the quaternions are used as they are, as three.js does)."""
-    frames, count = local.rotation.shape[:2]
-    matrices = np.zeros((frames, count, 4, 4))
-    quaternion_matrices(local.rotation, out=matrices, renormalize=renormalize)
-    matrices[..., :3, :3] *= local.scale[..., None, :]
-    matrices[..., :3, 3] = local.translation
-    matrices[..., 3, 3] = 1.0
-    return matrices
+    return kernels.trs(local.translation, local.rotation, local.scale, renormalize)
 
 
 def node_matrices(gltf: dict[str, Any]) -> dict[int, np.ndarray]:
@@ -58,138 +52,27 @@ def node_matrices(gltf: dict[str, Any]) -> dict[int, np.ndarray]:
     }
 
 
-# Hierarchies deeper than this, or of more nodes than LARGE_HIERARCHY, are composed with
-# their still runs folded (`_compose_folded`): a level at a time is one pass per level, too
-# many passes for a chain of thousands, and a still run of thousands of nodes (a long chain
-# under one joint, a scene of static props) need not be multiplied again at every frame.
-DEEP_LEVELS = 64
-LARGE_HIERARCHY = 1024
-
-
 def world_matrices(
     asset: Asset, local: LocalTransforms, parents: np.ndarray, renormalize: bool = True
 ) -> np.ndarray:
     """World matrices [F, N, 4, 4] of every node: parent world · local, root first
     (renormalize: see `trs_matrices`)."""
-    fixed, levels = _hierarchy(asset, parents)
-    if len(levels) > DEEP_LEVELS or parents.size > LARGE_HIERARCHY:
-        return _compose_folded(asset, local, parents, fixed, renormalize)
+    fixed, below_roots = _hierarchy(asset, parents)
     world = trs_matrices(local, renormalize)
     for index, matrix in fixed.items():
         world[:, index] = matrix
-    return _compose(world, parents, levels)
-
-
-def _compose(local: np.ndarray, parents: np.ndarray, levels: list[np.ndarray]) -> np.ndarray:
-    """World matrices [F, N, 4, 4] from local ones [F, N, 4, 4] (composed in place) of a
-    forest `parents` [N] with depth `levels`: a level at a time, or by doubling when there
-    are more than DEEP_LEVELS."""
-    if len(levels) > DEEP_LEVELS:
-        return _compose_by_doubling(local, parents)[0]
-    for level in levels[1:]:
-        local[:, level] = local[:, parents[level]] @ local[:, level]
-    return local
-
-
-def _compose_by_doubling(local: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World matrices [F, N, 4, 4] from local ones by pointer jumping, and the root [N] of
-    every node's tree: each node holds the product of the locals from below its current
-    ancestor down to itself, and every pass multiplies in that ancestor's product and jumps
-    to its ancestor, so a chain of depth D takes ⌈log2 D⌉ passes over all nodes instead of
-    D passes over one level each (the same products, grouped otherwise: equal to
-    rounding)."""
-    world = local.copy()
-    ancestor = parents.astype(np.int64, copy=True)
-    root = np.arange(parents.size)
-    while True:
-        climbing = np.flatnonzero(ancestor >= 0)
-        if not climbing.size:
-            return world, root
-        above = ancestor[climbing]
-        world[:, climbing] = world[:, above] @ world[:, climbing]
-        root[climbing] = root[above]
-        ancestor[climbing] = ancestor[above]
-
-
-def _compose_folded(
-    asset: Asset,
-    local: LocalTransforms,
-    parents: np.ndarray,
-    fixed: dict[int, np.ndarray],
-    renormalize: bool,
-) -> np.ndarray:
-    """World matrices [F, N, 4, 4] with the still runs folded: a node whose T/R/S is the
-    same in every row (or that has a `matrix`) is still; the still nodes between two moving
-    ones (or below a root) form runs whose products (`fold`, from the run's top down to each
-    node) are taken once, on one row. Only the moving nodes' local matrices are made per
-    row, and composed, each as world(moving ancestor) · fold(parent's run) · local, level by
-    level or by doubling; every still node is world(its run's anchor) · fold in one product
-    (the same products, grouped otherwise: equal to rounding). The folds are kept per asset
-    for the still nodes' matrices they were made of (`_folds`)."""
-    parts = (local.translation, local.rotation, local.scale)
-    moving = np.logical_or.reduce([_varies(v) for v in parts])  # [N]
-    moving[list(fixed)] = False
-    first = trs_matrices(LocalTransforms(*(v[:1] for v in parts)), renormalize)  # [1, N, 4, 4]
-    for index, matrix in fixed.items():
-        first[:, index] = matrix
-    has_parent = parents >= 0
-    above_still = has_parent & ~moving[np.maximum(parents, 0)]
-    runs = np.where(~moving & above_still, parents, -1)  # still nodes, linked to still parents
-    fold, top = _folds(asset, first, runs, ~moving)  # [1, N, 4, 4]: run top → node
-    anchor = np.where(has_parent[top], parents[top], -1)  # still node: its run's moving parent
-    movers = np.flatnonzero(moving)
-    slot = np.full(parents.size, -1)
-    slot[movers] = np.arange(movers.size)
-    posed = trs_matrices(LocalTransforms(*(v[:, movers] for v in parts)), renormalize)
-    parent = parents[movers]
-    through = np.flatnonzero((parent >= 0) & ~moving[np.maximum(parent, 0)])
-    posed[:, through] = fold[:, parent[through]] @ posed[:, through]
-    up = parent.copy()
-    up[through] = anchor[parent[through]]  # [V] a moving node or -1
-    compact = np.where(up >= 0, slot[np.maximum(up, 0)], -1)
-    posed = _compose(posed, compact, depth_levels(compact))
-    world = np.empty((posed.shape[0], parents.size, 4, 4))
-    world[:, movers] = posed
-    still = np.flatnonzero(~moving)
-    world[:, still] = fold[:, still]
-    hung = still[anchor[still] >= 0]
-    world[:, hung] = posed[:, slot[anchor[hung]]] @ fold[:, hung]
+    kernels.compose(world, below_roots, parents)
     return world
 
 
-def _varies(values: np.ndarray) -> np.ndarray:
-    """[N] the nodes whose values [F, N, C] are not the same in every row (rows compared
-    flat: one reduction over contiguous memory)."""
-    rows, count = values.shape[:2]
-    if rows < 2 or count == 0:
-        return np.zeros(count, bool)
-    differ = (values[1:] != values[:1]).reshape(rows - 1, -1).any(axis=0)
-    return differ.reshape(count, -1).any(axis=1)
-
-
-FOLDS_KEPT = 4  # the folds of this many sets of still matrices are kept per asset
-
-
-def _folds(
-    asset: Asset, first: np.ndarray, runs: np.ndarray, still: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """`_compose_by_doubling(first, runs)`, once per asset for the same still nodes [N] bool,
-    runs and still nodes' matrices (a pose's slices of rows share their still nodes; only
-    the still nodes' folds are used)."""
-    key = (still.tobytes(), runs.tobytes(), first[:, still].tobytes())
-    kept = asset.decoded.setdefault("folds", {})
-    if key not in kept:
-        if len(kept) >= FOLDS_KEPT:
-            kept.pop(next(iter(kept)))
-        kept[key] = _compose_by_doubling(first, runs)
-    return kept[key]
-
-
-def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], list]:
-    """The static `matrix` nodes and the depth levels of `parents`, once per asset."""
+def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
+    """The static `matrix` nodes and the nodes below the roots in parent-first order [K] of
+    `parents` (by depth), once per asset."""
     cached = asset.decoded.get("hierarchy")
     if cached is None or not np.array_equal(cached[0], parents):
-        cached = (parents.copy(), node_matrices(asset.gltf), depth_levels(parents))
+        levels = depth_levels(parents)
+        below_roots = np.concatenate(levels[1:]) if len(levels) > 1 else np.empty(0, np.int64)
+        cached = (parents.copy(), node_matrices(asset.gltf), below_roots)
         asset.decoded["hierarchy"] = cached
     return cached[1], cached[2]
 

@@ -1,6 +1,6 @@
 """Quaternions (x, y, z, w), the one implementation of the project: normalizing, slerp
-(glTF 2.0 Appendix C), the angle between two rotations, rotation matrices and sign
-continuity of a key sequence. Batched over leading axes; plain numpy.
+(glTF 2.0 Appendix C), the angle between two rotations and sign continuity of a key
+sequence (rotation matrices: `kernels.trs`). Batched over leading axes; plain numpy.
 """
 
 from __future__ import annotations
@@ -114,31 +114,6 @@ def angle_between(a: np.ndarray, b: np.ndarray, unit: bool = False) -> np.ndarra
         return 2.0 * np.arccos(np.minimum(dot, 1.0))
     norms = np.sqrt(np.einsum("...i,...i->...", a, a) * np.einsum("...i,...i->...", b, b))
     return 2.0 * np.arccos(np.clip(dot / np.maximum(norms, 1e-300), 0.0, 1.0))
-
-
-def quaternion_matrices(
-    q: np.ndarray, out: np.ndarray | None = None, renormalize: bool = True
-) -> np.ndarray:
-    """Rotation matrices [..., 3, 3] of quaternions [..., 4] (x, y, z, w; normalized here,
-    or with renormalize=False used as they are, as three.js's `Matrix4.compose` does),
-    written into `out` ([..., ≥3, ≥3], its top-left 3 × 3) when given."""
-    if renormalize:
-        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    if out is None:
-        out = np.empty((*q.shape[:-1], 3, 3))
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, xw, yw, zw = x * y, x * z, y * z, x * w, y * w, z * w
-    out[..., 0, 0] = 1 - 2 * (yy + zz)
-    out[..., 0, 1] = 2 * (xy - zw)
-    out[..., 0, 2] = 2 * (xz + yw)
-    out[..., 1, 0] = 2 * (xy + zw)
-    out[..., 1, 1] = 1 - 2 * (xx + zz)
-    out[..., 1, 2] = 2 * (yz - xw)
-    out[..., 2, 0] = 2 * (xz - yw)
-    out[..., 2, 1] = 2 * (yz + xw)
-    out[..., 2, 2] = 1 - 2 * (xx + yy)
-    return out
 
 
 def sign_continuous(q: np.ndarray) -> np.ndarray:

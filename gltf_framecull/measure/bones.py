@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
 from ..anim.pose import runs
 
 
@@ -170,13 +171,8 @@ def largest_errors(
 
 def _squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, k] of each bone, for
-    matrix changes D [R, B, 3, 4]: one [3R, 4] × [4, k] product per bone."""
-    rows, count = change.shape[:2]
-    by_bone = np.ascontiguousarray(change.transpose(1, 0, 2, 3)).reshape(count, 3 * rows, 4)
-    moved = by_bone @ columns  # [B, 3R, k]
-    moved *= moved
-    squared = moved.reshape(count, rows, 3, -1)
-    return (squared[:, :, 0] + squared[:, :, 1] + squared[:, :, 2]).max(axis=2)
+    matrix changes D [R, B, 3, 4] (a compiled loop: `kernels.squared_reach`)."""
+    return kernels.squared_reach(change, columns)
 
 
 def _exact_where(

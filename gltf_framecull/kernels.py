@@ -1,0 +1,64 @@
+"""The compiled inner loops (`_kernels.c`, built at install): three loops that NumPy runs as
+many small batched products and temporaries, and that a profile of long clips puts first.
+
+- `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
+- `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
+  one pass over the nodes in parent-first order, whatever the depth;
+- `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py).
+
+Each takes and returns float64 arrays with the shapes given; they are made contiguous here,
+so the C code reads flat buffers. Every product sums its terms in index order, without fused
+multiply-add: the same bits on every machine.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._kernels import compose as _compose
+from ._kernels import squared_reach as _squared_reach
+from ._kernels import trs as _trs
+
+
+def _flat(values: np.ndarray, dtype: type = np.float64) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=dtype)
+
+
+def trs(
+    translation: np.ndarray, rotation: np.ndarray, scale: np.ndarray, renormalize: bool = True
+) -> np.ndarray:
+    """Matrices [..., 4, 4] T · R · S of translations [..., 3], quaternions (x, y, z, w)
+    [..., 4] and scales [..., 3] (the leading shapes equal); with renormalize each
+    quaternion is divided by its length first, otherwise used as it is (as three.js's
+    `Matrix4.compose`)."""
+    shape = rotation.shape[:-1]
+    if translation.shape[:-1] != shape or scale.shape[:-1] != shape:
+        raise ValueError(
+            f"T/R/S shapes differ: {translation.shape}, {rotation.shape}, {scale.shape}"
+        )
+    out = np.empty((*shape, 4, 4))
+    _trs(_flat(translation), _flat(rotation), _flat(scale), out, renormalize)
+    return out
+
+
+def compose(matrices: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> None:
+    """In place over matrices [F, N, 4, 4] (C-contiguous float64): for each node n of
+    `nodes` [K] in the order given, which lists a parent before its children,
+    M[:, n] = M[:, parents[n]] · M[:, n] (parents [N], every listed node's parent ≥ 0)."""
+    if matrices.dtype != np.float64 or not matrices.flags.c_contiguous:
+        raise ValueError("compose works in place on a C-contiguous float64 array")
+    count = matrices.shape[1] if matrices.ndim == 4 else 0
+    if parents.size != count:
+        raise ValueError(f"{parents.size} parents for {count} nodes")
+    _compose(matrices, _flat(nodes, np.int64), _flat(parents, np.int64), count)
+
+
+def squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, K] of each bone,
+    for matrix changes D [R, B, 3, 4] (NaN where a value is NaN)."""
+    rows, bones = change.shape[:2]
+    width = columns.shape[2]
+    out = np.empty((bones, rows))
+    if out.size:
+        _squared_reach(_flat(change), _flat(columns), out, rows, bones, width)
+    return out

@@ -1,0 +1,91 @@
+"""The compiled loops (gltf_framecull/_kernels.c) against values known without them: a
+rotation worked by hand, scipy's rotation matrices, NumPy's products and a brute-force
+maximum; and a bad call refused before any memory is read."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from gltf_framecull import kernels
+
+
+def test_trs_of_a_quarter_turn_by_hand() -> None:
+    """90° about z (q = (0, 0, sin 45°, cos 45°)), scale (2, 3, 4), translation (1, 2, 3):
+    x → y and y → −x, so M = [[0, −3, 0, 1], [2, 0, 0, 2], [0, 0, 4, 3], [0, 0, 0, 1]]."""
+    half = np.sqrt(0.5)
+    matrix = kernels.trs(np.array([1.0, 2, 3]), np.array([0, 0, half, half]), np.array([2.0, 3, 4]))
+    expected = [[0, -3, 0, 1], [2, 0, 0, 2], [0, 0, 4, 3], [0, 0, 0, 1]]
+    np.testing.assert_allclose(matrix, expected, atol=1e-15)
+
+
+@pytest.mark.parametrize("renormalize", [True, False])
+def test_trs_against_scipy(renormalize: bool) -> None:
+    """Any quaternion: renormalized, scipy's matrix; used as it is (three.js's compose), the
+    unit matrix scaled by |q|² off the identity: R' = (1 − |q|²) I + |q|² R(q/|q|)."""
+    rng = np.random.default_rng(7)
+    rotation = rng.normal(size=(50, 3, 4))
+    translation, scale = rng.normal(size=(50, 3, 3)), rng.uniform(-2, 2, size=(50, 3, 3))
+    found = kernels.trs(translation, rotation, scale, renormalize)
+    unit = Rotation.from_quat(rotation.reshape(-1, 4)).as_matrix().reshape(50, 3, 3, 3)
+    if not renormalize:
+        squared = np.sum(rotation**2, axis=-1)[..., None, None]
+        unit = (1 - squared) * np.eye(3) + squared * unit
+    np.testing.assert_allclose(found[..., :3, :3], unit * scale[..., None, :], atol=1e-12)
+    np.testing.assert_array_equal(found[..., :3, 3], translation)
+    np.testing.assert_array_equal(found[..., 3, :], np.broadcast_to([0, 0, 0, 1], (50, 3, 4)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(min_value=1, max_value=12), st.integers(min_value=1, max_value=5), st.data())
+def test_compose_is_the_product_down_each_chain(count: int, frames: int, data) -> None:
+    """Any forest listed parent first: each node's matrix becomes the product of its
+    ancestors' local matrices and its own (NumPy's @, root first)."""
+    parents = np.array([data.draw(st.integers(-1, n - 1)) for n in range(count)], np.int64)
+    rng = np.random.default_rng(count * 31 + frames)
+    local = rng.normal(size=(frames, count, 4, 4))
+    expected = np.empty_like(local)
+    for node in range(count):  # parents have smaller indices here: already final
+        above = parents[node]
+        expected[:, node] = local[:, node] if above < 0 else expected[:, above] @ local[:, node]
+    world = local.copy()
+    kernels.compose(world, np.flatnonzero(parents >= 0), parents)
+    np.testing.assert_allclose(world, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_squared_reach_is_the_largest_over_the_columns() -> None:
+    rng = np.random.default_rng(3)
+    change, columns = rng.normal(size=(9, 4, 3, 4)), rng.normal(size=(4, 4, 8))
+    moved = np.einsum("rbij,bjk->brik", change, columns)  # [B, R, 3, K]
+    expected = np.sum(moved**2, axis=2).max(axis=2)
+    np.testing.assert_allclose(kernels.squared_reach(change, columns), expected, rtol=1e-13)
+    change[2, 1, 0, 3] = np.nan
+    found = kernels.squared_reach(change, columns)
+    assert np.isnan(found[1, 2]) and np.isfinite(np.delete(found.ravel(), 1 * 9 + 2)).all()
+
+
+def test_bad_calls_are_refused() -> None:
+    """Sizes that disagree, a node out of range or without a parent, a buffer not writable:
+    ValueError (or TypeError), nothing read or written past the arrays."""
+    world = np.zeros((2, 3, 4, 4))
+    parents = np.array([-1, 0, 1])
+    for nodes in ([3], [-1], [0]):  # past the end, negative, a root
+        with pytest.raises(ValueError):
+            kernels.compose(world, np.array(nodes), parents)
+    with pytest.raises(ValueError):
+        kernels.compose(world, np.array([2]), np.array([-1, 0, 7]))  # a parent out of range
+    with pytest.raises(ValueError):
+        kernels.compose(world, np.array([1]), np.array([-1, 0]))  # parents for 2 of 3 nodes
+    with pytest.raises(ValueError):
+        kernels.compose(world[:, :, :, :3], np.array([1]), parents)  # not contiguous
+    with pytest.raises(ValueError):
+        kernels.trs(np.zeros((2, 3)), np.zeros((3, 4)), np.ones((2, 3)))
+    with pytest.raises(ValueError):
+        kernels.squared_reach(np.zeros((2, 3, 3, 4)), np.zeros((2, 4, 8)))  # 3 bones, 2 sets
+    frozen = np.zeros((1, 2, 4, 4))
+    frozen.flags.writeable = False
+    with pytest.raises((ValueError, TypeError, BufferError)):
+        kernels.compose(frozen, np.array([1]), np.array([-1, 0]))
