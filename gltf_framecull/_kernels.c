@@ -160,9 +160,58 @@ done:
     return result;
 }
 
+/* slerp(q0 [M, 4], q1 [M, 4], u [M], angle [M], sine [M], sign [M], out [M, 4]): each pair of
+ * unit quaternions along its arc (angle in radians, its sine, the sign that takes q1 onto
+ * the shorter arc) at the fraction u: w0 = sin((1 − u) θ) / sin θ, w1 = sin(u θ) · (sign /
+ * sin θ); where sin θ < 1e-6 the normalized lerp (w0 = 1 − u, w1 = u · sign; a zero result
+ * stays zero). */
+static PyObject *slerp(PyObject *self, PyObject *args)
+{
+    Py_buffer a, b, ub, an, sn, sg, o;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*", &a, &b, &ub, &an, &sn, &sg, &o))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t count = o.len / (4 * (Py_ssize_t)sizeof(double));
+    if (!check(&o, count, 4 * sizeof(double), "out") ||
+        !check(&a, count, 4 * sizeof(double), "q0") ||
+        !check(&b, count, 4 * sizeof(double), "q1") ||
+        !check(&ub, count, sizeof(double), "u") || !check(&an, count, sizeof(double), "angle") ||
+        !check(&sn, count, sizeof(double), "sine") || !check(&sg, count, sizeof(double), "sign"))
+        goto done;
+    const double *q0 = a.buf, *q1 = b.buf, *u = ub.buf, *angle = an.buf, *sine = sn.buf;
+    const double *sign = sg.buf;
+    double *out = o.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t m = 0; m < count; m++) {
+        double w0, w1, *r = out + 4 * m;
+        const double *p0 = q0 + 4 * m, *p1 = q1 + 4 * m;
+        if (sine[m] < 1e-6) {
+            w0 = 1.0 - u[m], w1 = u[m] * sign[m];
+        } else {
+            w0 = sin((1.0 - u[m]) * angle[m]) / sine[m];
+            w1 = sin(u[m] * angle[m]) * (sign[m] / sine[m]);
+        }
+        for (int i = 0; i < 4; i++)
+            r[i] = w0 * p0[i] + w1 * p1[i];
+        if (sine[m] < 1e-6) {
+            double norm = sqrt(((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]) + r[3] * r[3]);
+            for (int i = 0; i < 4; i++)
+                r[i] = norm > 0.0 ? r[i] / norm : 0.0;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    PyBuffer_Release(&a), PyBuffer_Release(&b), PyBuffer_Release(&ub);
+    PyBuffer_Release(&an), PyBuffer_Release(&sn), PyBuffer_Release(&sg), PyBuffer_Release(&o);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"trs", trs, METH_VARARGS, "Local matrices T·R·S of rows of T/R/S (see kernels.py)."},
     {"compose", compose, METH_VARARGS, "Parent · child products in place (see kernels.py)."},
+    {"slerp", slerp, METH_VARARGS, "Slerp of unit quaternion pairs along their arcs (see kernels.py)."},
     {"squared_reach", squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
     {NULL, NULL, 0, NULL},
 };

@@ -4,6 +4,7 @@ many small batched products and temporaries, and that a profile of long clips pu
 - `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
 - `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
   one pass over the nodes in parent-first order, whatever the depth;
+- `slerp`: unit quaternions along their arcs at fractions (anim/quaternion.slerp_on);
 - `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py).
 
 Each takes and returns float64 arrays with the shapes given; they are made contiguous here,
@@ -16,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._kernels import compose as _compose
+from ._kernels import slerp as _slerp
 from ._kernels import squared_reach as _squared_reach
 from ._kernels import trs as _trs
 
@@ -61,4 +63,16 @@ def squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
     out = np.empty((bones, rows))
     if out.size:
         _squared_reach(_flat(change), _flat(columns), out, rows, bones, width)
+    return out
+
+
+def slerp(
+    q0: np.ndarray, q1: np.ndarray, u: np.ndarray, angle: np.ndarray, sine: np.ndarray,
+    sign: np.ndarray,
+) -> np.ndarray:
+    """[M, 4] slerp of unit quaternions q0, q1 [M, 4] at fractions u [M] along arcs of
+    `angle` [M] (radians), its `sine` and the `sign` (±1) onto the shorter arc; below a sine
+    of 1e-6 the normalized lerp."""
+    out = np.empty((q0.shape[0], 4))
+    _slerp(*(_flat(v) for v in (q0, q1, u, angle, sine, sign)), out)
     return out

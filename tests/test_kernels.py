@@ -89,3 +89,28 @@ def test_bad_calls_are_refused() -> None:
     frozen.flags.writeable = False
     with pytest.raises((ValueError, TypeError, BufferError)):
         kernels.compose(frozen, np.array([1]), np.array([-1, 0]))
+
+
+def test_slerp_against_scipy_and_at_tiny_arcs() -> None:
+    """Random unit pairs at random fractions: scipy's Slerp (up to the sign of q). Pairs
+    1e-8 rad apart: the normalized lerp. A pair that cancels (q1 = −q0 taken the long way,
+    sign +1, at u = ½): zero stays zero."""
+    from scipy.spatial.transform import Slerp
+
+    rng = np.random.default_rng(11)
+    q0 = Rotation.random(40, random_state=1).as_quat()
+    q1 = Rotation.random(40, random_state=2).as_quat()
+    u = rng.random(40)
+    dot = np.sum(q0 * q1, axis=1)
+    angle = np.arccos(np.minimum(np.abs(dot), 1.0))
+    found = kernels.slerp(q0, q1, u, angle, np.sin(angle), np.where(dot < 0, -1.0, 1.0))
+    for k in range(40):
+        pair = Rotation.from_quat([q0[k], q1[k]])
+        expected = Slerp([0.0, 1.0], pair)([u[k]]).as_quat()[0]
+        assert min(np.abs(found[k] - expected).max(), np.abs(found[k] + expected).max()) < 1e-12
+    near = q0 + 1e-8 * rng.normal(size=q0.shape)
+    lerped = kernels.slerp(q0, near, u, np.full(40, 1e-8), np.full(40, 1e-8), np.ones(40))
+    mixed = (1 - u)[:, None] * q0 + u[:, None] * near
+    np.testing.assert_allclose(lerped, mixed / np.linalg.norm(mixed, axis=1)[:, None], atol=1e-15)
+    zero = kernels.slerp(q0[:1], -q0[:1], np.array([0.5]), *np.zeros((2, 1)), np.ones(1))
+    np.testing.assert_array_equal(zero, np.zeros((1, 4)))

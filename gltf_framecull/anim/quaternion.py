@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
+
 
 def normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternions [..., 4]; zero-length input stays zero."""
@@ -72,18 +74,13 @@ def arcs(q0: np.ndarray, q1: np.ndarray) -> Arcs:
 
 def slerp_on(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, arc: Arcs) -> np.ndarray:
     """Slerp [..., 4] of unit quaternions q0, q1 [..., 4] at fractions u (broadcastable to
-    q0.shape[:-1]) along their arcs `arc` [...] (`arcs(q0, q1)`)."""
-    angle, sin_angle = arc.angle, arc.sin_angle
-    small = sin_angle < 1e-6
-    if small.any():
-        safe = np.where(small, 1.0, sin_angle)
-        w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
-        w1 = np.where(small, u, np.sin(u * angle) / safe) * arc.sign
-        return normalize(w0[..., None] * q0 + w1[..., None] * q1)
-    # unit keys at an angle: the slerp of unit quaternions is unit, nothing to normalize
-    w0 = np.sin((1.0 - u) * angle) / sin_angle
-    w1 = np.sin(u * angle) * (arc.sign / sin_angle)
-    return w0[..., None] * q0 + w1[..., None] * q1
+    q0.shape[:-1]) along their arcs `arc` [...] (`arcs(q0, q1)`): a compiled loop,
+    `kernels.slerp` (near-zero arcs: the normalized lerp)."""
+    shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u), arc.angle.shape)
+    pairs = (q0, q1)
+    flat = [np.broadcast_to(q, (*shape, 4)).reshape(-1, 4) for q in pairs]
+    scalars = [np.broadcast_to(v, shape).ravel() for v in (u, arc.angle, arc.sin_angle, arc.sign)]
+    return kernels.slerp(*flat, *scalars).reshape(*shape, 4)
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
