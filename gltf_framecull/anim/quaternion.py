@@ -77,10 +77,14 @@ def slerp_on(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, arc: Arcs) -> np.nda
     q0.shape[:-1]) along their arcs `arc` [...] (`arcs(q0, q1)`): a compiled loop,
     `kernels.slerp` (near-zero arcs: the normalized lerp)."""
     shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u), arc.angle.shape)
-    pairs = (q0, q1)
-    flat = [np.broadcast_to(q, (*shape, 4)).reshape(-1, 4) for q in pairs]
-    scalars = [np.broadcast_to(v, shape).ravel() for v in (u, arc.angle, arc.sin_angle, arc.sign)]
-    return kernels.slerp(*flat, *scalars).reshape(*shape, 4)
+
+    def flat(values: np.ndarray, width: tuple[int, ...]) -> np.ndarray:
+        if np.shape(values) != (*shape, *width):
+            values = np.broadcast_to(values, (*shape, *width))
+        return np.reshape(values, (-1, *width))
+
+    scalars = [flat(v, ()) for v in (u, arc.angle, arc.sin_angle, arc.sign)]
+    return kernels.slerp(flat(q0, (4,)), flat(q1, (4,)), *scalars).reshape(*shape, 4)
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:

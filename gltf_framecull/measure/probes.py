@@ -293,12 +293,9 @@ def _bone_layout(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
     for bone, weight, position in zip(rows, weights, positions, strict=True):
         size = position.shape[0]
         homogeneous = np.concatenate([position, np.ones((size, 1))], axis=1)
-        for slot in range(bone.shape[1]):
-            np.add.at(
-                blend,
-                (np.arange(start, start + size), bone[:, slot]),
-                weight[:, slot, None] * homogeneous,
-            )
+        rows_here = np.arange(start, start + size)
+        for slot in range(bone.shape[1]):  # each row once per slot: a plain += adds them all
+            blend[rows_here, bone[:, slot]] += weight[:, slot, None] * homogeneous
         start += size
     return blend.reshape(count, 4 * bones), np.array(rigid, dtype=np.int64)
 
