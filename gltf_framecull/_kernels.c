@@ -160,6 +160,26 @@ done:
     return result;
 }
 
+/* One slerp: r = w0 q0 + w1 q1 (see slerp below). */
+static inline void slerp_one(const double *p0, const double *p1, double u, double angle,
+                             double sine, double sign, double *r)
+{
+    double w0, w1;
+    if (sine < 1e-6) {
+        w0 = 1.0 - u, w1 = u * sign;
+    } else {
+        w0 = sin((1.0 - u) * angle) / sine;
+        w1 = sin(u * angle) * (sign / sine);
+    }
+    for (int i = 0; i < 4; i++)
+        r[i] = w0 * p0[i] + w1 * p1[i];
+    if (sine < 1e-6) {
+        double norm = sqrt(((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]) + r[3] * r[3]);
+        for (int i = 0; i < 4; i++)
+            r[i] = norm > 0.0 ? r[i] / norm : 0.0;
+    }
+}
+
 /* slerp(q0 [M, 4], q1 [M, 4], u [M], angle [M], sine [M], sign [M], out [M, 4]): each pair of
  * unit quaternions along its arc (angle in radians, its sine, the sign that takes q1 onto
  * the shorter arc) at the fraction u: w0 = sin((1 − u) θ) / sin θ, w1 = sin(u θ) · (sign /
@@ -182,23 +202,8 @@ static PyObject *slerp(PyObject *self, PyObject *args)
     const double *sign = sg.buf;
     double *out = o.buf;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t m = 0; m < count; m++) {
-        double w0, w1, *r = out + 4 * m;
-        const double *p0 = q0 + 4 * m, *p1 = q1 + 4 * m;
-        if (sine[m] < 1e-6) {
-            w0 = 1.0 - u[m], w1 = u[m] * sign[m];
-        } else {
-            w0 = sin((1.0 - u[m]) * angle[m]) / sine[m];
-            w1 = sin(u[m] * angle[m]) * (sign[m] / sine[m]);
-        }
-        for (int i = 0; i < 4; i++)
-            r[i] = w0 * p0[i] + w1 * p1[i];
-        if (sine[m] < 1e-6) {
-            double norm = sqrt(((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]) + r[3] * r[3]);
-            for (int i = 0; i < 4; i++)
-                r[i] = norm > 0.0 ? r[i] / norm : 0.0;
-        }
-    }
+    for (Py_ssize_t m = 0; m < count; m++)
+        slerp_one(q0 + 4 * m, q1 + 4 * m, u[m], angle[m], sine[m], sign[m], out + 4 * m);
     Py_END_ALLOW_THREADS
     result = Py_None;
     Py_INCREF(result);
@@ -208,10 +213,59 @@ done:
     return result;
 }
 
+/* slerp_keys(q [K, S, 4], k [F], u [F], angle [K-1, S], sine [K-1, S], sign [K-1, S],
+ * out [F, S, 4]): S key sequences of unit quaternions side by side, each row f at the
+ * fraction u[f] of the interval k[f] (0 ≤ k < K − 1), along that interval's arc (as slerp). */
+static PyObject *slerp_keys(PyObject *self, PyObject *args)
+{
+    Py_buffer qb, kb, ub, an, sn, sg, o;
+    Py_ssize_t keys, width;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*nn", &qb, &kb, &ub, &an, &sn, &sg, &o, &keys,
+                          &width))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t rows = ub.len / (Py_ssize_t)sizeof(double), arcs = keys - 1;
+    if (keys < 2 || width < 0 || !check(&qb, keys * width, 4 * sizeof(double), "q") ||
+        !check(&kb, rows, sizeof(int64_t), "k") || !check(&ub, rows, sizeof(double), "u") ||
+        !check(&an, arcs * width, sizeof(double), "angle") ||
+        !check(&sn, arcs * width, sizeof(double), "sine") ||
+        !check(&sg, arcs * width, sizeof(double), "sign") ||
+        !check(&o, rows * width, 4 * sizeof(double), "out")) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "slerp_keys needs two keys or more");
+        goto done;
+    }
+    const int64_t *k = kb.buf;
+    for (Py_ssize_t f = 0; f < rows; f++)
+        if (k[f] < 0 || k[f] >= arcs) {
+            PyErr_Format(PyExc_ValueError, "interval %lld is not one of %zd", (long long)k[f],
+                         arcs);
+            goto done;
+        }
+    const double *q = qb.buf, *u = ub.buf, *angle = an.buf, *sine = sn.buf, *sign = sg.buf;
+    double *out = o.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t f = 0; f < rows; f++) {
+        Py_ssize_t arc = k[f] * width;
+        const double *first = q + 4 * arc, *second = q + 4 * (arc + width);
+        for (Py_ssize_t c = 0; c < width; c++)
+            slerp_one(first + 4 * c, second + 4 * c, u[f], angle[arc + c], sine[arc + c],
+                      sign[arc + c], out + 4 * (f * width + c));
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    PyBuffer_Release(&qb), PyBuffer_Release(&kb), PyBuffer_Release(&ub);
+    PyBuffer_Release(&an), PyBuffer_Release(&sn), PyBuffer_Release(&sg), PyBuffer_Release(&o);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"trs", trs, METH_VARARGS, "Local matrices T·R·S of rows of T/R/S (see kernels.py)."},
     {"compose", compose, METH_VARARGS, "Parent · child products in place (see kernels.py)."},
     {"slerp", slerp, METH_VARARGS, "Slerp of unit quaternion pairs along their arcs (see kernels.py)."},
+    {"slerp_keys", slerp_keys, METH_VARARGS, "Slerp of key sequences at rows (see kernels.py)."},
     {"squared_reach", squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
     {NULL, NULL, 0, NULL},
 };

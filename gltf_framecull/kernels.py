@@ -4,7 +4,8 @@ many small batched products and temporaries, and that a profile of long clips pu
 - `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
 - `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
   one pass over the nodes in parent-first order, whatever the depth;
-- `slerp`: unit quaternions along their arcs at fractions (anim/quaternion.slerp_on);
+- `slerp`, `slerp_keys`: unit quaternions along their arcs at fractions
+  (anim/quaternion.slerp_on; anim/sample._slerp_keys, which indexes the keys here);
 - `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py).
 
 Each takes and returns float64 arrays with the shapes given; they are made contiguous here,
@@ -18,6 +19,7 @@ import numpy as np
 
 from ._kernels import compose as _compose
 from ._kernels import slerp as _slerp
+from ._kernels import slerp_keys as _slerp_keys
 from ._kernels import squared_reach as _squared_reach
 from ._kernels import trs as _trs
 
@@ -75,4 +77,18 @@ def slerp(
     of 1e-6 the normalized lerp."""
     out = np.empty((q0.shape[0], 4))
     _slerp(*(_flat(v) for v in (q0, q1, u, angle, sine, sign)), out)
+    return out
+
+
+def slerp_keys(
+    keys: np.ndarray, interval: np.ndarray, u: np.ndarray, angle: np.ndarray,
+    sine: np.ndarray, sign: np.ndarray,
+) -> np.ndarray:
+    """[F, S, 4] S sequences of unit quaternion keys [K, S, 4] (K ≥ 2) at F rows, row f at
+    the fraction u[f] of the interval interval[f] (0 ≤ interval < K − 1), along the arcs
+    `angle`, `sine`, `sign` [K − 1, S] of the intervals (as `slerp`)."""
+    count, width = keys.shape[:2]
+    out = np.empty((interval.size, width, 4))
+    arcs = [_flat(v) for v in (angle, sine, sign)]
+    _slerp_keys(_flat(keys), _flat(interval, np.int64), _flat(u), *arcs, out, count, width)
     return out

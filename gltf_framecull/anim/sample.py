@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import kernels
 from ..gltf.accessors import FLOAT, is_normalized, read_accessor
 from ..gltf.document import Asset, AssetError
-from .quaternion import arcs, normalize, slerp, slerp_on
+from .quaternion import arcs, normalize, slerp
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
 # The output formats glTF 2.0 allows per path (§3.11, animation samplers): translations and
@@ -157,8 +158,8 @@ def _slerp_keys(keys: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
     [K, 4 · S], when there are fewer intervals than times: each key normalized, and each
     interval's arc taken, once rather than at every time (the same bits as `interpolate`)."""
     q = normalize(keys.reshape(keys.shape[0], -1, 4))
-    arc = arcs(q[:-1], q[1:]).take(k)
-    return slerp_on(q[k], q[k + 1], u[:, None], arc).reshape(k.size, -1)
+    arc = arcs(q[:-1], q[1:])
+    return kernels.slerp_keys(q, k, u, arc.angle, arc.sin_angle, arc.sign).reshape(k.size, -1)
 
 
 def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndarray:
