@@ -160,7 +160,10 @@ done:
     return result;
 }
 
-/* One slerp: r = w0 q0 + w1 q1 (see slerp below). */
+/* One slerp of unit quaternions p0, p1 at the fraction u along their arc (angle θ in
+ * radians, its sine, the sign that takes p1 onto the shorter arc): r = w0 p0 + w1 p1 with
+ * w0 = sin((1 − u) θ) / sin θ, w1 = sin(u θ) · (sign / sin θ); where sin θ < 1e-6 the
+ * normalized lerp (w0 = 1 − u, w1 = u · sign; a zero result stays zero). */
 static inline void slerp_one(const double *p0, const double *p1, double u, double angle,
                              double sine, double sign, double *r)
 {
@@ -180,42 +183,56 @@ static inline void slerp_one(const double *p0, const double *p1, double u, doubl
     }
 }
 
-/* slerp(q0 [M, 4], q1 [M, 4], u [M], angle [M], sine [M], sign [M], out [M, 4]): each pair of
- * unit quaternions along its arc (angle in radians, its sine, the sign that takes q1 onto
- * the shorter arc) at the fraction u: w0 = sin((1 − u) θ) / sin θ, w1 = sin(u θ) · (sign /
- * sin θ); where sin θ < 1e-6 the normalized lerp (w0 = 1 − u, w1 = u · sign; a zero result
- * stays zero). */
-static PyObject *slerp(PyObject *self, PyObject *args)
+/* q / |q| into out (a zero quaternion stays zero). */
+static inline void unit_of(const double *q, double *out)
 {
-    Py_buffer a, b, ub, an, sn, sg, o;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*", &a, &b, &ub, &an, &sn, &sg, &o))
+    double norm = sqrt(((q[0] * q[0] + q[1] * q[1]) + q[2] * q[2]) + q[3] * q[3]);
+    for (int i = 0; i < 4; i++)
+        out[i] = norm > 0.0 ? q[i] / norm : 0.0;
+}
+
+/* slerp_pairs(q0 [M, 4], q1 [M, 4], u [M], out [M, 4], normalize): each pair at the fraction
+ * u along the shorter arc (glTF 2.0 Appendix C); with normalize the quaternions are divided
+ * by their length first. The arc as anim/quaternion.arcs takes it: d = q0 · q1,
+ * cos θ = min(|d|, 1), sin θ = √(1 − cos² θ), θ = atan2(sin θ, cos θ), the sign of d. */
+static PyObject *slerp_pairs(PyObject *self, PyObject *args)
+{
+    Py_buffer a, b, ub, o;
+    int normalize;
+    if (!PyArg_ParseTuple(args, "y*y*y*w*p", &a, &b, &ub, &o, &normalize))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t count = o.len / (4 * (Py_ssize_t)sizeof(double));
     if (!check(&o, count, 4 * sizeof(double), "out") ||
         !check(&a, count, 4 * sizeof(double), "q0") ||
-        !check(&b, count, 4 * sizeof(double), "q1") ||
-        !check(&ub, count, sizeof(double), "u") || !check(&an, count, sizeof(double), "angle") ||
-        !check(&sn, count, sizeof(double), "sine") || !check(&sg, count, sizeof(double), "sign"))
+        !check(&b, count, 4 * sizeof(double), "q1") || !check(&ub, count, sizeof(double), "u"))
         goto done;
-    const double *q0 = a.buf, *q1 = b.buf, *u = ub.buf, *angle = an.buf, *sine = sn.buf;
-    const double *sign = sg.buf;
+    const double *q0 = a.buf, *q1 = b.buf, *u = ub.buf;
     double *out = o.buf;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t m = 0; m < count; m++)
-        slerp_one(q0 + 4 * m, q1 + 4 * m, u[m], angle[m], sine[m], sign[m], out + 4 * m);
+    for (Py_ssize_t m = 0; m < count; m++) {
+        double p0[4], p1[4];
+        if (normalize) {
+            unit_of(q0 + 4 * m, p0), unit_of(q1 + 4 * m, p1);
+        } else {
+            for (int i = 0; i < 4; i++)
+                p0[i] = q0[4 * m + i], p1[i] = q1[4 * m + i];
+        }
+        double d = ((p0[0] * p1[0] + p0[1] * p1[1]) + p0[2] * p1[2]) + p0[3] * p1[3];
+        double cosine = fmin(fabs(d), 1.0), sine = sqrt(1.0 - cosine * cosine);
+        slerp_one(p0, p1, u[m], atan2(sine, cosine), sine, d < 0.0 ? -1.0 : 1.0, out + 4 * m);
+    }
     Py_END_ALLOW_THREADS
     result = Py_None;
     Py_INCREF(result);
 done:
-    PyBuffer_Release(&a), PyBuffer_Release(&b), PyBuffer_Release(&ub);
-    PyBuffer_Release(&an), PyBuffer_Release(&sn), PyBuffer_Release(&sg), PyBuffer_Release(&o);
+    PyBuffer_Release(&a), PyBuffer_Release(&b), PyBuffer_Release(&ub), PyBuffer_Release(&o);
     return result;
 }
 
 /* slerp_keys(q [K, S, 4], k [F], u [F], angle [K-1, S], sine [K-1, S], sign [K-1, S],
  * out [F, S, 4]): S key sequences of unit quaternions side by side, each row f at the
- * fraction u[f] of the interval k[f] (0 ≤ k < K − 1), along that interval's arc (as slerp). */
+ * fraction u[f] of the interval k[f] (0 ≤ k < K − 1), along that interval's arc. */
 static PyObject *slerp_keys(PyObject *self, PyObject *args)
 {
     Py_buffer qb, kb, ub, an, sn, sg, o;
@@ -264,7 +281,7 @@ done:
 static PyMethodDef methods[] = {
     {"trs", trs, METH_VARARGS, "Local matrices T·R·S of rows of T/R/S (see kernels.py)."},
     {"compose", compose, METH_VARARGS, "Parent · child products in place (see kernels.py)."},
-    {"slerp", slerp, METH_VARARGS, "Slerp of unit quaternion pairs along their arcs (see kernels.py)."},
+    {"slerp_pairs", slerp_pairs, METH_VARARGS, "Slerp of quaternion pairs (see kernels.py)."},
     {"slerp_keys", slerp_keys, METH_VARARGS, "Slerp of key sequences at rows (see kernels.py)."},
     {"squared_reach", squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
     {NULL, NULL, 0, NULL},

@@ -4,8 +4,8 @@ many small batched products and temporaries, and that a profile of long clips pu
 - `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
 - `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
   one pass over the nodes in parent-first order, whatever the depth;
-- `slerp`, `slerp_keys`: unit quaternions along their arcs at fractions
-  (anim/quaternion.slerp_on; anim/sample._slerp_keys, which indexes the keys here);
+- `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
+  of sequences of unit keys at many rows along arcs taken once (anim/sample._slerp_keys);
 - `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py).
 
 Each takes and returns float64 arrays with the shapes given; they are made contiguous here,
@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from ._kernels import compose as _compose
-from ._kernels import slerp as _slerp
 from ._kernels import slerp_keys as _slerp_keys
+from ._kernels import slerp_pairs as _slerp_pairs
 from ._kernels import squared_reach as _squared_reach
 from ._kernels import trs as _trs
 
@@ -68,15 +68,12 @@ def squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
     return out
 
 
-def slerp(
-    q0: np.ndarray, q1: np.ndarray, u: np.ndarray, angle: np.ndarray, sine: np.ndarray,
-    sign: np.ndarray,
-) -> np.ndarray:
-    """[M, 4] slerp of unit quaternions q0, q1 [M, 4] at fractions u [M] along arcs of
-    `angle` [M] (radians), its `sine` and the `sign` (±1) onto the shorter arc; below a sine
-    of 1e-6 the normalized lerp."""
+def slerp_pairs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool) -> np.ndarray:
+    """[M, 4] slerp of quaternions q0, q1 [M, 4] at fractions u [M] along the shorter arc,
+    each quaternion divided by its length first when `normalize` (zero stays zero); below
+    an arc sine of 1e-6 the normalized lerp."""
     out = np.empty((q0.shape[0], 4))
-    _slerp(*(_flat(v) for v in (q0, q1, u, angle, sine, sign)), out)
+    _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, normalize)
     return out
 
 
@@ -86,7 +83,7 @@ def slerp_keys(
 ) -> np.ndarray:
     """[F, S, 4] S sequences of unit quaternion keys [K, S, 4] (K ≥ 2) at F rows, row f at
     the fraction u[f] of the interval interval[f] (0 ≤ interval < K − 1), along the arcs
-    `angle`, `sine`, `sign` [K − 1, S] of the intervals (as `slerp`)."""
+    `angle`, `sine`, `sign` [K − 1, S] of the intervals (`anim.quaternion.arcs`)."""
     count, width = keys.shape[:2]
     out = np.empty((interval.size, width, 4))
     arcs = [_flat(v) for v in (angle, sine, sign)]

@@ -91,29 +91,33 @@ def test_bad_calls_are_refused() -> None:
         kernels.compose(frozen, np.array([1]), np.array([-1, 0]))
 
 
-def test_slerp_against_scipy_and_at_tiny_arcs() -> None:
-    """Random unit pairs at random fractions: scipy's Slerp (up to the sign of q). Pairs
-    1e-8 rad apart: the normalized lerp. A pair that cancels (q1 = −q0 taken the long way,
-    sign +1, at u = ½): zero stays zero."""
+def test_slerp_pairs_against_scipy_and_at_tiny_arcs() -> None:
+    """Random pairs at random fractions, given at any length: scipy's Slerp (up to the sign
+    of q). Pairs 1e-8 apart: the normalized lerp. A zero quaternion: stays zero once
+    normalized, and the pair's lerp at u = ½ against its negative cancels to zero."""
     from scipy.spatial.transform import Slerp
 
     rng = np.random.default_rng(11)
     q0 = Rotation.random(40, random_state=1).as_quat()
     q1 = Rotation.random(40, random_state=2).as_quat()
     u = rng.random(40)
-    dot = np.sum(q0 * q1, axis=1)
-    angle = np.arccos(np.minimum(np.abs(dot), 1.0))
-    found = kernels.slerp(q0, q1, u, angle, np.sin(angle), np.where(dot < 0, -1.0, 1.0))
+    lengths = rng.uniform(0.5, 2.0, (2, 40, 1))
+    found = kernels.slerp_pairs(q0 * lengths[0], q1 * lengths[1], u, normalize=True)
+    unit_given = kernels.slerp_pairs(q0, q1, u, normalize=False)
+    np.testing.assert_allclose(found, unit_given, atol=1e-15)
     for k in range(40):
         pair = Rotation.from_quat([q0[k], q1[k]])
         expected = Slerp([0.0, 1.0], pair)([u[k]]).as_quat()[0]
         assert min(np.abs(found[k] - expected).max(), np.abs(found[k] + expected).max()) < 1e-12
     near = q0 + 1e-8 * rng.normal(size=q0.shape)
-    lerped = kernels.slerp(q0, near, u, np.full(40, 1e-8), np.full(40, 1e-8), np.ones(40))
+    near /= np.linalg.norm(near, axis=1)[:, None]
+    lerped = kernels.slerp_pairs(q0, near, u, normalize=False)
     mixed = (1 - u)[:, None] * q0 + u[:, None] * near
     np.testing.assert_allclose(lerped, mixed / np.linalg.norm(mixed, axis=1)[:, None], atol=1e-15)
-    zero = kernels.slerp(q0[:1], -q0[:1], np.array([0.5]), *np.zeros((2, 1)), np.ones(1))
+    zero = kernels.slerp_pairs(np.zeros((1, 4)), np.zeros((1, 4)), np.array([0.3]), True)
     np.testing.assert_array_equal(zero, np.zeros((1, 4)))
+    opposite = kernels.slerp_pairs(q0[:1], -q0[:1], np.array([0.5]), normalize=False)
+    assert np.abs(np.abs(opposite) - np.abs(q0[:1])).max() < 1e-15  # the same rotation
 
 
 def test_slerp_keys_indexes_the_intervals() -> None:

@@ -39,13 +39,19 @@ def slerp(
     unless the caller says they are `unit` already; u: fractions in [0, 1], broadcastable
     to q0.shape[:-1]. Where the angle is close to zero the spec's note applies: slerp turns
     into linear interpolation (then normalized). renormalize=False: as three.js plays them
-    (`slerp_as_threejs`).
+    (`slerp_as_threejs`). A compiled loop: `kernels.slerp_pairs`.
     """
     if not renormalize:
         return slerp_as_threejs(q0, q1, u)
-    if not unit:
-        q0, q1 = normalize(q0), normalize(q1)
-    return slerp_on(q0, q1, u, arcs(q0, q1))
+    shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u))
+
+    def flat(values: np.ndarray, width: tuple[int, ...]) -> np.ndarray:
+        if np.shape(values) != (*shape, *width):
+            values = np.broadcast_to(values, (*shape, *width))
+        return np.reshape(values, (-1, *width))
+
+    pairs = kernels.slerp_pairs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()), not unit)
+    return pairs.reshape(*shape, 4)
 
 
 @dataclass(frozen=True)
@@ -58,33 +64,14 @@ class Arcs:
     sin_angle: np.ndarray
     sign: np.ndarray
 
-    def take(self, index: np.ndarray) -> Arcs:
-        """The arcs of some of the pairs (indexing the leading axis)."""
-        return Arcs(self.angle[index], self.sin_angle[index], self.sign[index])
-
 
 def arcs(q0: np.ndarray, q1: np.ndarray) -> Arcs:
     """The arcs [...] between unit quaternions q0, q1 [..., 4] (taken once per key
-    interval, then used at every time in it: `slerp_on`)."""
+    interval, then used at every time in it: `kernels.slerp_keys`)."""
     d = np.einsum("...i,...i->...", q0, q1)
     cos_angle = np.minimum(np.abs(d), 1.0)
     sin_angle = np.sqrt(1.0 - cos_angle * cos_angle)
     return Arcs(np.arctan2(sin_angle, cos_angle), sin_angle, np.where(d < 0.0, -1.0, 1.0))
-
-
-def slerp_on(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, arc: Arcs) -> np.ndarray:
-    """Slerp [..., 4] of unit quaternions q0, q1 [..., 4] at fractions u (broadcastable to
-    q0.shape[:-1]) along their arcs `arc` [...] (`arcs(q0, q1)`): a compiled loop,
-    `kernels.slerp` (near-zero arcs: the normalized lerp)."""
-    shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u), arc.angle.shape)
-
-    def flat(values: np.ndarray, width: tuple[int, ...]) -> np.ndarray:
-        if np.shape(values) != (*shape, *width):
-            values = np.broadcast_to(values, (*shape, *width))
-        return np.reshape(values, (-1, *width))
-
-    scalars = [flat(v, ()) for v in (u, arc.angle, arc.sin_angle, arc.sign)]
-    return kernels.slerp(flat(q0, (4,)), flat(q1, (4,)), *scalars).reshape(*shape, 4)
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
