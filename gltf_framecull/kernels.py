@@ -51,7 +51,9 @@ def compose(matrices: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> Non
     M[:, n] = M[:, parents[n]] · M[:, n] (parents [N], every listed node's parent ≥ 0)."""
     if matrices.dtype != np.float64 or not matrices.flags.c_contiguous:
         raise ValueError("compose works in place on a C-contiguous float64 array")
-    count = matrices.shape[1] if matrices.ndim == 4 else 0
+    if matrices.ndim != 4 or matrices.shape[2:] != (4, 4):
+        raise ValueError(f"compose takes matrices [F, N, 4, 4], not {matrices.shape}")
+    count = matrices.shape[1]
     if parents.size != count:
         raise ValueError(f"{parents.size} parents for {count} nodes")
     _compose(matrices, _flat(nodes, np.int64), _flat(parents, np.int64), count)
@@ -60,7 +62,11 @@ def compose(matrices: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> Non
 def squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, K] of each bone,
     for matrix changes D [R, B, 3, 4] (NaN where a value is NaN)."""
+    if change.ndim != 4 or change.shape[2:] != (3, 4) or columns.ndim != 3:
+        raise ValueError(f"squared_reach takes [R, B, 3, 4] and [B, 4, K], not {change.shape}")
     rows, bones = change.shape[:2]
+    if columns.shape[:2] != (bones, 4):
+        raise ValueError(f"columns {columns.shape} for {bones} bones")
     width = columns.shape[2]
     out = np.empty((bones, rows))
     if out.size:
@@ -84,6 +90,8 @@ def slerp_keys(
     """[F, S, 4] S sequences of unit quaternion keys [K, S, 4] (K ≥ 2) at F rows, row f at
     the fraction u[f] of the interval interval[f] (0 ≤ interval < K − 1), along the arcs
     `angle`, `sine`, `sign` [K − 1, S] of the intervals (`anim.quaternion.arcs`)."""
+    if keys.ndim != 3 or keys.shape[2] != 4:
+        raise ValueError(f"slerp_keys takes keys [K, S, 4], not {keys.shape}")
     count, width = keys.shape[:2]
     out = np.empty((interval.size, width, 4))
     arcs = [_flat(v) for v in (angle, sine, sign)]

@@ -81,6 +81,8 @@ def test_bad_calls_are_refused() -> None:
         kernels.compose(world, np.array([1]), np.array([-1, 0]))  # parents for 2 of 3 nodes
     with pytest.raises(ValueError):
         kernels.compose(world[:, :, :, :3], np.array([1]), parents)  # not contiguous
+    with pytest.raises(ValueError):  # 3 × 4 matrices whose bytes would fill 3 rows of 4 × 4
+        kernels.compose(np.zeros((4, 3, 3, 4)), np.array([1]), parents)
     with pytest.raises(ValueError):
         kernels.trs(np.zeros((2, 3)), np.zeros((3, 4)), np.ones((2, 3)))
     with pytest.raises(ValueError):
