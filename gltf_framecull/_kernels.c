@@ -21,8 +21,7 @@ static int check(Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item_size, cons
 
 /* trs(translation [R, 3], rotation [R, 4], scale [R, 3], out [R, 4, 4], renormalize):
  * out = T · R(q) · S for each of the R rows, q divided by its length first when
- * renormalize, the formulas and the order of operations of anim/quaternion.py's
- * quaternion_matrices then anim/pose.py's scaling (the same bits as NumPy's). */
+ * renormalize: the rotation matrix of the quaternion, then its columns scaled. */
 static PyObject *trs(PyObject *self, PyObject *args)
 {
     Py_buffer t, r, s, o;
@@ -160,30 +159,7 @@ done:
     return result;
 }
 
-/* One slerp of unit quaternions p0, p1 at the fraction u along their arc (angle θ in
- * radians, its sine, the sign that takes p1 onto the shorter arc): r = w0 p0 + w1 p1 with
- * w0 = sin((1 − u) θ) / sin θ, w1 = sin(u θ) · (sign / sin θ); where sin θ < 1e-6 the
- * normalized lerp (w0 = 1 − u, w1 = u · sign; a zero result stays zero). */
-static inline void slerp_one(const double *p0, const double *p1, double u, double angle,
-                             double sine, double sign, double *r)
-{
-    double w0, w1;
-    if (sine < 1e-6) {
-        w0 = 1.0 - u, w1 = u * sign;
-    } else {
-        w0 = sin((1.0 - u) * angle) / sine;
-        w1 = sin(u * angle) * (sign / sine);
-    }
-    for (int i = 0; i < 4; i++)
-        r[i] = w0 * p0[i] + w1 * p1[i];
-    if (sine < 1e-6) {
-        double norm = sqrt(((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]) + r[3] * r[3]);
-        for (int i = 0; i < 4; i++)
-            r[i] = norm > 0.0 ? r[i] / norm : 0.0;
-    }
-}
-
-/* q / |q| into out (a zero quaternion stays zero). */
+/* q / |q| into out, which may be q (a zero quaternion stays zero). */
 static inline void unit_of(const double *q, double *out)
 {
     double norm = sqrt(((q[0] * q[0] + q[1] * q[1]) + q[2] * q[2]) + q[3] * q[3]);
@@ -191,10 +167,39 @@ static inline void unit_of(const double *q, double *out)
         out[i] = norm > 0.0 ? q[i] / norm : 0.0;
 }
 
+/* The arc between unit quaternions p0, p1 (glTF 2.0 Appendix C, the shorter way):
+ * d = p0 · p1, cos θ = min(|d|, 1), sin θ = √(1 − cos² θ), θ = atan2(sin θ, cos θ), and
+ * the sign of d, which takes p1 onto the shorter arc. arc = (θ, sin θ, sign). */
+static inline void arc_of(const double *p0, const double *p1, double *arc)
+{
+    double d = ((p0[0] * p1[0] + p0[1] * p1[1]) + p0[2] * p1[2]) + p0[3] * p1[3];
+    double cosine = fmin(fabs(d), 1.0), sine = sqrt(1.0 - cosine * cosine);
+    arc[0] = atan2(sine, cosine), arc[1] = sine, arc[2] = d < 0.0 ? -1.0 : 1.0;
+}
+
+/* One slerp of unit quaternions p0, p1 at the fraction u along their arc (`arc_of`):
+ * r = w0 p0 + w1 p1 with w0 = sin((1 − u) θ) / sin θ, w1 = sin(u θ) · (sign / sin θ); where
+ * sin θ < 1e-6 the normalized lerp (w0 = 1 − u, w1 = u · sign; a zero result stays zero). */
+static inline void slerp_one(const double *p0, const double *p1, double u, const double *arc,
+                             double *r)
+{
+    double angle = arc[0], sine = arc[1], sign = arc[2], w0, w1;
+    int lerp = sine < 1e-6;
+    if (lerp) {
+        w0 = 1.0 - u, w1 = u * sign;
+    } else {
+        w0 = sin((1.0 - u) * angle) / sine;
+        w1 = sin(u * angle) * (sign / sine);
+    }
+    for (int i = 0; i < 4; i++)
+        r[i] = w0 * p0[i] + w1 * p1[i];
+    if (lerp)
+        unit_of(r, r);
+}
+
 /* slerp_pairs(q0 [M, 4], q1 [M, 4], u [M], out [M, 4], normalize): each pair at the fraction
- * u along the shorter arc (glTF 2.0 Appendix C); with normalize the quaternions are divided
- * by their length first. The arc as anim/quaternion.arcs takes it: d = q0 · q1,
- * cos θ = min(|d|, 1), sin θ = √(1 − cos² θ), θ = atan2(sin θ, cos θ), the sign of d. */
+ * u along the shorter arc (`arc_of`, `slerp_one`); with normalize the quaternions are divided
+ * by their length first (`unit_of`). */
 static PyObject *slerp_pairs(PyObject *self, PyObject *args)
 {
     Py_buffer a, b, ub, o;
@@ -218,9 +223,9 @@ static PyObject *slerp_pairs(PyObject *self, PyObject *args)
             for (int i = 0; i < 4; i++)
                 p0[i] = q0[4 * m + i], p1[i] = q1[4 * m + i];
         }
-        double d = ((p0[0] * p1[0] + p0[1] * p1[1]) + p0[2] * p1[2]) + p0[3] * p1[3];
-        double cosine = fmin(fabs(d), 1.0), sine = sqrt(1.0 - cosine * cosine);
-        slerp_one(p0, p1, u[m], atan2(sine, cosine), sine, d < 0.0 ? -1.0 : 1.0, out + 4 * m);
+        double arc[3];
+        arc_of(p0, p1, arc);
+        slerp_one(p0, p1, u[m], arc, out + 4 * m);
     }
     Py_END_ALLOW_THREADS
     result = Py_None;
@@ -230,51 +235,59 @@ done:
     return result;
 }
 
-/* slerp_keys(q [K, S, 4], k [F], u [F], angle [K-1, S], sine [K-1, S], sign [K-1, S],
- * out [F, S, 4]): S key sequences of unit quaternions side by side, each row f at the
- * fraction u[f] of the interval k[f] (0 ≤ k < K − 1), along that interval's arc. */
+/* slerp_keys(keys [K, S, 4], k [F], u [F], out [F, S, 4], K, S): S key sequences side by
+ * side, each row f at the fraction u[f] of the interval k[f] (0 ≤ k < K − 1). The keys are
+ * normalized (`unit_of`) and each interval's arc taken (`arc_of`) once, then every row is
+ * `slerp_one`: the same bits as slerp_pairs of the interval's two keys with normalize. */
 static PyObject *slerp_keys(PyObject *self, PyObject *args)
 {
-    Py_buffer qb, kb, ub, an, sn, sg, o;
+    Py_buffer qb, kb, ub, o;
     Py_ssize_t keys, width;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*nn", &qb, &kb, &ub, &an, &sn, &sg, &o, &keys,
-                          &width))
+    if (!PyArg_ParseTuple(args, "y*y*y*w*nn", &qb, &kb, &ub, &o, &keys, &width))
         return NULL;
     PyObject *result = NULL;
-    Py_ssize_t rows = ub.len / (Py_ssize_t)sizeof(double), arcs = keys - 1;
-    if (keys < 2 || width < 0 || !check(&qb, keys * width, 4 * sizeof(double), "q") ||
-        !check(&kb, rows, sizeof(int64_t), "k") || !check(&ub, rows, sizeof(double), "u") ||
-        !check(&an, arcs * width, sizeof(double), "angle") ||
-        !check(&sn, arcs * width, sizeof(double), "sine") ||
-        !check(&sg, arcs * width, sizeof(double), "sign") ||
-        !check(&o, rows * width, 4 * sizeof(double), "out")) {
-        if (!PyErr_Occurred())
-            PyErr_SetString(PyExc_ValueError, "slerp_keys needs two keys or more");
+    double *unit = NULL, *arcs = NULL;
+    Py_ssize_t rows = ub.len / (Py_ssize_t)sizeof(double), pairs = (keys - 1) * width;
+    if (keys < 2 || width < 0) {
+        PyErr_SetString(PyExc_ValueError, "slerp_keys needs two keys or more");
         goto done;
     }
+    if (!check(&qb, keys * width, 4 * sizeof(double), "keys") ||
+        !check(&kb, rows, sizeof(int64_t), "k") || !check(&ub, rows, sizeof(double), "u") ||
+        !check(&o, rows * width, 4 * sizeof(double), "out"))
+        goto done;
     const int64_t *k = kb.buf;
     for (Py_ssize_t f = 0; f < rows; f++)
-        if (k[f] < 0 || k[f] >= arcs) {
+        if (k[f] < 0 || k[f] >= keys - 1) {
             PyErr_Format(PyExc_ValueError, "interval %lld is not one of %zd", (long long)k[f],
-                         arcs);
+                         keys - 1);
             goto done;
         }
-    const double *q = qb.buf, *u = ub.buf, *angle = an.buf, *sine = sn.buf, *sign = sg.buf;
+    unit = PyMem_Malloc((size_t)(keys * width * 4) * sizeof(double) + 1);
+    arcs = PyMem_Malloc((size_t)(pairs * 3) * sizeof(double) + 1);
+    if (unit == NULL || arcs == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *q = qb.buf, *u = ub.buf;
     double *out = o.buf;
     Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t e = 0; e < keys * width; e++)
+        unit_of(q + 4 * e, unit + 4 * e);
+    for (Py_ssize_t e = 0; e < pairs; e++)
+        arc_of(unit + 4 * e, unit + 4 * (e + width), arcs + 3 * e);
     for (Py_ssize_t f = 0; f < rows; f++) {
-        Py_ssize_t arc = k[f] * width;
-        const double *first = q + 4 * arc, *second = q + 4 * (arc + width);
+        Py_ssize_t first = k[f] * width;
         for (Py_ssize_t c = 0; c < width; c++)
-            slerp_one(first + 4 * c, second + 4 * c, u[f], angle[arc + c], sine[arc + c],
-                      sign[arc + c], out + 4 * (f * width + c));
+            slerp_one(unit + 4 * (first + c), unit + 4 * (first + width + c), u[f],
+                      arcs + 3 * (first + c), out + 4 * (f * width + c));
     }
     Py_END_ALLOW_THREADS
     result = Py_None;
     Py_INCREF(result);
 done:
-    PyBuffer_Release(&qb), PyBuffer_Release(&kb), PyBuffer_Release(&ub);
-    PyBuffer_Release(&an), PyBuffer_Release(&sn), PyBuffer_Release(&sg), PyBuffer_Release(&o);
+    PyMem_Free(unit), PyMem_Free(arcs);
+    PyBuffer_Release(&qb), PyBuffer_Release(&kb), PyBuffer_Release(&ub), PyBuffer_Release(&o);
     return result;
 }
 

@@ -1,11 +1,13 @@
-"""The compiled inner loops (`_kernels.c`, built at install): three loops that NumPy runs as
-many small batched products and temporaries, and that a profile of long clips puts first.
+"""The compiled inner loops (`_kernels.c`, built at install): loops that NumPy ran as many
+small batched products, temporaries or small calls, and that a profile of long clips put
+first.
 
 - `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
 - `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
   one pass over the nodes in parent-first order, whatever the depth;
 - `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
-  of sequences of unit keys at many rows along arcs taken once (anim/sample._slerp_keys);
+  of key sequences at many rows, each key normalized and each interval's arc taken once
+  (anim/sample._slerp_keys): the same bits either way;
 - `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py).
 
 Each takes and returns float64 arrays with the shapes given; they are made contiguous here,
@@ -83,17 +85,14 @@ def slerp_pairs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool) 
     return out
 
 
-def slerp_keys(
-    keys: np.ndarray, interval: np.ndarray, u: np.ndarray, angle: np.ndarray,
-    sine: np.ndarray, sign: np.ndarray,
-) -> np.ndarray:
-    """[F, S, 4] S sequences of unit quaternion keys [K, S, 4] (K ≥ 2) at F rows, row f at
-    the fraction u[f] of the interval interval[f] (0 ≤ interval < K − 1), along the arcs
-    `angle`, `sine`, `sign` [K − 1, S] of the intervals (`anim.quaternion.arcs`)."""
+def slerp_keys(keys: np.ndarray, interval: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """[F, S, 4] S sequences of quaternion keys [K, S, 4] (K ≥ 2) at F rows, row f at the
+    fraction u[f] of the interval interval[f] (0 ≤ interval < K − 1): the same bits as
+    `slerp_pairs(keys[interval], keys[interval + 1], u, normalize=True)`, with each key
+    normalized and each interval's arc taken once."""
     if keys.ndim != 3 or keys.shape[2] != 4:
         raise ValueError(f"slerp_keys takes keys [K, S, 4], not {keys.shape}")
     count, width = keys.shape[:2]
     out = np.empty((interval.size, width, 4))
-    arcs = [_flat(v) for v in (angle, sine, sign)]
-    _slerp_keys(_flat(keys), _flat(interval, np.int64), _flat(u), *arcs, out, count, width)
+    _slerp_keys(_flat(keys), _flat(interval, np.int64), _flat(u), out, count, width)
     return out

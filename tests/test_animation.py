@@ -82,3 +82,20 @@ def test_frame_grid_is_the_sorted_union_and_midpoints_interleave() -> None:
     grid = frame_grid([np.array([0.0, 1.0, 2.0]), np.array([0.5, 1.0, 2.0 + 1e-8])])
     np.testing.assert_array_equal(grid, [0.0, 0.5, 1.0, 2.0])
     np.testing.assert_array_equal(midpoints(grid), [0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0])
+
+
+def test_many_times_between_few_keys_are_the_bits_of_each_pair() -> None:
+    """A LINEAR rotation sampler read at more times than it has intervals (each key
+    normalized and each arc taken once) gives the same bits as slerp of each time's two
+    keys (`interpolate`), on keys that are not of unit length (quantized keys)."""
+    from gltf_framecull.anim.sample import interpolate
+
+    rng = np.random.default_rng(9)
+    keys = rng.normal(size=(12, 8))  # two quaternions per key, side by side
+    times = np.cumsum(rng.uniform(0.1, 0.5, 12))
+    sampler = Sampler(times, keys, "LINEAR", "rotation")
+    t = np.sort(rng.uniform(times[0], times[-1], 200))
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, times.size - 2)
+    u = (t - times[k]) / (times[k + 1] - times[k])
+    pairs = interpolate("rotation", keys[k], keys[k + 1], u)
+    np.testing.assert_array_equal(sample(sampler, t), pairs)

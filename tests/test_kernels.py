@@ -123,22 +123,24 @@ def test_slerp_pairs_against_scipy_and_at_tiny_arcs() -> None:
 
 
 def test_slerp_keys_indexes_the_intervals() -> None:
-    """Rows at fractions of intervals of 3 sequences side by side: scipy's Slerp of each
-    sequence at the row's time; an interval past the last one, or K < 2, refused."""
+    """Rows at fractions of intervals of 3 sequences side by side, keys not of unit length:
+    scipy's Slerp of each sequence at the row's time, and the same bits as slerp_pairs of
+    each row's two keys; an interval past the last one, or K < 2, refused."""
     from scipy.spatial.transform import Slerp
 
     rng = np.random.default_rng(5)
     keys = np.stack([Rotation.random(6, random_state=s).as_quat() for s in range(3)], axis=1)
+    keys *= rng.uniform(0.9, 1.1, (6, 3, 1))
     interval, u = rng.integers(0, 5, size=25), rng.random(25)
-    dot = np.sum(keys[:-1] * keys[1:], axis=-1)
-    angle = np.arccos(np.minimum(np.abs(dot), 1.0))
-    sign = np.where(dot < 0, -1.0, 1.0)
-    found = kernels.slerp_keys(keys, interval, u, angle, np.sin(angle), sign)
+    found = kernels.slerp_keys(keys, interval, u)
     for sequence in range(3):
         expected = Slerp(np.arange(6.0), Rotation.from_quat(keys[:, sequence]))(interval + u)
         rotations = Rotation.from_quat(found[:, sequence])
         assert ((rotations * expected.inv()).magnitude() < 1e-9).all()
+        pairs = kernels.slerp_pairs(keys[interval, sequence], keys[interval + 1, sequence], u,
+                                    normalize=True)  # fmt: skip
+        np.testing.assert_array_equal(found[:, sequence], pairs)
     with pytest.raises(ValueError):
-        kernels.slerp_keys(keys, np.array([5]), np.array([0.5]), angle, angle, angle)
+        kernels.slerp_keys(keys, np.array([5]), np.array([0.5]))
     with pytest.raises(ValueError):
-        kernels.slerp_keys(keys[:1], np.array([0]), np.array([0.5]), *np.zeros((3, 0, 3)))
+        kernels.slerp_keys(keys[:1], np.array([0]), np.array([0.5]))

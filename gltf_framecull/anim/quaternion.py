@@ -5,8 +5,6 @@ sequence (rotation matrices: `kernels.trs`). Batched over leading axes; plain nu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .. import kernels
@@ -52,26 +50,6 @@ def slerp(
 
     pairs = kernels.slerp_pairs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()), not unit)
     return pairs.reshape(*shape, 4)
-
-
-@dataclass(frozen=True)
-class Arcs:
-    """What slerp needs of a pair of unit quaternions [...], whatever the fraction: the
-    angle between them (radians, in [0, π/2] the shorter way), its sine, and the sign
-    (±1) that takes the second one onto the shorter arc."""
-
-    angle: np.ndarray
-    sin_angle: np.ndarray
-    sign: np.ndarray
-
-
-def arcs(q0: np.ndarray, q1: np.ndarray) -> Arcs:
-    """The arcs [...] between unit quaternions q0, q1 [..., 4] (taken once per key
-    interval, then used at every time in it: `kernels.slerp_keys`)."""
-    d = np.einsum("...i,...i->...", q0, q1)
-    cos_angle = np.minimum(np.abs(d), 1.0)
-    sin_angle = np.sqrt(1.0 - cos_angle * cos_angle)
-    return Arcs(np.arctan2(sin_angle, cos_angle), sin_angle, np.where(d < 0.0, -1.0, 1.0))
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 from .. import kernels
 from ..gltf.accessors import FLOAT, is_normalized, read_accessor
 from ..gltf.document import Asset, AssetError
-from .quaternion import arcs, normalize, slerp
+from .quaternion import normalize, slerp
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
 # The output formats glTF 2.0 allows per path (§3.11, animation samplers): translations and
@@ -157,9 +157,7 @@ def _slerp_keys(keys: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
     """LINEAR rotations [F, 4 · S] at fractions u [F] of the intervals k [F] of the keys
     [K, 4 · S], when there are fewer intervals than times: each key normalized, and each
     interval's arc taken, once rather than at every time (the same bits as `interpolate`)."""
-    q = normalize(keys.reshape(keys.shape[0], -1, 4))
-    arc = arcs(q[:-1], q[1:])
-    return kernels.slerp_keys(q, k, u, arc.angle, arc.sin_angle, arc.sign).reshape(k.size, -1)
+    return kernels.slerp_keys(keys.reshape(keys.shape[0], -1, 4), k, u).reshape(k.size, -1)
 
 
 def sample(sampler: Sampler, t: np.ndarray, renormalize: bool = True) -> np.ndarray:
