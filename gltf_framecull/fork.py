@@ -1,6 +1,8 @@
 """Independent tasks spread over the machine's cores with forked copies of this process:
 the animations of a file (each one's plan, each one's final measure) and the slices of
-evaluation rows of one long animation (its measures at every row).
+evaluation rows of one long animation (its measures at every row) with `spread`; work
+that this process will want later begun in a copy now with `ahead` (a long animation's
+per-channel search, while its shared frames are selected).
 
 The items are cut into as many runs, in order, as there are cores (balanced by the
 caller's weights). This process works through the first run itself while each forked copy
@@ -24,6 +26,7 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import struct
 import sys
 import threading
 from bisect import bisect_left
@@ -42,6 +45,13 @@ Result = TypeVar("Result")
 FORK_MIN_KEYS = 4_000
 _MISSING = object()
 _in_copy = False  # set in a forked copy, which forks no copies of its own
+_lent = 0  # cores this process's `spread` copies work on
+_ahead: set[Ahead] = set()  # this process's `ahead` copies
+
+
+def _free_cores() -> int:
+    """The cores that no copy of this process works on now."""
+    return cores() - _lent - sum(a.running() for a in _ahead)
 
 
 def cores() -> int:
@@ -136,12 +146,14 @@ def spread(
     """A function result(item) → task(item), to be called for the items in order: found
     here for the first run of items, by a forked copy for the others (module docstring).
     `weights`: each item's share of the work (default: equal)."""
-    workers = min(cores(), len(items))
+    global _lent
+    workers = min(_free_cores(), len(items))
     if not pays or workers < 2 or not _forkable():
         yield task
         return
     runs = _runs(weights if weights is not None else [1.0] * len(items), workers)
     copies: dict[int, _Copy] = {}
+    _lent += workers - 1
     try:
         for run in runs[1:]:
             copy = _Copy(task, [items[k] for k in run])
@@ -154,5 +166,103 @@ def spread(
 
         yield result
     finally:
+        _lent -= workers - 1
         for copy in set(copies.values()):
             copy.close()
+
+
+class Ahead:
+    """Results that a forked copy works out ahead of this process (`ahead`): `get(key)`
+    is the value the copy emitted for key, waiting for the copy while it still works, or
+    None when it never emits one (it has finished, failed, or was never started). Values
+    travel pickled through an anonymous memory file; the pipe carries only their places
+    in it, so the copy never waits for this process to read."""
+
+    def __init__(self, produce: Callable[[Callable[[Any, Any], None]], None] | None) -> None:
+        self.found: dict[Any, Any] = {}
+        self.pid, self.reader, self.store = 0, None, -1
+        if produce is None:
+            return
+        self.store = os.memfd_create("gltf-framecull-ahead", os.MFD_CLOEXEC)
+        readable, writable = os.pipe()
+        self.pid = os.fork()
+        if self.pid == 0:  # the copy: never returns
+            os.close(readable)
+            _produce(produce, self.store, writable)
+        os.close(writable)
+        self.reader = os.fdopen(readable, "rb")
+
+    def running(self) -> bool:
+        """The copy still works (it is reaped here once it has ended; what it sent stays
+        readable)."""
+        if self.pid and os.waitpid(self.pid, os.WNOHANG)[0]:
+            self.pid = 0
+        return bool(self.pid)
+
+    def get(self, key: Any) -> Any:
+        while key not in self.found and self.reader is not None:
+            place = self.reader.read(_PLACE.size)
+            if len(place) < _PLACE.size:  # the copy has ended
+                self.close()
+                break
+            offset, size = _PLACE.unpack(place)
+            with suppress(Exception):  # a value that does not load: as if never emitted
+                found_key, value = pickle.loads(os.pread(self.store, size, offset))
+                self.found[found_key] = value
+        return self.found.get(key)
+
+    def close(self) -> None:
+        if self.reader is not None:
+            self.reader.close()
+            self.reader = None
+        if self.pid:
+            with suppress(ProcessLookupError):
+                os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+            self.pid = 0
+        if self.store >= 0:
+            os.close(self.store)
+            self.store = -1
+
+
+_PLACE = struct.Struct("<QQ")  # (offset, size) of one emitted value in the memory file
+
+
+def _produce(produce: Callable, store: int, writable: int) -> None:
+    """In the copy of `Ahead`: run produce(emit), each emitted (key, value) appended to the
+    memory file and its place sent on the pipe; then exit as `_work` does."""
+    global _in_copy
+    _in_copy, code, end = True, 0, 0
+
+    def emit(key: Any, value: Any) -> None:
+        nonlocal end
+        data = pickle.dumps((key, value), protocol=pickle.HIGHEST_PROTOCOL)
+        os.pwrite(store, data, end)
+        os.write(writable, _PLACE.pack(end, len(data)))
+        end += len(data)
+
+    try:
+        with suppress(Exception):  # what it did not emit, this process works out itself
+            produce(emit)
+    except BaseException:
+        code = 1
+    finally:
+        os._exit(code)
+
+
+@contextmanager
+def ahead(
+    produce: Callable[[Callable[[Any, Any], None]], None], pays: bool
+) -> Iterator[Ahead]:
+    """An `Ahead` whose forked copy runs produce(emit) on a core this process does not use
+    (where `spread` would fork, and a core is free), while this process goes on; the copy
+    is stopped when the block ends. Not forked: an `Ahead` that has nothing. The caller
+    asks only for values it would otherwise compute itself, the same bits either way."""
+    started = pays and _free_cores() >= 2 and _forkable()
+    found = Ahead(produce if started else None)
+    _ahead.add(found)
+    try:
+        yield found
+    finally:
+        _ahead.discard(found)
+        found.close()

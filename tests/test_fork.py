@@ -4,6 +4,7 @@ bytes, the same refusals, as one by one."""
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -152,3 +153,73 @@ def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> Non
     assert metrics.kept_poses(asset, 0, mine) == {True: (times, "posed in a copy", values)}
     metrics.keep_poses(asset, 0, {True: (times, "again", values)}, mine)
     assert asset.decoded[metrics.POSES_KEY][(0, True)] is entry
+
+
+def _emit_pids_then_raise(emit) -> None:
+    """Emit (k, this process's pid) for k = 0, 1, 2, then fail."""
+    for k in range(3):
+        emit(k, (k, os.getpid()))
+    raise ValueError("the copy fails after three")
+
+
+def test_ahead_gives_what_the_copy_emitted_and_none_for_the_rest(monkeypatch) -> None:
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    with fork.ahead(_emit_pids_then_raise, True) as made:
+        assert fork._free_cores() <= 1 or not made.pid  # its core is lent while it works
+        found = [made.get(k) for k in (2, 0, 1, 3)]
+        assert made.get(4) is None
+    values = dict(v for v in found if v is not None)
+    assert sorted(values) == [0, 1, 2] and found[3] is None
+    assert len(set(values.values())) == 1 and os.getpid() not in values.values()
+    assert fork._free_cores() == 2  # the copy reaped, its core free again
+
+
+@pytest.mark.parametrize("pays, cores", [(False, 2), (True, 1)])
+def test_ahead_without_a_copy_has_nothing(monkeypatch, pays: bool, cores: int) -> None:
+    monkeypatch.setattr(fork, "cores", lambda: cores)
+    called = []
+    with fork.ahead(called.append, pays) as made:
+        assert made.get(0) is None
+    assert called == []  # produce never ran, here or in a copy
+
+
+def _work_long(emit) -> None:
+    time.sleep(30)
+
+
+def test_spread_forks_no_copy_while_an_ahead_copy_works(monkeypatch) -> None:
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    with fork.ahead(_work_long, True) as made:
+        assert made.running()
+        with fork.spread(_pid_or_raise, [0, 1], True) as result:
+            assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
+
+
+@pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])
+def test_per_channel_search_made_ahead_writes_the_same_bytes(
+    capsys, monkeypatch, synthetic: Path, tmp_path: Path, name: str
+) -> None:
+    """The per-channel search begun in a copy while the shared frames are selected: the
+    same file as the search made here alone, with some attempt taken from the copy."""
+    from gltf_framecull.plan import planner, share
+
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # every animation planned here
+    taken = []
+    attempt = share.ShareSearch.attempt
+
+    def counted(self, factor, bytes_first):
+        taken.append(self.known is not None and self.known(factor) is not None)
+        return attempt(self, factor, bytes_first)
+
+    monkeypatch.setattr(share.ShareSearch, "attempt", counted)
+    outputs = []
+    for ahead in (False, True):
+        monkeypatch.setattr(planner, "AHEAD_MIN_KEYS", 0 if ahead else 10**12)
+        taken.clear()
+        out = tmp_path / f"out_{ahead}.glb"
+        code, lines = run(capsys, synthetic / name, out)
+        assert code == 0, lines
+        assert any(taken) == ahead
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]

@@ -20,12 +20,13 @@ from ..anim.select import (
     select_fraction,
     select_within_bound,
 )
+from ..fork import ahead
 from ..gltf.document import Asset
 from ..measure.evaluator import AnimationEvaluator
 from ..measure.metrics import Poser
 from ..options import Options
 from .hold import held_values
-from .share import per_channel_samplers, sampler_bytes
+from .share import per_channel_samplers, sampler_bytes, speculate
 from .state import (
     SELECTION_MARGIN,
     AnimationPlan,
@@ -47,6 +48,12 @@ FIT_STRETCH, FIT_REPAIRS = 1.6, 8
 FIT_MIN_FRAMES = 100
 # After a repair, the rows re-measured: those within this many kept keys of a change.
 FIT_REACH = 12
+# Key times of an animation's samplers from which the per-channel search is begun in a
+# forked copy (`fork.ahead`). Measured, best of 9 alternating runs: the mocap clips of
+# 38,000–93,000 keys took 9–14% less time; a run clip of 5,536 and the spider of 6,518
+# about 5% more (the copy's start and the pages it makes this process copy cost more than
+# the per-channel search it saves there).
+AHEAD_MIN_KEYS = 20_000
 
 
 def frame_scores(
@@ -215,12 +222,21 @@ def _plan_within_bound(
             evaluator = _evaluator(asset, plan, geometry)
     rank = removal_rank(plan.sums, plan.deviations)
     keys = options.keys
-    if keys != "per-channel":
-        _select_shared(asset, plan, evaluator, rank, limit, options.exact_keys)
-    if keys != "shared":
-        beat = None
+    # with keys "auto", the per-channel search begins on another core while the shared
+    # frames are selected (it needs their bytes only to end early)
+    keyed = sum(s.times.size for s in samplers.values())
+    pays = keys == "auto" and keyed >= AHEAD_MIN_KEYS
+    with ahead(
+        lambda record: speculate(asset, plan, geometry, rank, evaluator, bound, record), pays
+    ) as made:
         if keys != "per-channel":
-            beat = sampler_bytes(new_samplers(asset, plan, True))
-        own = per_channel_samplers(asset, plan, geometry, rank, evaluator, bound, beat)
-        if own is not None and (beat is None or sampler_bytes(own) < beat):
-            plan.per_channel = own
+            _select_shared(asset, plan, evaluator, rank, limit, options.exact_keys)
+        if keys != "shared":
+            beat = None
+            if keys != "per-channel":
+                beat = sampler_bytes(new_samplers(asset, plan, True))
+            own = per_channel_samplers(
+                asset, plan, geometry, rank, evaluator, bound, beat, made.get
+            )
+            if own is not None and (beat is None or sampler_bytes(own) < beat):
+                plan.per_channel = own

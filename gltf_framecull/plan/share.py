@@ -11,6 +11,7 @@ attempt halfway (geometrically) between the largest passing and the smallest fai
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -115,10 +116,15 @@ def _attempt_samplers(
     return new
 
 
+Attempt = tuple[dict[int, NewSampler], float]  # an attempt's samplers and measured error
+
+
 @dataclass
 class ShareSearch:
     """One animation's share search: its plan, what it is measured with, the bound, its
-    curves."""
+    curves; `known(factor)`: the attempt at that factor when it was made ahead (by
+    `speculate`, in another process), else None; `record(factor, attempt)`: called with
+    every attempt measured here."""
 
     plan: AnimationPlan
     evaluator: AnimationEvaluator
@@ -126,6 +132,8 @@ class ShareSearch:
     beat_bytes: int | None
     lossless: dict[int, NewSampler]
     groups: list[ChannelCurves]
+    known: Callable[[float], Attempt | None] | None = None
+    record: Callable[[float, Attempt], None] | None = None
 
     def attempt(
         self, factor: float, bytes_first: bool
@@ -135,7 +143,14 @@ class ShareSearch:
         write at least `beat_bytes` bytes (`loses`). When they do
         not beat `beat_bytes`: with `bytes_first` not measured (NaN); otherwise measured
         only as far as `target / SHARE_STEP` (above it a larger share is not tried, so no
-        share up to this one can win: the search ends, `per_channel_samplers`)."""
+        share up to this one can win: the search ends, `per_channel_samplers`). An attempt
+        made ahead was measured as far as target: the same value where the search reads
+        it (up to target / SHARE_STEP, the same rows; above it, only that it is above)."""
+        known = self.known(factor) if self.known is not None else None
+        if known is not None:
+            new, error = known
+            loses = self.loses(new)
+            return new, (np.nan if bytes_first and loses else error), loses
         new = _attempt_samplers(self.plan, self.groups, self.target * factor, self.lossless)
         new = stored_as(new, self.plan.quantized)
         loses = self.loses(new)
@@ -147,6 +162,8 @@ class ShareSearch:
         stop = self.target / SHARE_STEP if loses else self.target
         # the search compares the error with target and target / SHARE_STEP only
         error = evaluator.error_of(values, stop_above=stop, limit=self.target / SHARE_STEP)
+        if self.record is not None:
+            self.record(factor, (new, error))
         return new, error, loses
 
     def loses(self, new: dict[int, NewSampler]) -> bool:
@@ -162,17 +179,57 @@ def per_channel_samplers(
     evaluator: AnimationEvaluator,
     bound: float,
     beat_bytes: int | None = None,
+    known: Callable[[float], Attempt | None] | None = None,
 ) -> dict[int, NewSampler] | None:
     """Per-channel keys within the bound, re-measured on the probes (None: none found, or
     none that writes fewer than `beat_bytes` bytes). See the module docstring; going down,
     and halfway, an attempt that does not beat `beat_bytes` is not measured: going down it
     ends the search (smaller shares only keep more keys) but for the attempt halfway up to
     the failing share. An attempt that does not beat it and is not far enough within the
-    bound to try a larger share ends the search too."""
-    target = bound * SELECTION_MARGIN
+    bound to try a larger share ends the search too. `known`: attempts made ahead
+    (`speculate`), taken instead of made again."""
+    return _search(_share_search(asset, plan, geometry, rank, evaluator, bound, beat_bytes, known))
+
+
+def speculate(
+    asset: Asset,
+    plan: AnimationPlan,
+    geometry: Geometry,
+    rank: np.ndarray,
+    evaluator: AnimationEvaluator,
+    bound: float,
+    record: Callable[[float, Attempt], None],
+) -> None:
+    """The share search as it goes before `beat_bytes` is known (no attempt loses),
+    `record`ing every attempt: run in another process while the shared frames are selected,
+    so that `per_channel_samplers` then finds the attempts its search makes made already
+    (the same ones, up to where the byte count first ends it)."""
+    search = _share_search(asset, plan, geometry, rank, evaluator, bound, None, None)
+    search.record = record
+    _search(search)
+
+
+def _share_search(
+    asset: Asset,
+    plan: AnimationPlan,
+    geometry: Geometry,
+    rank: np.ndarray,
+    evaluator: AnimationEvaluator,
+    bound: float,
+    beat_bytes: int | None,
+    known: Callable[[float], Attempt | None] | None,
+) -> ShareSearch:
+    """The search's fixed part: the lossless samplers and the curves, measured against the
+    bound × SELECTION_MARGIN."""
     lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
     groups = channel_curves(asset, plan, geometry, rank, lossless)
-    search = ShareSearch(plan, evaluator, target, beat_bytes, lossless, groups)
+    target = bound * SELECTION_MARGIN
+    return ShareSearch(plan, evaluator, target, beat_bytes, lossless, groups, known)
+
+
+def _search(search: ShareSearch) -> dict[int, NewSampler] | None:
+    """The share search of the module docstring (see `per_channel_samplers`)."""
+    target = search.target
     factor, best = SHARE_START, None
     low, high = 0.0, np.inf  # largest share that passed or cannot win; smallest that failed
     for _ in range(SHARE_ATTEMPTS):
