@@ -99,3 +99,32 @@ def test_many_times_between_few_keys_are_the_bits_of_each_pair() -> None:
     u = (t - times[k]) / (times[k + 1] - times[k])
     pairs = interpolate("rotation", keys[k], keys[k + 1], u)
     np.testing.assert_array_equal(sample(sampler, t), pairs)
+
+
+def test_stacked_samplers_are_each_sampler_in_its_slot_or_columns() -> None:
+    """Samplers sampled together (same key times) or alone land where `unpack` reads each
+    one, with the values `sample` gives it alone; a sampler of the layout missing is an
+    error, not columns left unset."""
+    from gltf_framecull.anim.sample import Channel
+    from gltf_framecull.anim.stack import ChannelStack
+
+    times, other_times = np.array([0.0, 1.0, 2.0]), np.array([0.0, 2.0])
+    samplers = {
+        0: Sampler(times, np.array([z_rotation(0), z_rotation(90), z_rotation(180)]),
+                   "LINEAR", "rotation"),
+        1: Sampler(times, np.array([[0.0, 0, 0], [1, 2, 3], [2, 4, 6]]), "LINEAR", "translation"),
+        2: Sampler(times, np.array([z_rotation(10), z_rotation(20), z_rotation(40)]),
+                   "LINEAR", "rotation"),
+        3: Sampler(other_times, np.array([[1.0, 1, 1], [3, 3, 3]]), "LINEAR", "scale"),
+        4: Sampler(times, np.array([[0.0, 1], [1, 0], [0.5, 0.5]]), "STEP", "weights"),
+    }
+    nodes = {0: 0, 1: 0, 2: 1, 3: 1, 4: 2}
+    chans = [Channel(i, nodes[i], s.path) for i, s in samplers.items()]
+    gltf = {"nodes": [{}, {}, {"mesh": 0}], "meshes": [{"primitives": [], "weights": [0, 0]}]}
+    stack = ChannelStack.of(gltf, samplers, chans)
+    t = np.array([0.0, 0.25, 0.5, 1.5, 2.0])
+    unpacked = stack.unpack(stack.sample(samplers, t))
+    for index, sampler in samplers.items():
+        np.testing.assert_array_equal(unpacked[index], sample(sampler, t))
+    with pytest.raises(KeyError):
+        stack.sample({i: s for i, s in samplers.items() if i != 3}, t)

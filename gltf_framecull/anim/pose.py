@@ -78,8 +78,9 @@ def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray]
 
 
 def joint_positions(world: np.ndarray, joints: np.ndarray) -> np.ndarray:
-    """World positions [F, J, 3] of the nodes `joints` [J]."""
-    return world[:, joints][..., :3, 3]
+    """World positions [F, J, 3] of the nodes `joints` [J] (the translation columns, taken
+    before the joints are gathered: a tenth of the bytes of whole matrices)."""
+    return world[:, :, :3, 3][:, joints]
 
 
 def skin_joints(gltf: dict[str, Any]) -> np.ndarray:

@@ -122,27 +122,33 @@ class ChannelStack:
         self, samplers: Mapping[int, Sampler], t: np.ndarray, renormalize: bool = True
     ) -> Stacked:
         """Every sampler at times t [R] (s): samplers with the same key times and
-        interpolation evaluated in one call of `sample` (renormalize: see `sample`)."""
+        interpolation evaluated in one call of `sample`, each group's result [R, Σ C] put
+        in its slots or columns at once (renormalize: see `sample`)."""
+        missing = [i for i in (*self.rotations, *self.others) if i not in samplers]
+        if missing:
+            raise KeyError(f"samplers {missing} of the layout not given")
         groups: dict[tuple, list[int]] = {}
         for index, sampler in samplers.items():
-            key = (sampler.interpolation, sampler.path == "rotation", sampler.times.tobytes())
-            groups.setdefault(key, []).append(index)
-        values: dict[int, np.ndarray] = {}
-        for members in groups.values():
+            if index in self.slot or index in self.columns:  # others are not laid out
+                key = (sampler.interpolation, index in self.slot, sampler.times.tobytes())
+                groups.setdefault(key, []).append(index)
+        rows = np.asarray(t).size
+        stacked = Stacked(np.empty((rows, len(self.rotations), 4)), np.empty((rows, self.width)))
+        for (_, turning, _), members in groups.items():
             first = samplers[members[0]]
-            if len(members) == 1:
-                values[members[0]] = sample(first, t, renormalize)
-                continue
-            joined = Sampler(
-                first.times,
-                np.concatenate([samplers[i].values for i in members], axis=-1),
-                first.interpolation,
-                first.path,
-            )
+            joined = first
+            if len(members) > 1:
+                values = np.concatenate([samplers[i].values for i in members], axis=-1)
+                joined = Sampler(first.times, values, first.interpolation, first.path)
             result = sample(joined, t, renormalize)
-            ends = np.cumsum([samplers[i].key_values.shape[-1] for i in members])
-            values.update(zip(members, np.split(result, ends[:-1], axis=1), strict=True))
-        return self.pack(values, np.asarray(t).size)
+            if turning:
+                slots = [self.slot[i] for i in members]
+                stacked.rotation[:, slots] = result.reshape(rows, len(members), 4)
+            else:
+                spans = [self.columns[i] for i in members]
+                columns = np.concatenate([np.arange(c.start, c.stop) for c in spans])
+                stacked.other[:, columns] = result
+        return stacked
 
     def local(self, stacked: Stacked) -> LocalTransforms:
         """Local T/R/S of every node [R, N, ·] and the animated morph weights {node: [R, M]}."""

@@ -60,8 +60,10 @@ class BonePoints:
         return self.nodes.size
 
     def matrices(self, world: np.ndarray) -> np.ndarray:
-        """The bones' matrices [R, B, 3, 4] at world node matrices [R, N, 4, 4]."""
-        return world[:, self.nodes, :3, :]
+        """The bones' matrices [R, B, 3, 4] at world node matrices [R, N, 4, 4] (gathered
+        as rows of 12 floats: numpy copies those whole, 3 × 4 blocks element by element)."""
+        rows, nodes = world.shape[:2]
+        return world.reshape(rows, nodes, 16)[:, self.nodes, :12].reshape(rows, -1, 3, 4)
 
 
 def monomials(points: np.ndarray) -> np.ndarray:
