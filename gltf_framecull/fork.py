@@ -72,6 +72,22 @@ def _forkable() -> bool:
     return process is None or process.parent_process() is None
 
 
+def small_pages() -> None:
+    """Put numpy's new large arrays on ordinary 4 KiB pages, not transparent huge pages (the
+    command line calls it; a library leaves the process's setting alone). After a fork,
+    every page this process or a copy writes is copied first, and numpy asks for huge
+    pages on arrays from 4 MiB: each first write then copies 2 MiB. Measured on the
+    100-joint × 10,000-frame clip, 4 alternating runs on 2 cores: 9.5–12.0 s against
+    11.5–15.5 s, 1.5 s less kernel time; no difference without forks, none beyond noise on
+    the shared fixtures."""
+    import numpy as np
+
+    core = getattr(np, "_core", None) or getattr(np, "core", None)
+    setter = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
+    if setter is not None:
+        setter(False)
+
+
 def _runs(weights: Sequence[float], count: int) -> list[range]:
     """`count` runs of consecutive indices of `weights` (count ≤ len(weights)), each about
     an equal share of their sum, none empty."""

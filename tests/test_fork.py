@@ -223,3 +223,14 @@ def test_per_channel_search_made_ahead_writes_the_same_bytes(
         assert any(taken) == ahead
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
+
+
+def test_the_command_line_puts_numpy_arrays_on_small_pages(capsys, synthetic, tmp_path) -> None:
+    setter = np._core.multiarray._set_madvise_hugepage
+    before = setter(True)  # huge pages on, as numpy starts where the kernel offers them
+    try:
+        code, lines = run(capsys, synthetic / "chain.glb", tmp_path / "out.glb")
+        assert code == 0, lines
+        assert setter(True) is False  # the run turned them off
+    finally:
+        setter(before)

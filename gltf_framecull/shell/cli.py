@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
+from ..fork import small_pages
 from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_text
 from ..pipeline import cull
 from ..results import Report, RunStatus
@@ -290,6 +291,7 @@ def _single(args: argparse.Namespace, options: Options) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    small_pages()
     parser = build_parser()
     args = parser.parse_intermixed_args(argv)
     options = _options(parser, args)
