@@ -26,7 +26,7 @@ from ..measure.evaluator import AnimationEvaluator
 from ..measure.metrics import Poser
 from ..options import Options
 from .hold import held_values
-from .share import per_channel_samplers, sampler_bytes, speculate
+from .share import per_channel_samplers, sampler_bytes, share_search, speculate
 from .state import (
     SELECTION_MARGIN,
     AnimationPlan,
@@ -224,19 +224,19 @@ def _plan_within_bound(
     keys = options.keys
     # with keys "auto", the per-channel search begins on another core while the shared
     # frames are selected (it needs their bytes only to end early)
+    search = None
+    if keys != "shared":
+        search = share_search(asset, plan, geometry, rank, evaluator, bound)
     keyed = sum(s.times.size for s in samplers.values())
-    pays = keys == "auto" and keyed >= AHEAD_MIN_KEYS
-    with ahead(
-        lambda record: speculate(asset, plan, geometry, rank, evaluator, bound, record), pays
-    ) as made:
+    pays = search is not None and keys == "auto" and keyed >= AHEAD_MIN_KEYS
+    with ahead(lambda record: speculate(search, record), pays) as made:
         if keys != "per-channel":
             _select_shared(asset, plan, evaluator, rank, limit, options.exact_keys)
-        if keys != "shared":
-            beat = None
+        if search is not None:
             if keys != "per-channel":
-                beat = sampler_bytes(new_samplers(asset, plan, True))
-            own = per_channel_samplers(
-                asset, plan, geometry, rank, evaluator, bound, beat, made.get
-            )
+                search.beat_bytes = sampler_bytes(new_samplers(asset, plan, True))
+            search.known = made.get
+            own = per_channel_samplers(search)
+            beat = search.beat_bytes
             if own is not None and (beat is None or sampler_bytes(own) < beat):
                 plan.per_channel = own

@@ -171,64 +171,39 @@ class ShareSearch:
         return self.beat_bytes is not None and sampler_bytes(new) >= self.beat_bytes
 
 
-def per_channel_samplers(
+def share_search(
     asset: Asset,
     plan: AnimationPlan,
     geometry: Geometry,
     rank: np.ndarray,
     evaluator: AnimationEvaluator,
     bound: float,
-    beat_bytes: int | None = None,
-    known: Callable[[float], Attempt | None] | None = None,
-) -> dict[int, NewSampler] | None:
+) -> ShareSearch:
+    """One animation's share search, its fixed part made (the lossless samplers and the
+    curves, which depend on neither the shared frames nor the share), measured against the
+    bound × SELECTION_MARGIN; `beat_bytes` and `known` are set when they are known."""
+    lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
+    groups = channel_curves(asset, plan, geometry, rank, lossless)
+    return ShareSearch(plan, evaluator, bound * SELECTION_MARGIN, None, lossless, groups)
+
+
+def speculate(search: ShareSearch, record: Callable[[float, Attempt], None]) -> None:
+    """The search as it goes before `beat_bytes` is known (no attempt loses), `record`ing
+    every attempt: run in a forked copy while the shared frames are selected, so that
+    `per_channel_samplers` then finds the attempts its search makes made already (the same
+    ones, up to where the byte count first ends it). It sets `record` on its own copy."""
+    search.record = record
+    per_channel_samplers(search)
+
+
+def per_channel_samplers(search: ShareSearch) -> dict[int, NewSampler] | None:
     """Per-channel keys within the bound, re-measured on the probes (None: none found, or
     none that writes fewer than `beat_bytes` bytes). See the module docstring; going down,
     and halfway, an attempt that does not beat `beat_bytes` is not measured: going down it
     ends the search (smaller shares only keep more keys) but for the attempt halfway up to
     the failing share. An attempt that does not beat it and is not far enough within the
-    bound to try a larger share ends the search too. `known`: attempts made ahead
-    (`speculate`), taken instead of made again."""
-    return _search(_share_search(asset, plan, geometry, rank, evaluator, bound, beat_bytes, known))
-
-
-def speculate(
-    asset: Asset,
-    plan: AnimationPlan,
-    geometry: Geometry,
-    rank: np.ndarray,
-    evaluator: AnimationEvaluator,
-    bound: float,
-    record: Callable[[float, Attempt], None],
-) -> None:
-    """The share search as it goes before `beat_bytes` is known (no attempt loses),
-    `record`ing every attempt: run in another process while the shared frames are selected,
-    so that `per_channel_samplers` then finds the attempts its search makes made already
-    (the same ones, up to where the byte count first ends it)."""
-    search = _share_search(asset, plan, geometry, rank, evaluator, bound, None, None)
-    search.record = record
-    _search(search)
-
-
-def _share_search(
-    asset: Asset,
-    plan: AnimationPlan,
-    geometry: Geometry,
-    rank: np.ndarray,
-    evaluator: AnimationEvaluator,
-    bound: float,
-    beat_bytes: int | None,
-    known: Callable[[float], Attempt | None] | None,
-) -> ShareSearch:
-    """The search's fixed part: the lossless samplers and the curves, measured against the
-    bound × SELECTION_MARGIN."""
-    lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
-    groups = channel_curves(asset, plan, geometry, rank, lossless)
-    target = bound * SELECTION_MARGIN
-    return ShareSearch(plan, evaluator, target, beat_bytes, lossless, groups, known)
-
-
-def _search(search: ShareSearch) -> dict[int, NewSampler] | None:
-    """The share search of the module docstring (see `per_channel_samplers`)."""
+    bound to try a larger share ends the search too. Attempts `known` (made ahead by
+    `speculate`) are taken instead of made again."""
     target = search.target
     factor, best = SHARE_START, None
     low, high = 0.0, np.inf  # largest share that passed or cannot win; smallest that failed
