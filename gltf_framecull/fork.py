@@ -50,7 +50,10 @@ _ahead: set[Ahead] = set()  # this process's `ahead` copies
 
 
 def _free_cores() -> int:
-    """The cores that no copy of this process works on now."""
+    """The cores that no copy of this process works on now (in a copy: its own one; the
+    copies it may have inherited in `_ahead` are not its children)."""
+    if _in_copy:
+        return 1
     return cores() - _lent - sum(a.running() for a in _ahead)
 
 
@@ -78,8 +81,8 @@ def small_pages() -> None:
     every page this process or a copy writes is copied first, and numpy asks for huge
     pages on arrays from 4 MiB: each first write then copies 2 MiB. Measured on the
     100-joint × 10,000-frame clip, 4 alternating runs on 2 cores: 9.5–12.0 s against
-    11.5–15.5 s, 1.5 s less kernel time; no difference without forks, none beyond noise on
-    the shared fixtures."""
+    11.5–15.5 s, 1.6 s less kernel time on average; no difference without forks (3 runs
+    each), none beyond noise on jumps, Knight and the spider (5 runs each)."""
     import numpy as np
 
     core = getattr(np, "_core", None) or getattr(np, "core", None)

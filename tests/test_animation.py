@@ -102,9 +102,9 @@ def test_many_times_between_few_keys_are_the_bits_of_each_pair() -> None:
 
 
 def test_stacked_samplers_are_each_sampler_in_its_slot_or_columns() -> None:
-    """Samplers sampled together (same key times) or alone land where `unpack` reads each
-    one, with the values `sample` gives it alone; a sampler of the layout missing is an
-    error, not columns left unset."""
+    """Samplers sampled together (same key times) or alone land in their own slot or
+    columns, with the values `sample` gives each alone, as `pack` lays them out; a sampler
+    of the layout missing is an error, not columns left unset."""
     from gltf_framecull.anim.sample import Channel
     from gltf_framecull.anim.stack import ChannelStack
 
@@ -123,8 +123,15 @@ def test_stacked_samplers_are_each_sampler_in_its_slot_or_columns() -> None:
     gltf = {"nodes": [{}, {}, {"mesh": 0}], "meshes": [{"primitives": [], "weights": [0, 0]}]}
     stack = ChannelStack.of(gltf, samplers, chans)
     t = np.array([0.0, 0.25, 0.5, 1.5, 2.0])
-    unpacked = stack.unpack(stack.sample(samplers, t))
+    stacked = stack.sample(samplers, t)
     for index, sampler in samplers.items():
-        np.testing.assert_array_equal(unpacked[index], sample(sampler, t))
+        if index in stack.slot:
+            found = stacked.rotation[:, stack.slot[index]]
+        else:
+            found = stacked.other[:, stack.columns[index]]
+        np.testing.assert_array_equal(found, sample(sampler, t))
+    laid = stack.pack({i: sample(s, t) for i, s in samplers.items()}, t.size)
+    np.testing.assert_array_equal(laid.rotation, stacked.rotation)
+    np.testing.assert_array_equal(laid.other, stacked.other)
     with pytest.raises(KeyError):
         stack.sample({i: s for i, s in samplers.items() if i != 3}, t)

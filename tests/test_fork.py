@@ -234,3 +234,20 @@ def test_the_command_line_puts_numpy_arrays_on_small_pages(capsys, synthetic, tm
         assert setter(True) is False  # the run turned them off
     finally:
         setter(before)
+
+
+def _free_cores_here(item: int) -> tuple[int, int]:
+    return fork._free_cores(), os.getpid()
+
+
+def test_a_copy_counts_its_own_core_not_the_ahead_copies_it_inherited(monkeypatch) -> None:
+    """With 3 cores, a `spread` copy forked while an `ahead` copy works inherits the record
+    of that copy, which is not its child: it still answers, in the copy."""
+    monkeypatch.setattr(fork, "cores", lambda: 3)
+    with (
+        fork.ahead(_work_long, True) as made,
+        fork.spread(_free_cores_here, [0, 1], True) as result,
+    ):
+        assert made.running()
+        free, pid = result(1)
+    assert pid != os.getpid() and free == 1

@@ -104,19 +104,10 @@ class ChannelStack:
 
     def pack(self, values: Mapping[int, np.ndarray], rows: int) -> Stacked:
         """Per-sampler values {index: [R, C]} laid out side by side."""
-        rotation = np.empty((rows, len(self.rotations), 4))
-        other = np.empty((rows, self.width))
-        for index, k in self.slot.items():
-            rotation[:, k] = values[index]
-        for index, columns in self.columns.items():
-            other[:, columns] = values[index]
-        return Stacked(rotation, other)
-
-    def unpack(self, stacked: Stacked) -> dict[int, np.ndarray]:
-        """The values of each sampler {index: [R, C]} (views into `stacked`)."""
-        values = {index: stacked.rotation[:, k] for index, k in self.slot.items()}
-        values.update({index: stacked.other[:, c] for index, c in self.columns.items()})
-        return values
+        stacked = self._empty(rows)
+        for index in (*self.rotations, *self.others):
+            self._place(stacked, [index], values[index])
+        return stacked
 
     def sample(
         self, samplers: Mapping[int, Sampler], t: np.ndarray, renormalize: bool = True
@@ -132,23 +123,29 @@ class ChannelStack:
             if index in self.slot or index in self.columns:  # others are not laid out
                 key = (sampler.interpolation, index in self.slot, sampler.times.tobytes())
                 groups.setdefault(key, []).append(index)
-        rows = np.asarray(t).size
-        stacked = Stacked(np.empty((rows, len(self.rotations), 4)), np.empty((rows, self.width)))
-        for (_, turning, _), members in groups.items():
+        stacked = self._empty(np.asarray(t).size)
+        for members in groups.values():
             first = samplers[members[0]]
             joined = first
             if len(members) > 1:
                 values = np.concatenate([samplers[i].values for i in members], axis=-1)
                 joined = Sampler(first.times, values, first.interpolation, first.path)
-            result = sample(joined, t, renormalize)
-            if turning:
-                slots = [self.slot[i] for i in members]
-                stacked.rotation[:, slots] = result.reshape(rows, len(members), 4)
-            else:
-                spans = [self.columns[i] for i in members]
-                columns = np.concatenate([np.arange(c.start, c.stop) for c in spans])
-                stacked.other[:, columns] = result
+            self._place(stacked, members, sample(joined, t, renormalize))
         return stacked
+
+    def _empty(self, rows: int) -> Stacked:
+        """Room for every sampler's values at `rows` rows (unset)."""
+        return Stacked(np.empty((rows, len(self.rotations), 4)), np.empty((rows, self.width)))
+
+    def _place(self, stacked: Stacked, members: list[int], values: np.ndarray) -> None:
+        """Put the values [R, Σ C] of samplers `members` (all rotations, or none), side by
+        side in that order, into their slots or columns of `stacked`, in one assignment."""
+        if members[0] in self.slot:
+            slots = [self.slot[i] for i in members]
+            stacked.rotation[:, slots] = values.reshape(stacked.rows, len(members), 4)
+        else:
+            spans = [self.columns[i] for i in members]
+            stacked.other[:, np.concatenate([np.arange(c.start, c.stop) for c in spans])] = values
 
     def local(self, stacked: Stacked) -> LocalTransforms:
         """Local T/R/S of every node [R, N, ·] and the animated morph weights {node: [R, M]}."""

@@ -49,10 +49,10 @@ FIT_MIN_FRAMES = 100
 # After a repair, the rows re-measured: those within this many kept keys of a change.
 FIT_REACH = 12
 # Key times of an animation's samplers from which the per-channel search is begun in a
-# forked copy (`fork.ahead`). Measured, best of 9 alternating runs: the mocap clips of
-# 38,000–93,000 keys took 9–14% less time; a run clip of 5,536 and the spider of 6,518
-# about 5% more (the copy's start and the pages it makes this process copy cost more than
-# the per-channel search it saves there).
+# forked copy (`fork.ahead`). Measured, alternating runs: the mocap clips of 38,000–93,000
+# keys took 10–14% less time (best of 3); a run clip of 5,536 and the spider of 6,518 4–6%
+# more (best of 9: the copy's start and the pages it makes this process copy cost more
+# than the per-channel search it saves there).
 AHEAD_MIN_KEYS = 20_000
 
 
@@ -228,7 +228,7 @@ def _plan_within_bound(
     if keys != "shared":
         search = share_search(asset, plan, geometry, rank, evaluator, bound)
     keyed = sum(s.times.size for s in samplers.values())
-    pays = search is not None and keys == "auto" and keyed >= AHEAD_MIN_KEYS
+    pays = keys == "auto" and keyed >= AHEAD_MIN_KEYS
     with ahead(lambda record: speculate(search, record), pays) as made:
         if keys != "per-channel":
             _select_shared(asset, plan, evaluator, rank, limit, options.exact_keys)
