@@ -1,7 +1,5 @@
 """`python -m gltf_framecull` runs the command line."""
 
-import sys
+from .shell.cli import console
 
-from .shell.cli import main
-
-sys.exit(main())
+console()

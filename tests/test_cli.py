@@ -153,6 +153,19 @@ def test_bad_flags_exit_2_with_one_line(flags: list[str], synthetic: Path, tmp_p
     assert not out.exists()
 
 
+def test_help_is_printed_whole_and_exits_0(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command ends the process itself (no interpreter teardown) once its output is
+    flushed: the whole help text arrives through the pipe, with argparse's exit code."""
+    from gltf_framecull.shell.cli import build_parser
+
+    monkeypatch.setenv("COLUMNS", "100")
+    monkeypatch.delenv("PYTHONUNBUFFERED", raising=False)  # stdout block-buffered in a pipe
+    done = run("--help")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == build_parser().format_help()
+    assert len(done.stdout) > 4096  # more than one write of a pipe's buffered stdout
+
+
 def test_bad_output_extension(synthetic: Path, tmp_path: Path) -> None:
     done = run(synthetic / "chain.glb", tmp_path / "out.fbx")
     assert done.returncode == 2 and "out.fbx" in done.stderr
