@@ -35,10 +35,13 @@ from ..anim.pose import runs
 from ..gltf.scene import depth_levels
 
 VIRTUAL_DISTANCE_REL = 0.02  # a camera's or light's axes: of the model's rest diagonal
-# Hulls from this many points of one skin (vertex-joint pairs) or one rigid mesh: below it,
-# measuring every point costs less than importing Qhull (0.4 s) and hulling (see
-# docs/method.md); the bound is the same either way, hulls only drop interior points.
-HULL_FROM_POINTS = 20_000
+# Hulls from this many points of one skin (vertex-joint pairs) or one rigid mesh. Importing
+# Qhull (scipy.spatial) alone takes 0.25-0.4 s; measured on the largest skins we have, the
+# evaluation of the points a hull drops costs less: Adventurer (25,803 pairs: 6,448 points,
+# 2,144 hulled) and the 100-joint × 10,000-frame clip (4,013 points, 1,680 hulled, when
+# hulled) ran no faster with hulls even with Qhull already imported, and wrote the same
+# bytes. The bound is the same either way: hulls only drop interior points.
+HULL_FROM_POINTS = 100_000
 FLAT_REL = 1e-9  # a point set thinner than this × its extent is flat (hull in its plane)
 
 
