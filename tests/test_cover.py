@@ -16,10 +16,12 @@ from gltf_framecull import cull
 from gltf_framecull.gltf.scene import input_counts
 from gltf_framecull.measure.cover import (
     below_mask,
+    distinct_morphing,
     hull_indices,
     joint_hull_sets,
     reach_below,
 )
+from gltf_framecull.measure.probes import MeshPoints, Probes, mesh_positions
 
 
 def test_the_hull_of_a_cube_with_points_inside_is_its_corners() -> None:
@@ -68,6 +70,45 @@ def test_hull_points_bound_every_blended_vertex() -> None:
         assert exact <= bound * (1 + 1e-12)
     alone = [np.linalg.norm((maps[joints[v, 0]] @ np.r_[positions[v], 1.0])[:3]) for v in range(50)]
     assert max(alone) <= bound * (1 + 1e-12)
+
+
+def test_morphing_vertices_that_move_alike_are_measured_once() -> None:
+    """Two morphing primitives of one skinned node become one point set holding each
+    distinct (position, morph offsets, influences) row once; copies that differ in any of
+    them stay. Posed with random joint matrices and morph weights, the set of posed points
+    is the set of every original vertex's posed point (so the largest error is the same)."""
+    rng = np.random.default_rng(3)
+    base = rng.normal(size=(30, 3))
+    deltas = rng.normal(size=(2, 30, 3))
+    joints = rng.integers(0, 4, size=(30, 2))
+    weights = rng.dirichlet([1.0, 1.0], size=30)
+    copies = np.r_[np.arange(30), np.arange(10)]  # 10 seam copies of the first 10 vertices
+    first = MeshPoints(5, 0, 0, base[copies], deltas[:, copies], 0, joints[copies], weights[copies])
+    other_deltas = deltas[:, :12].copy()
+    other_deltas[1, 11] += 0.5  # vertex 11 again, but another morph offset: kept
+    other_weights = weights[:12].copy()
+    other_weights[10] = [0.25, 0.75]  # vertex 10 again, with other weights: kept
+    second = MeshPoints(5, 0, 1, base[:12], other_deltas, 0, joints[:12], other_weights)
+
+    (merged,) = distinct_morphing([first, second])
+
+    def rows(m: MeshPoints) -> set[tuple]:
+        flat = np.swapaxes(m.morph_deltas, 0, 1).reshape(len(m.positions), -1)
+        return set(map(tuple, np.concatenate([m.positions, flat, m.joints, m.weights], axis=1)))
+
+    assert rows(merged) == rows(first) | rows(second)
+    assert len(merged.positions) == len(rows(merged)) == 32  # 40 + 12 vertices, 32 distinct
+    probes = Probes([merged], inverse_binds={0: np.tile(np.eye(4), (4, 1, 1))},
+                    skin_joints={0: np.arange(4)}, animated_weights=frozenset({5}))  # fmt: skip
+    world = np.tile(np.eye(4), (3, 6, 1, 1))
+    world[:, :4, :3, :] += rng.normal(0.0, 0.3, size=(3, 4, 3, 4))
+    morph = {5: rng.uniform(0.0, 1.0, size=(3, 2))}
+    posed = mesh_positions(probes, merged, world, morph)
+    every = np.concatenate([mesh_positions(probes, m, world, morph) for m in (first, second)], 1)
+    for t in range(3):
+        assert {tuple(p) for p in np.round(posed[t], 12)} == {
+            tuple(p) for p in np.round(every[t], 12)
+        }
 
 
 def test_reach_and_what_hangs_below() -> None:

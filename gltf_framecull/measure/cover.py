@@ -15,7 +15,8 @@ k influences is at most S_k times the largest |D_k h| over the hull vertices h o
 vertex weighted to one joint alone at a hull vertex, and conservative where weights blend.
 A mesh without a skin moves by one affine map (its node's world matrix): the hull of its
 vertices bounds all of them exactly. Meshes whose morph targets are animated or weighted are
-measured on every vertex (`build_probes`): their points move with the weights.
+measured on every vertex (`build_probes`), since their points move with the weights; of
+vertices equal in position, morph offsets and influences, on one (`distinct_morphing`).
 
 Virtual points (after ACL's) stand for what has no geometry to measure: a node without a
 mesh whose subtree holds no measured vertex (a bone end, an attachment point, a camera, a
@@ -27,12 +28,16 @@ is never invisible; a leaf has its origin only, unless it carries a camera or a 
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..anim.pose import runs
 from ..gltf.scene import depth_levels
+
+if TYPE_CHECKING:
+    from .probes import MeshPoints
 
 VIRTUAL_DISTANCE_REL = 0.02  # a camera's or light's axes: of the model's rest diagonal
 # Hulls from this many points of one skin (vertex-joint pairs) or one rigid mesh. Importing
@@ -72,7 +77,8 @@ def hull_indices(points: np.ndarray) -> np.ndarray:
 
 
 def distinct_points(points: np.ndarray) -> np.ndarray:
-    """Indices [U] of the first of each distinct point of points [V, 3] (seams, welds)."""
+    """Indices [U], in order, of the first of each distinct row of points [V, C] (seams,
+    welds)."""
     return np.sort(np.unique(points, axis=0, return_index=True)[1])
 
 
@@ -103,6 +109,45 @@ def joint_hull_sets(
         kept = members[extreme_points(positions[members], hulled)]
         found.append((int(owners[start]), positions[kept], float(sums[members].max())))
     return found
+
+
+def distinct_morphing(meshes: list[MeshPoints]) -> list[MeshPoints]:
+    """The morphing primitives of one node (one skin, as many targets) as one point set, each
+    distinct vertex once: vertices equal in position, morph offsets and influences (copies
+    at UV seams and hard edges) move alike at every instant, so one measures them all."""
+    groups: dict[tuple, list[MeshPoints]] = {}
+    for mesh in meshes:
+        groups.setdefault((mesh.node, mesh.skin, mesh.morph_deltas.shape[0]), []).append(mesh)
+    found = []
+    for group in groups.values():
+        positions = np.concatenate([m.positions for m in group])
+        deltas = np.concatenate([m.morph_deltas for m in group], axis=1)  # [M, V, 3]
+        columns = [positions, np.swapaxes(deltas, 0, 1).reshape(positions.shape[0], -1)]
+        joints = weights = None
+        if group[0].skin is not None:
+            width = max(m.joints.shape[1] for m in group)
+            joints = np.concatenate([padded(m.joints, width) for m in group])
+            weights = np.concatenate([padded(m.weights, width) for m in group])
+            columns += [joints, weights]
+        keep = distinct_points(np.concatenate(columns, axis=1))
+        first, many = group[0], len(group) > 1
+        found.append(
+            replace(
+                first,
+                mesh=-1 if many else first.mesh,
+                primitive=-1 if many else first.primitive,
+                positions=positions[keep],
+                morph_deltas=deltas[:, keep],
+                joints=None if joints is None else joints[keep],
+                weights=None if weights is None else weights[keep],
+            )
+        )
+    return found
+
+
+def padded(values: np.ndarray, width: int) -> np.ndarray:
+    """[V, K] values padded with zero columns to [V, width]."""
+    return np.pad(values, ((0, 0), (0, width - values.shape[1])))
 
 
 def reach_below(parents: np.ndarray, rest_world: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@
 
 No vertex is left out: the vertices of a mesh that does not morph are stood for by their
 convex hull points, per skin joint, which bound the error of every one of them
-(measure/cover.py); morphing meshes are measured on every vertex.
+(measure/cover.py); morphing meshes are measured on every distinct vertex.
 """
 
 from __future__ import annotations
@@ -31,8 +31,10 @@ if TYPE_CHECKING:
 from .cover import (
     HULL_FROM_POINTS,
     below_mask,
+    distinct_morphing,
     extreme_points,
     joint_hull_sets,
+    padded,
     reach_below,
     virtual_offsets,
 )
@@ -101,8 +103,6 @@ class Probes:
         )
 
     animated_weights: frozenset[int] = frozenset()
-
-
 
 
 def mesh_points(asset: Asset) -> list[MeshPoints]:
@@ -187,9 +187,10 @@ def build_probes(
 
 
 def _covering_points(probes: Probes) -> list[MeshPoints]:
-    """Morphing meshes as they are; every other skinned mesh of one skin as the hull points
-    of each joint's vertices (one point set per skin); each rigid mesh by its hull."""
-    found = list(probes.morphed_meshes())
+    """Morphing meshes by their distinct vertices (`distinct_morphing`); every other
+    skinned mesh of one skin as the hull points of each joint's vertices (one point set per
+    skin); each rigid mesh by its hull."""
+    found = distinct_morphing(probes.morphed_meshes())
     by_skin: dict[int, list[MeshPoints]] = {}
     for mesh in probes.static_meshes():
         if mesh.skin is None:
@@ -199,8 +200,8 @@ def _covering_points(probes: Probes) -> list[MeshPoints]:
             by_skin.setdefault(mesh.skin, []).append(mesh)
     for skin, meshes in by_skin.items():
         width = max(m.joints.shape[1] for m in meshes)
-        joints = np.concatenate([_padded(m.joints, width) for m in meshes])
-        weights = np.concatenate([_padded(m.weights, width) for m in meshes])
+        joints = np.concatenate([padded(m.joints, width) for m in meshes])
+        weights = np.concatenate([padded(m.weights, width) for m in meshes])
         positions = np.concatenate([m.positions for m in meshes])
         sets = joint_hull_sets(joints, weights, positions, probes.skin_joints[skin].size)
         if not sets:
@@ -211,11 +212,6 @@ def _covering_points(probes: Probes) -> list[MeshPoints]:
         first = meshes[0]
         found.append(MeshPoints(first.node, -1, -1, points, None, skin, hull_joints, hull_weights))
     return found
-
-
-def _padded(values: np.ndarray, width: int) -> np.ndarray:
-    """[V, K] values padded with zero columns to [V, width]."""
-    return np.pad(values, ((0, 0), (0, width - values.shape[1])))
 
 
 def _bare_nodes(
