@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from collections import Counter
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ..anim.rewrite import (
     AccessorWriter,
@@ -18,8 +19,10 @@ from ..gltf.compress import Compression, regroup_animation
 from ..gltf.document import Asset
 from ..gltf.prune import hidden_reference_extensions, repack
 from ..gltf.scene import animation_targets
-from ..mesh import Decimation
 from ..plan.state import AnimationPlan, new_samplers
+
+if TYPE_CHECKING:
+    from ..mesh import Decimation
 
 
 @dataclass

@@ -11,7 +11,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid
@@ -26,7 +26,6 @@ from ..gltf.record import NO_RECORD, stamp
 from ..gltf.scene import input_counts, node_parents
 from ..measure.metrics import PointError, keep_poses, kept_poses, vertex_error
 from ..measure.probes import build_probes, model_size
-from ..mesh import Decimation, animated_poses, decimate_asset
 from ..options import Options
 from ..plan import perchannel
 from ..plan.planner import plan_animation
@@ -45,6 +44,9 @@ from .build import Built, build
 from .filters import choose_filters, refine_exponents, searches_filters
 from .magnitude import check_measurable
 from .passthrough import input_bytes
+
+if TYPE_CHECKING:  # the mesh stage is loaded only to decimate
+    from ..mesh import Decimation
 
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
 # With meshopt filters on the keys: the shares of the bound the frame selection is given
@@ -219,6 +221,8 @@ def decimate(run: Run) -> None:
     """Simplified primitives, when asked for (mesh/)."""
     if not run.options.decimating:
         return
+    from ..mesh import animated_poses, decimate_asset
+
     poses = animated_poses(run.original, run.geometry.parents, [p.index for p in run.plans])
     run.decimation = decimate_asset(
         run.original, run.options.decimate, run.options.decimate_error, poses

@@ -14,7 +14,6 @@ table is passed over. Flags on the command line override the file; a mode given 
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +40,8 @@ class Config:
 
 
 def _read(path: Path) -> dict[str, Any]:
+    import tomllib  # 3.6 ms to import: only where a configuration file is found
+
     try:
         with path.open("rb") as handle:
             return tomllib.load(handle)
