@@ -8,7 +8,10 @@ first.
 - `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
   of key sequences at many rows, each key normalized and each interval's arc taken once
   (anim/sample._slerp_keys): the same bits either way;
-- `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py).
+- `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py);
+- `interpolation_sums`, `tridiagonal`: the least-squares fit of keys (anim/fit.py): the
+  right-hand side of its normal equations in one pass over the frames, and a tridiagonal
+  system solved for many right-hand sides at once by the Thomas algorithm.
 
 Each takes and returns float64 arrays with the shapes given; they are made contiguous here,
 so the C code reads flat buffers. Every product sums its terms in index order, without fused
@@ -20,9 +23,11 @@ from __future__ import annotations
 import numpy as np
 
 from ._kernels import compose as _compose
+from ._kernels import interpolation_sums as _interpolation_sums
 from ._kernels import slerp_keys as _slerp_keys
 from ._kernels import slerp_pairs as _slerp_pairs
 from ._kernels import squared_reach as _squared_reach
+from ._kernels import tridiagonal as _tridiagonal
 from ._kernels import trs as _trs
 
 
@@ -95,4 +100,37 @@ def slerp_keys(keys: np.ndarray, interval: np.ndarray, u: np.ndarray) -> np.ndar
     count, width = keys.shape[:2]
     out = np.empty((interval.size, width, 4))
     _slerp_keys(_flat(keys), _flat(interval, np.int64), _flat(u), out, count, width)
+    return out
+
+
+def tridiagonal(
+    lower: np.ndarray, diagonal: np.ndarray, upper: np.ndarray, rhs: np.ndarray
+) -> np.ndarray:
+    """x [K, C] with lower[k] x[k − 1] + diagonal[k] x[k] + upper[k] x[k + 1] = rhs[k] for
+    every column (lower[0] and upper[K − 1] not read; K ≥ 1), by the Thomas algorithm:
+    elimination without pivoting, stable for symmetric positive definite or diagonally
+    dominant systems; a zero pivot elsewhere gives inf or NaN."""
+    count = diagonal.size
+    if lower.shape != (count,) or upper.shape != (count,) or rhs.ndim != 2 or not count:
+        raise ValueError(f"tridiagonal takes [K] × 3 and [K, C], not {diagonal.shape}, {rhs.shape}")
+    if rhs.shape[0] != count:
+        raise ValueError(f"rhs {rhs.shape} for {count} rows")
+    out = np.empty(rhs.shape)
+    _tridiagonal(_flat(lower), _flat(diagonal), _flat(upper), _flat(rhs), out, count, rhs.shape[1])
+    return out
+
+
+def interpolation_sums(
+    values: np.ndarray, segment: np.ndarray, u: np.ndarray, count: int
+) -> np.ndarray:
+    """[K, C] for values [F, C] at frames in segments segment [F] (0 ≤ segment ≤ K − 2) at
+    fractions u [F]: row k = Σ (1 − u_f) v_f over the frames of segment k + Σ u_f v_f over
+    those of segment k − 1, each sum in frame order (the products rounded, then added)."""
+    frames, width = values.shape
+    if segment.shape != (frames,) or u.shape != (frames,) or count < 2:
+        raise ValueError(f"interpolation_sums: {values.shape}, {segment.shape}, {u.shape}")
+    out = np.empty((count, width))
+    _interpolation_sums(
+        _flat(values), _flat(segment, np.int64), _flat(u), out, frames, width, count
+    )
     return out

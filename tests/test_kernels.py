@@ -87,6 +87,10 @@ def test_bad_calls_are_refused() -> None:
         kernels.trs(np.zeros((2, 3)), np.zeros((3, 4)), np.ones((2, 3)))
     with pytest.raises(ValueError):
         kernels.squared_reach(np.zeros((2, 3, 3, 4)), np.zeros((2, 4, 8)))  # 3 bones, 2 sets
+    with pytest.raises(ValueError):  # a segment past the last interval
+        kernels.interpolation_sums(np.zeros((3, 2)), np.array([0, 1, 2]), np.zeros(3), 3)
+    with pytest.raises(ValueError):
+        kernels.tridiagonal(np.zeros(3), np.ones(3), np.zeros(3), np.zeros((2, 1)))
     frozen = np.zeros((1, 2, 4, 4))
     frozen.flags.writeable = False
     with pytest.raises((ValueError, TypeError, BufferError)):
@@ -144,3 +148,34 @@ def test_slerp_keys_indexes_the_intervals() -> None:
         kernels.slerp_keys(keys, np.array([5]), np.array([0.5]))
     with pytest.raises(ValueError):
         kernels.slerp_keys(keys[:1], np.array([0]), np.array([0.5]))
+
+
+def test_interpolation_sums_by_hand_and_against_a_loop() -> None:
+    """Frames 0..3 in segments (0, 0, 1, 1) at fractions (0, 0.5, 0, 1), one column v = (1,
+    2, 3, 4): row 0 = 1·1 + 0.5·2 = 2, row 1 = (1·3 + 0·4) + (0·1 + 0.5·2) = 4, row 2 =
+    0·3 + 1·4 = 4. Then random data against a plain Python loop over the frames."""
+    got = kernels.interpolation_sums(
+        np.array([[1.0], [2.0], [3.0], [4.0]]), np.array([0, 0, 1, 1]),
+        np.array([0.0, 0.5, 0.0, 1.0]), 3,
+    )  # fmt: skip
+    np.testing.assert_array_equal(got, [[2.0], [4.0], [4.0]])
+    rng = np.random.default_rng(4)
+    values, u = rng.normal(size=(40, 3)), rng.uniform(size=40)
+    segment = np.sort(rng.integers(0, 6, size=40))
+    expected = np.zeros((7, 3))
+    for f in range(40):
+        expected[segment[f]] += (1 - u[f]) * values[f]
+        expected[segment[f] + 1] += u[f] * values[f]
+    np.testing.assert_allclose(kernels.interpolation_sums(values, segment, u, 7), expected)
+
+
+@pytest.mark.parametrize("count", [1, 2, 5, 300])
+def test_tridiagonal_against_a_dense_solve(count: int) -> None:
+    rng = np.random.default_rng(count)
+    lower, upper = rng.uniform(-1, 1, count), rng.uniform(-1, 1, count)
+    diagonal = np.abs(lower) + np.abs(upper) + rng.uniform(0.1, 1.0, count)
+    rhs = rng.normal(size=(count, 4))
+    dense = np.diag(diagonal) + np.diag(lower[1:], -1) + np.diag(upper[:-1], 1)
+    np.testing.assert_allclose(
+        kernels.tridiagonal(lower, diagonal, upper, rhs), np.linalg.solve(dense, rhs), atol=1e-12
+    )

@@ -9,8 +9,8 @@ least-squares fit of the piecewise-linear curve they span to the original values
     minimize Σ_f |(1 − u_f) x_a(f) + u_f x_b(f) − v_f|²,
 
 a and b the kept frames around frame f and u_f its fraction of the way (eq. 3). The normal
-equations are tridiagonal: one solve of [K, K] (`solve_tridiagonal`, parallel cyclic
-reduction) for every column of every sampler at once, since the samplers of an animation
+equations are tridiagonal: one solve of [K, K] (`solve_tridiagonal`, the Thomas algorithm)
+for every column of every sampler at once, since the samplers of an animation
 share the kept frames. The fit lowers the largest error by 12–31% on
 motion capture, so the selection may remove frames against a larger limit and the fitted
 keys still meet the bound (plan/planner.py; the bound itself is always re-measured on the
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import kernels
 from .quaternion import normalize, sign_continuous
 
 
@@ -71,11 +72,9 @@ def fit_keys(
     fixed = pinned[keys]
     diagonal = np.bincount(segment, (1 - u) ** 2, count) + np.bincount(segment + 1, u**2, count)
     upper = np.bincount(segment, u * (1 - u), count)[:-1]
-    # right-hand side [K, C]: Σ_f (1 − u_f) v_f on key a(f), Σ_f u_f v_f on key b(f); the
-    # frames of a span are contiguous, so one sum per span (the last frame is in the last)
-    rhs = np.zeros((count, values.shape[1]))
-    rhs[:-1] = np.add.reduceat((1 - u)[:, None] * values, keys[:-1], axis=0)
-    rhs[1:] += np.add.reduceat(u[:, None] * values, keys[:-1], axis=0)
+    # right-hand side [K, C]: Σ_f (1 − u_f) v_f on key a(f), Σ_f u_f v_f on key b(f), in
+    # one compiled pass over the frames
+    rhs = kernels.interpolation_sums(values, segment, u, count)
     # A pinned key is not an unknown: its row says x_k = v_k, and its known value moves
     # to the right-hand side of its neighbours' rows.
     known = values[keys]
@@ -96,28 +95,16 @@ def solve_tridiagonal(
     lower: np.ndarray, diagonal: np.ndarray, upper: np.ndarray, rhs: np.ndarray
 ) -> np.ndarray:
     """x [K, C] with lower[k] x[k − 1] + diagonal[k] x[k] + upper[k] x[k + 1] = rhs[k] [K, C]
-    (lower[0] and upper[K − 1] unused), by parallel cyclic reduction: each of ⌈log2 K⌉
-    vectorized steps folds every row's neighbours at distance s into it, s doubling, until
-    no row has any. Checked by its residual; where that is not small (a system far from
-    diagonally dominant), solved again by LAPACK's banded solver (scipy)."""
-    a, b, c = np.array(lower, float), np.array(diagonal, float), np.array(upper, float)
-    a[0], c[-1] = 0.0, 0.0
-    d = np.array(rhs, float)
-    count, step = b.size, 1
-    while step < count:
-        pad = np.zeros(step)
-        a_before, c_before = np.concatenate([pad, a[:-step]]), np.concatenate([pad, c[:-step]])
-        a_after, c_after = np.concatenate([a[step:], pad]), np.concatenate([c[step:], pad])
-        b_before = np.concatenate([pad + 1.0, b[:-step]])
-        b_after = np.concatenate([b[step:], pad + 1.0])
-        alpha, gamma = -a / b_before, -c / b_after
-        folded = d.copy()
-        folded[step:] += alpha[step:, None] * d[:-step]
-        folded[:-step] += gamma[:-step, None] * d[step:]
-        d = folded
-        a, b, c = alpha * a_before, b + alpha * c_before + gamma * a_after, gamma * c_after
-        step *= 2
-    x = d / b[:, None]
+    (lower[0] and upper[K − 1] unused), by the Thomas algorithm for every column at once
+    (compiled: kernels.tridiagonal), stable without pivoting on the fit's normal equations,
+    which are symmetric positive definite. Checked by its residual; where that is not small
+    (a system far from diagonally dominant), solved again by LAPACK's banded solver
+    (scipy), which pivots."""
+    x = kernels.tridiagonal(
+        np.asarray(lower, float), np.asarray(diagonal, float), np.asarray(upper, float),
+        np.asarray(rhs, float),
+    )  # fmt: skip
+    count = diagonal.size
     residual = diagonal[:, None] * x - rhs
     residual[1:] += lower[1:, None] * x[:-1]
     residual[:-1] += upper[:-1, None] * x[1:]
