@@ -14,7 +14,7 @@ import pytest
 from reference import vertex_error
 
 from gltf_framecull import cull
-from gltf_framecull.anim.fit import fit_keys, fit_samplers, solve_tridiagonal
+from gltf_framecull.anim.fit import fit_columns, fit_keys, fit_samplers, solve_tridiagonal
 from gltf_framecull.anim.quaternion import normalize
 from gltf_framecull.measure.evaluator import AnimationEvaluator
 from gltf_framecull.plan import planner
@@ -98,7 +98,7 @@ def test_fitted_rotations_are_unit_and_follow_the_shorter_way() -> None:
     kept = np.zeros(11, bool)
     kept[[0, 4, 10]] = True
     pinned = np.zeros(11, bool)
-    got = fit_samplers(frames, kept, pinned, {3: ("rotation", flipped)})[3]
+    got = fit_samplers(fit_columns(frames, {3: ("rotation", flipped)}), kept, pinned)[3]
     expected = normalize(fit_keys(frames, kept, pinned, smooth))
     np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0)
     np.testing.assert_allclose(np.abs(np.sum(got * expected, axis=1)), 1.0, atol=1e-12)

@@ -23,30 +23,44 @@ after; every fitted component stays within the original's range of that componen
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import kernels
 from .quaternion import normalize, sign_continuous
 
 
-def fit_samplers(
-    frames: np.ndarray,
-    kept: np.ndarray,
-    pinned: np.ndarray,
-    values: dict[int, tuple[str, np.ndarray]],
-) -> dict[int, np.ndarray]:
-    """Fitted keys [K, C] of every sampler {index: (path, values [F, C] at `frames`)} on
-    the kept frames, in one solve (`fit_keys`): rotations fitted sign-continuous and
-    normalized after."""
-    if not values:
+@dataclass(frozen=True)
+class FitColumns:
+    """What fitting the samplers {index: (path, values [F, C] at `frames`)} reads, prepared
+    once for every fit of them (`fit_columns`; the planner refits after each repair): the
+    rotations made sign-continuous, every column side by side [F, C], each column's range."""
+
+    frames: np.ndarray
+    samplers: dict[int, tuple[str, np.ndarray]]
+    columns: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+def fit_columns(frames: np.ndarray, values: dict[int, tuple[str, np.ndarray]]) -> FitColumns:
+    """The FitColumns of samplers {index: (path, values [F, C] at frames [F])}."""
+    parts = [sign_continuous(v) if path == "rotation" else v for path, v in values.values()]
+    columns = np.concatenate(parts, axis=1) if parts else np.zeros((frames.size, 0))
+    return FitColumns(frames, values, columns, columns.min(axis=0), columns.max(axis=0))
+
+
+def fit_samplers(fit: FitColumns, kept: np.ndarray, pinned: np.ndarray) -> dict[int, np.ndarray]:
+    """Fitted keys [K, C] of every sampler of `fit` on the kept frames, in one solve
+    (`fit_keys`): rotations fitted sign-continuous and normalized after."""
+    if not fit.samplers:
         return {}
-    columns = []
-    for path, v in values.values():
-        columns.append(sign_continuous(v) if path == "rotation" else v)
-    widths = np.cumsum([c.shape[1] for c in columns])[:-1]
-    fitted = np.split(fit_keys(frames, kept, pinned, np.concatenate(columns, axis=1)), widths, 1)
+    widths = np.cumsum([v.shape[1] for _, v in fit.samplers.values()])[:-1]
+    fitted = fit_keys(fit.frames, kept, pinned, fit.columns, (fit.low, fit.high))
     result = {}
-    for (index, (path, original)), keys in zip(values.items(), fitted, strict=True):
+    parts = np.split(fitted, widths, 1)
+    for (index, (path, original)), keys in zip(fit.samplers.items(), parts, strict=True):
         if path == "rotation":
             keys = normalize(keys)
             degenerate = ~np.any(keys, axis=1)  # a fit through zero: the key as it was
@@ -56,11 +70,16 @@ def fit_samplers(
 
 
 def fit_keys(
-    frames: np.ndarray, kept: np.ndarray, pinned: np.ndarray, values: np.ndarray
+    frames: np.ndarray,
+    kept: np.ndarray,
+    pinned: np.ndarray,
+    values: np.ndarray,
+    ranges: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Key values [K, C] at the kept frames (kept [F] bool, the first and last among them)
     whose linear interpolation is the least-squares fit of `values` [F, C] at `frames`
-    [F] (s); keys at `pinned` [F] bool frames are the original values."""
+    [F] (s); keys at `pinned` [F] bool frames are the original values. Each key is clipped
+    to its column's range: `ranges` (low, high) [C], when known, or that of `values`."""
     keys = np.flatnonzero(kept)
     count = keys.size
     if count < 2:
@@ -88,7 +107,8 @@ def fit_keys(
     above[np.flatnonzero(fixed) - 1] = 0.0  # row k − 1's coupling to a pinned k
     below[np.minimum(np.flatnonzero(fixed) + 1, count - 1)] = 0.0
     fitted = solve_tridiagonal(below, diagonal, above, rhs)
-    return np.clip(fitted, values.min(axis=0), values.max(axis=0))
+    low, high = ranges if ranges is not None else (values.min(axis=0), values.max(axis=0))
+    return np.clip(fitted, low, high)
 
 
 def solve_tridiagonal(

@@ -108,6 +108,7 @@ def plan_animation(
         index, samplers, frames, np.ones(frames.size, bool), set(), sums=sums, deviations=deviations
     )
     _plan_within_bound(asset, plan, options, geometry, bound)
+    plan.fit_columns = None  # large, and derived: not carried back from a forked copy
     return plan
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..anim.fit import fit_samplers
+from ..anim.fit import FitColumns, fit_columns, fit_samplers
 from ..anim.quantize import SHORT, stored_values, weight_component
 from ..anim.quaternion import are_unit
 from ..anim.rewrite import (
@@ -50,6 +50,9 @@ class AnimationPlan:
     held: dict[int, np.ndarray] = field(default_factory=dict)  # sampler → its one value (hold.py)
     sums: np.ndarray | None = None  # [F] the paper's scores: sum of accelerations (eq. 1)
     deviations: np.ndarray | None = None  # [F] deviation of the accelerations (eq. 2)
+    # what every refit of the same samplers reads (derived from samplers and frames, kept
+    # between the refits of the selection's repairs; None: prepared at the next fit)
+    fit_columns: FitColumns | None = None
 
 
 @dataclass(frozen=True)
@@ -151,15 +154,18 @@ def new_samplers(
 def _fit(plan: AnimationPlan, new: dict[int, NewSampler], kept_times: np.ndarray) -> None:
     """Replace the values of the samplers rebuilt from the kept frames (LINEAR keys at
     every kept frame) by the fitted ones (anim/fit.py)."""
-    rebuilt = {
-        i: (plan.samplers[i].path, values_at(plan.samplers[i], plan.frames))
+    rebuilt = [
+        i
         for i in sorted(plan.dense)
         if new[i].interpolation == "LINEAR"
         and not new[i].constant
         and new[i].times.size == kept_times.size
         and np.array_equal(new[i].times, kept_times)
-    }
-    for index, keys in fit_samplers(plan.frames, plan.kept, plan.pinned, rebuilt).items():
+    ]
+    if plan.fit_columns is None or list(plan.fit_columns.samplers) != rebuilt:
+        at = {i: (plan.samplers[i].path, values_at(plan.samplers[i], plan.frames)) for i in rebuilt}
+        plan.fit_columns = fit_columns(plan.frames, at)
+    for index, keys in fit_samplers(plan.fit_columns, plan.kept, plan.pinned).items():
         new[index] = replace(new[index], values=keys)
 
 
