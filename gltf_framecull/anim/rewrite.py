@@ -65,9 +65,11 @@ def values_at(sampler: Sampler, times: np.ndarray) -> np.ndarray:
     """The sampler at `times` [K] → [K, C], with its own keys copied exactly where they match."""
     if sampler.times.size == times.size and np.array_equal(sampler.times, times):
         return sampler.key_values.copy()  # a key at every time
-    values = sample(sampler, times)
     index = np.clip(np.searchsorted(sampler.times, times), 0, sampler.times.size - 1)
     exact = np.abs(sampler.times[index] - times) <= 1e-9
+    if exact.all():  # a key at every time among others (kept frames of a dense sampler)
+        return sampler.key_values[index]
+    values = sample(sampler, times)
     values[exact] = sampler.key_values[index[exact]]
     return values
 
