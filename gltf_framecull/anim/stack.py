@@ -112,9 +112,14 @@ class ChannelStack:
     def sample(
         self, samplers: Mapping[int, Sampler], t: np.ndarray, renormalize: bool = True
     ) -> Stacked:
-        """Every sampler at times t [R] (s): samplers with the same key times and
-        interpolation evaluated in one call of `sample`, each group's result [R, Σ C] put
-        in its slots or columns at once (renormalize: see `sample`)."""
+        """Every sampler at times t [R] (s), by `grouped` samplers (renormalize: see
+        `sample`)."""
+        return self.sample_groups(self.grouped(samplers), t, renormalize)
+
+    def grouped(self, samplers: Mapping[int, Sampler]) -> list[tuple[list[int], Sampler]]:
+        """The laid-out samplers in groups of the same key times and interpolation, each
+        group (members, one Sampler of their values side by side): made once for sampling
+        at many sets of times (`sample_groups`)."""
         missing = [i for i in (*self.rotations, *self.others) if i not in samplers]
         if missing:
             raise KeyError(f"samplers {missing} of the layout not given")
@@ -123,13 +128,23 @@ class ChannelStack:
             if index in self.slot or index in self.columns:  # others are not laid out
                 key = (sampler.interpolation, index in self.slot, sampler.times.tobytes())
                 groups.setdefault(key, []).append(index)
-        stacked = self._empty(np.asarray(t).size)
+        found = []
         for members in groups.values():
             first = samplers[members[0]]
             joined = first
             if len(members) > 1:
                 values = np.concatenate([samplers[i].values for i in members], axis=-1)
                 joined = Sampler(first.times, values, first.interpolation, first.path)
+            found.append((members, joined))
+        return found
+
+    def sample_groups(
+        self, groups: list[tuple[list[int], Sampler]], t: np.ndarray, renormalize: bool = True
+    ) -> Stacked:
+        """Every sampler of `grouped` samplers at times t [R] (s): each group evaluated in
+        one call of `sample` and its result [R, Σ C] put in its slots or columns at once."""
+        stacked = self._empty(np.asarray(t).size)
+        for members, joined in groups:
             self._place(stacked, members, sample(joined, t, renormalize))
         return stacked
 

@@ -147,10 +147,12 @@ class AnimationEvaluator(Poser):
         animation plays `samplers` (with `limit`: exact above it, a bound ≤ limit at or
         below it), sampled a slice of rows at a time."""
         rows = np.arange(self.times.size) if rows is None else rows
+        groups = self.stack.grouped(samplers)
 
         def errors(part: slice) -> np.ndarray:
             picked = rows[part]
-            return self.error_at(picked, self.stack.sample(samplers, self.times[picked]), limit)
+            values = self.stack.sample_groups(groups, self.times[picked])
+            return self.error_at(picked, values, limit)
 
         found = [e for _, e in self.per_slice(rows.size, errors)]
         return np.concatenate(found) if found else np.zeros(0)

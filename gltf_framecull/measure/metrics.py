@@ -120,6 +120,7 @@ class Poser:
         self.samplers = read_samplers(asset, animation)
         chans = channels(animation)
         self.stack = ChannelStack.of(asset.gltf, self.samplers, chans)
+        self._groups: list | None = None  # self.samplers grouped, at the first sampling
         self.bones = bone_points(probes)
         self.tracked = tracked_nodes(asset.gltf, chans)
         nodes = len(asset.gltf.get("nodes", []))
@@ -165,7 +166,7 @@ class Poser:
         if hit is not None:
             return hit[2]
         if values is None:
-            values = self.stack.sample(self.samplers, times, renormalize)
+            values = self.sample(times, renormalize)
         whole = self.pose_all(values, renormalize)
         for array in (values.rotation, values.other):
             array.setflags(write=False)  # shared from here on
@@ -177,7 +178,13 @@ class Poser:
         """This animation's own samplers at times [T] (s): the values `poses_at` posed, when
         it did at those times (read-only), else sampled here."""
         hit = self._cached(times, renormalize)
-        return self.stack.sample(self.samplers, times, renormalize) if hit is None else hit[3]
+        return self.sample(times, renormalize) if hit is None else hit[3]
+
+    def sample(self, times: np.ndarray, renormalize: bool = True) -> Stacked:
+        """This animation's own samplers at times [T] (s), grouped once (`ChannelStack`)."""
+        if self._groups is None:
+            self._groups = self.stack.grouped(self.samplers)
+        return self.stack.sample_groups(self._groups, times, renormalize)
 
     def _cached(self, times: np.ndarray, renormalize: bool) -> tuple | None:
         """The `poses_at` cache entry of these probes at these times, if there is one."""
@@ -273,7 +280,7 @@ def vertex_error(
 
 def _pose_at(poser: Poser, t: np.ndarray, renormalize: bool) -> Posed:
     """The pose of `poser`'s animation at times t [R] (s)."""
-    return poser.pose(poser.stack.sample(poser.samplers, t, renormalize), renormalize)
+    return poser.pose(poser.sample(t, renormalize), renormalize)
 
 
 def same_samplers(a: dict[int, Sampler], b: dict[int, Sampler]) -> bool:
