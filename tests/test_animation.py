@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gltf_framecull.anim.quaternion import slerp
-from gltf_framecull.anim.sample import Sampler, frame_grid, midpoints, sample
+from gltf_framecull.anim.sample import Sampler, distinct, frame_grid, midpoints, sample
 
 
 def z_rotation(degrees: float) -> list[float]:
@@ -135,3 +135,14 @@ def test_stacked_samplers_are_each_sampler_in_its_slot_or_columns() -> None:
     np.testing.assert_array_equal(laid.other, stacked.other)
     with pytest.raises(KeyError):
         stack.sample({i: s for i, s in samplers.items() if i != 3}, t)
+
+
+def test_distinct_is_np_unique() -> None:
+    """`distinct` gives np.unique's sorted distinct values (ints, floats, 2-D, 1 and 0
+    elements); the measure uses it because np.unique imports numpy.ma at its first call."""
+    rng = np.random.default_rng(8)
+    for values in (rng.integers(0, 9, 50), rng.normal(size=(6, 7)).round(1), [3], []):
+        expected = np.unique(values)
+        got = distinct(values)
+        assert got.dtype == expected.dtype
+        np.testing.assert_array_equal(got, expected)

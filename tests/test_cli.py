@@ -166,6 +166,19 @@ def test_help_is_printed_whole_and_exits_0(monkeypatch: pytest.MonkeyPatch) -> N
     assert len(done.stdout) > 4096  # more than one write of a pipe's buffered stdout
 
 
+def test_a_run_does_not_load_numpy_ma(synthetic: Path, tmp_path: Path) -> None:
+    """np.unique imports numpy.ma (13 ms) at its first call; a run of the command uses
+    `anim.sample.distinct` instead, so that no small file pays for it."""
+    probe = (
+        "import sys; from gltf_framecull.shell.cli import main; "
+        f"main([{str(synthetic / 'multi.glb')!r}, {str(tmp_path / 'out.glb')!r}]); "
+        "print('numpy.ma' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "False"
+
+
 def test_bad_output_extension(synthetic: Path, tmp_path: Path) -> None:
     done = run(synthetic / "chain.glb", tmp_path / "out.fbx")
     assert done.returncode == 2 and "out.fbx" in done.stderr

@@ -23,7 +23,7 @@ import numpy as np
 from .. import kernels
 from ..gltf.document import Asset
 from ..gltf.scene import depth_levels
-from .sample import Channel, Sampler, channels, read_samplers
+from .sample import Channel, Sampler, channels, distinct, read_samplers
 from .stack import LocalTransforms, local_transforms
 
 
@@ -86,14 +86,14 @@ def joint_positions(world: np.ndarray, joints: np.ndarray) -> np.ndarray:
 def skin_joints(gltf: dict[str, Any]) -> np.ndarray:
     """Every node that is a joint of some skin, sorted and unique [J]."""
     joints = [j for skin in gltf.get("skins", []) for j in skin.get("joints", [])]
-    return np.unique(np.array(joints, dtype=np.int64))
+    return distinct(np.array(joints, dtype=np.int64))
 
 
 def tracked_nodes(gltf: dict[str, Any], chans: list[Channel]) -> np.ndarray:
     """The points the criteria and the joint error look at [J]: every skin joint, plus every
     node the animation drives (so rigid, skin-less animations are measured too)."""
     animated = [c.node for c in chans]
-    return np.union1d(skin_joints(gltf), np.array(animated, dtype=np.int64))
+    return distinct(np.concatenate([skin_joints(gltf), np.array(animated, dtype=np.int64)]))
 
 
 def pose(

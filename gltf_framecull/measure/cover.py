@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..anim.pose import runs
+from ..anim.sample import distinct
 from ..gltf.scene import depth_levels
 
 if TYPE_CHECKING:
@@ -68,7 +69,7 @@ def hull_indices(points: np.ndarray) -> np.ndarray:
     rank = int(np.sum(singular > FLAT_REL * extent))
     if rank == 1:
         along = centred @ axes[0]
-        return np.unique([int(np.argmin(along)), int(np.argmax(along))])
+        return distinct([int(np.argmin(along)), int(np.argmax(along))])
     try:
         hull = ConvexHull(centred @ axes[:rank].T)
     except QhullError:
@@ -105,7 +106,7 @@ def joint_hull_sets(
     rows, owners = rows[order], owners[order]
     found, hulled = [], owners.size >= HULL_FROM_POINTS
     for start, end in runs(owners):
-        members = np.unique(rows[start:end])
+        members = distinct(rows[start:end])
         kept = members[extreme_points(positions[members], hulled)]
         found.append((int(owners[start]), positions[kept], float(sums[members].max())))
     return found

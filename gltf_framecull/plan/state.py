@@ -22,7 +22,7 @@ from ..anim.rewrite import (
     rewrite_sampler,
     values_at,
 )
-from ..anim.sample import Sampler, channels, read_samplers
+from ..anim.sample import Sampler, channels, distinct, read_samplers
 from ..anim.select import Selection
 from ..gltf.accessors import FLOAT, is_normalized
 from ..gltf.document import Asset
@@ -276,7 +276,7 @@ def frames_to_restore(plan: AnimationPlan, per_time: np.ndarray, bound: float) -
     the bound."""
     parts = _parts(plan, per_time)
     rows = np.flatnonzero(per_time > bound)
-    frames = np.unique(np.concatenate([rows // parts, -(-rows // parts)]))
+    frames = distinct(np.concatenate([rows // parts, -(-rows // parts)]))
     return frames[~plan.kept[frames]]
 
 
@@ -295,8 +295,8 @@ def repair_fit(plan: AnimationPlan, per_time: np.ndarray, bound: float) -> bool:
     other = np.where(nearest == before, after, before)
     restore = np.where(plan.kept[nearest], other, nearest)
     both_kept = plan.kept[restore]
-    restore = np.unique(restore[~both_kept])
-    pin = np.unique(np.concatenate([before[both_kept], after[both_kept]]))
+    restore = distinct(restore[~both_kept])
+    pin = distinct(np.concatenate([before[both_kept], after[both_kept]]))
     pin = pin[~plan.pinned[pin]]
     plan.kept[restore] = True
     plan.pinned[pin] = True
