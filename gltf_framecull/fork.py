@@ -91,6 +91,33 @@ def small_pages() -> None:
         setter(False)
 
 
+M_TOP_PAD, M_MMAP_THRESHOLD = -2, -3  # glibc's mallopt parameters
+KEPT_FREE_BYTES = 256 << 20  # freed memory glibc keeps at the top of its heap
+HEAP_ARRAY_BYTES = 32 << 20  # arrays up to this size come from the heap, larger ones from mmap
+
+
+def reuse_freed_memory() -> None:
+    """Have glibc's malloc keep what this process frees for its next arrays (up to
+    KEPT_FREE_BYTES at the top of the heap) instead of handing it back to the kernel, and
+    take arrays up to HEAP_ARRAY_BYTES from the heap (the top of the range glibc adapts
+    within by itself; setting one parameter stops that adapting). Every page handed back
+    costs a fault and a zeroing when the next array touches it: a mocap clip's run faulted
+    128,000 times (500 MB for a process of 116 MB) and 53,000 times with this, 0.66 → 0.55 s;
+    the 100 × 10,000 clip 653,000 → 396,000 faults, 5.5 → 4.9 s, the same peak (820 MB); on
+    a file of 840 samplers the peak grew from 67 to 97 MB. The command line calls it; a
+    library leaves the process's allocator alone. Nothing happens outside glibc on Linux."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(M_TOP_PAD, KEPT_FREE_BYTES)
+    mallopt(M_MMAP_THRESHOLD, HEAP_ARRAY_BYTES)
+
+
 def _runs(weights: Sequence[float], count: int) -> list[range]:
     """`count` runs of consecutive indices of `weights` (count ≤ len(weights)), each about
     an equal share of their sum, none empty."""

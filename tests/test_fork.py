@@ -4,6 +4,8 @@ bytes, the same refusals, as one by one."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -251,3 +253,24 @@ def test_a_copy_counts_its_own_core_not_the_ahead_copies_it_inherited(monkeypatc
         assert made.running()
         free, pid = result(1)
     assert pid != os.getpid() and free == 1
+
+
+def test_freed_memory_is_reused_without_new_faults() -> None:
+    """After `reuse_freed_memory`, arrays of 8-16 MiB made and freed again fault (the kernel
+    giving fresh zeroed pages) only the first time: the second round of the same sizes
+    faults at most a tenth as often. In a fresh process, so that its heap is known."""
+    probe = """
+import resource, numpy as np
+from gltf_framecull.fork import reuse_freed_memory
+reuse_freed_memory()
+def rounds():
+    start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for mib in (8, 12, 16):
+        a = np.ones((mib << 20) // 8); b = a * 2; del a, b
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - start
+print(rounds(), rounds())
+"""
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    first, second = map(int, done.stdout.split())
+    assert first > 1000 and second <= first / 10, (first, second)

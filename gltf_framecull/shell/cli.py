@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ..fork import small_pages
+from ..fork import reuse_freed_memory, small_pages
 from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_text
 from ..pipeline import cull
 from ..results import Report, RunStatus
@@ -318,7 +318,9 @@ def console() -> NoReturn:
     returns. Python's collector of cyclic garbage runs less often (the objects of the
     imports frozen, the first generation at 10,000 allocations instead of 700): the run
     makes little cyclic garbage, and the collections cost about 2% of a run with many
-    animations. An exception main does not handle ends the process the usual way."""
+    animations. Memory the run frees is kept for its next arrays (`reuse_freed_memory`).
+    An exception main does not handle ends the process the usual way."""
+    reuse_freed_memory()
     gc.freeze()
     gc.set_threshold(10_000, 10, 10)
     try:
