@@ -15,8 +15,9 @@ k influences is at most S_k times the largest |D_k h| over the hull vertices h o
 vertex weighted to one joint alone at a hull vertex, and conservative where weights blend.
 A mesh without a skin moves by one affine map (its node's world matrix): the hull of its
 vertices bounds all of them exactly. Meshes whose morph targets are animated or weighted are
-measured on every vertex (`build_probes`), since their points move with the weights; of
-vertices equal in position, morph offsets and influences, on one (`distinct_morphing`).
+measured on every vertex (`build_probes`), since their points move with the weights;
+vertices equal in position, morph offsets and influences are measured once
+(`distinct_morphing`).
 
 Virtual points (after ACL's) stand for what has no geometry to measure: a node without a
 mesh whose subtree holds no measured vertex (a bone end, an attachment point, a camera, a
