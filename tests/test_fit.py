@@ -192,8 +192,9 @@ def test_remeasuring_near_the_repairs_answers_as_remeasuring_everything(
 
 @pytest.mark.parametrize("count", [1, 2, 3, 7, 64, 1000])
 def test_solve_tridiagonal_against_a_dense_solve(count: int) -> None:
-    """The Thomas solve against numpy's dense solve, on random diagonally dominant systems
-    of every size class (1 row, odd, a power of two, large), several columns."""
+    """The Thomas solve (the compiled kernels.tridiagonal, then the residual check) against
+    numpy's dense solve, on random diagonally dominant systems of every size class (1 row,
+    odd, a power of two, large), several columns."""
     rng = np.random.default_rng(count)
     lower, upper = rng.uniform(-1, 1, count), rng.uniform(-1, 1, count)
     diagonal = np.abs(lower) + np.abs(upper) + rng.uniform(0.1, 1.0, count)

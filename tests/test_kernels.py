@@ -167,15 +167,3 @@ def test_interpolation_sums_by_hand_and_against_a_loop() -> None:
         expected[segment[f]] += (1 - u[f]) * values[f]
         expected[segment[f] + 1] += u[f] * values[f]
     np.testing.assert_allclose(kernels.interpolation_sums(values, segment, u, 7), expected)
-
-
-@pytest.mark.parametrize("count", [1, 2, 5, 300])
-def test_tridiagonal_against_a_dense_solve(count: int) -> None:
-    rng = np.random.default_rng(count)
-    lower, upper = rng.uniform(-1, 1, count), rng.uniform(-1, 1, count)
-    diagonal = np.abs(lower) + np.abs(upper) + rng.uniform(0.1, 1.0, count)
-    rhs = rng.normal(size=(count, 4))
-    dense = np.diag(diagonal) + np.diag(lower[1:], -1) + np.diag(upper[:-1], 1)
-    np.testing.assert_allclose(
-        kernels.tridiagonal(lower, diagonal, upper, rhs), np.linalg.solve(dense, rhs), atol=1e-12
-    )
