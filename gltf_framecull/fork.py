@@ -108,11 +108,11 @@ def reuse_freed_memory() -> None:
     library leaves the process's allocator alone. Nothing happens outside glibc on Linux."""
     if not sys.platform.startswith("linux"):
         return
-    import ctypes
-
     try:
+        import ctypes
+
         mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
+    except (ImportError, OSError, AttributeError):  # no ctypes, no C library, no mallopt
         return
     mallopt(M_TOP_PAD, KEPT_FREE_BYTES)
     mallopt(M_MMAP_THRESHOLD, HEAP_ARRAY_BYTES)
