@@ -17,12 +17,12 @@ computed. The points are centred on their bone's centroid c_b first (the transla
 of D_b becomes D_b c̃_b), so the form's terms are of the size of the error, not of the
 model's offset from its origin: the product is exact to float64 rounding of the error itself.
 
-Each bone is first bounded on the 8 corners of its points' oriented box (`box_corners`),
+Each bone is first bounded on the 8 corners of its points' oriented box (`oriented_box`),
 moved by D_b directly: the box holds every point and |D q̃| is convex, so the largest corner
 value bounds every point's. When only "is the error within a limit?" is asked (the
 selection), a bone whose corners are within the limit needs no more. When the largest error
 itself is asked (the final measure), the same bound is a branch and bound: the 6 points of a
-bone that lie furthest along its box axes (`extreme_points`, real points of the set) give
+bone that lie furthest along its box axes (`oriented_box` too, real points of the set) give
 each row a value that some point reaches, and only the bones whose corners exceed that
 value are evaluated point by point; the others cannot hold the row's maximum. Both answers
 are the same as point by point; in the first, values at or below the limit may be larger.
@@ -46,7 +46,8 @@ class BonePoints:
     nodes [B]: the node whose world matrix a bone follows; centroids [B, 3]; forms: per bone
     [n_b, 10] the monomials of its points (centred) times S²; count: the points in all;
     corners: [B, 4, 8] each bone's box corners (homogeneous, columns) times its largest S;
-    extremes: [B, 4, 6] each bone's `extreme_points` (homogeneous, columns) times their S."""
+    extremes: [B, 4, 6] each bone's extreme points (`oriented_box`; homogeneous, columns)
+    times their S."""
 
     nodes: np.ndarray
     centroids: np.ndarray
@@ -81,19 +82,17 @@ def _principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return axes, centred @ axes.T
 
 
-def box_corners(points: np.ndarray) -> np.ndarray:
-    """[8, 3] the corners of a box that holds points [P, 3]: along their principal axes."""
+_CORNERS = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], dtype=bool)
+
+
+def oriented_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the corners [8, 3] of a box that holds points [P, 3], along their principal axes;
+    [6] indices of the points lowest and highest along each of those axes, which touch the
+    box, repeated when fewer), from one decomposition of the points."""
     axes, along = _principal_axes(points)
     low, high = along.min(axis=0), along.max(axis=0)
-    pick = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], dtype=bool)
-    return points.mean(axis=0) + np.where(pick, high, low) @ axes
-
-
-def extreme_points(points: np.ndarray) -> np.ndarray:
-    """[6] indices of the points [P, 3] lowest and highest along each principal axis (the
-    points that touch `box_corners`' box; repeated when fewer)."""
-    _, along = _principal_axes(points)
-    return np.concatenate([along.argmin(axis=0), along.argmax(axis=0)])
+    corners = points.mean(axis=0) + np.where(_CORNERS, high, low) @ axes
+    return corners, np.concatenate([along.argmin(axis=0), along.argmax(axis=0)])
 
 
 def group_points(bones: np.ndarray, points: np.ndarray, scales: np.ndarray) -> BonePoints:
@@ -112,16 +111,13 @@ def group_points(bones: np.ndarray, points: np.ndarray, scales: np.ndarray) -> B
         monomials(points[a:b] - centroids[k]) * (scales[a:b, None] ** 2)
         for k, (a, b) in enumerate(zip(starts, ends, strict=True))
     ]
-    corners = np.array(
-        [
-            np.c_[box_corners(points[a:b]), np.ones(8)].T * scales[a:b].max()
-            for a, b in zip(starts, ends, strict=True)
-        ]
-    ).reshape(-1, 4, 8)
-    extremes = []
+    corners, extremes = [], []
     for a, b in zip(starts, ends, strict=True):
-        picked = a + extreme_points(points[a:b])
+        box, extreme = oriented_box(points[a:b])
+        corners.append(np.c_[box, np.ones(8)].T * scales[a:b].max())
+        picked = a + extreme
         extremes.append(np.c_[points[picked], np.ones(6)].T * scales[picked])
+    corners = np.array(corners).reshape(-1, 4, 8)
     extremes = np.array(extremes).reshape(-1, 4, 6)
     return BonePoints(distinct, centroids, forms, points.shape[0], corners, extremes)
 
