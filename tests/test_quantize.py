@@ -115,3 +115,21 @@ def test_a_bound_tighter_than_16_bits_keeps_floats(synthetic: Path, tmp_path: Pa
     report = cull(source, out, max_error_rel=1e-7)
     assert set(_outputs(out, "rotation")) <= {(5126, False)}
     assert report.max_vertex_error <= report.error_bound
+
+
+def test_stored_values_of_many_is_each_on_its_own() -> None:
+    """`stored_values_of` decodes the rotations of many samplers in one call and the weights
+    by their type: the same values as `stored_values` sampler by sampler."""
+    from gltf_framecull.anim.quantize import SHORT, UNSIGNED_SHORT, stored_values, stored_values_of
+
+    rng = np.random.default_rng(11)
+    keys = {
+        3: ("rotation", rng.normal(size=(5, 4)), SHORT),
+        7: ("weights", rng.uniform(size=(4, 2)), UNSIGNED_SHORT),
+        1: ("rotation", rng.normal(size=(2, 8)).reshape(4, 4), SHORT),
+        9: ("weights", rng.uniform(-1, 1, size=(3, 1)), SHORT),
+    }
+    found = stored_values_of(keys)
+    assert found.keys() == keys.keys()
+    for index, (path, values, kind) in keys.items():
+        np.testing.assert_array_equal(found[index], stored_values(path, values, kind))

@@ -62,3 +62,19 @@ def stored_weights(weights: np.ndarray, component_type: int) -> np.ndarray:
 def stored_values(path: str, values: np.ndarray, component_type: int) -> np.ndarray:
     """Key values of a sampler of `path` as they decode from `component_type` storage."""
     return quantized(values) if path == "rotation" else stored_weights(values, component_type)
+
+
+def stored_values_of(keys: dict[int, tuple[str, np.ndarray, int]]) -> dict[int, np.ndarray]:
+    """`stored_values` of many samplers {index: (path, values [K, C], component type)}, the
+    rotations of all of them decoded in one call (each quaternion row is on its own)."""
+    rotations = [i for i, (path, _, _) in keys.items() if path == "rotation"]
+    found = {}
+    if rotations:
+        values = [keys[i][1] for i in rotations]
+        rows = np.cumsum([v.shape[0] for v in values])[:-1]
+        decoded = np.split(quantized(np.concatenate(values)), rows)
+        found = dict(zip(rotations, decoded, strict=True))
+    for index, (path, values, kind) in keys.items():
+        if path != "rotation":
+            found[index] = stored_weights(values, kind)
+    return found

@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..anim.quantize import quantized as quantized_values
-from ..anim.quantize import stored_values
+from ..anim.quantize import stored_values, stored_values_of
 from ..anim.quaternion import normalize, slerp
 from ..anim.sample import Sampler, evaluation_parts, subdivide
 from ..anim.select import span_rows
@@ -63,11 +63,15 @@ class AnimationEvaluator(Poser):
         quantized = quantized or {}
         self.quantized = quantized
         held = held or {}
+        as_stored = stored_values_of(
+            {
+                i: (s.path, s.values, quantized[i])
+                for i, s in samplers.items()
+                if i in quantized and s.interpolation != "CUBICSPLINE"
+            }
+        )
         stored = {
-            i: replace(s, values=stored_values(s.path, s.values, quantized[i]))
-            if i in quantized and s.interpolation != "CUBICSPLINE"
-            else s
-            for i, s in samplers.items()
+            i: replace(s, values=as_stored[i]) if i in as_stored else s for i, s in samplers.items()
         }
         for i, value in held.items():
             stored[i] = Sampler(samplers[i].times[:1], value[None], "LINEAR", samplers[i].path)

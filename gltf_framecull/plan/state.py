@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..anim.fit import FitColumns, fit_columns, fit_samplers
-from ..anim.quantize import SHORT, stored_values, weight_component
+from ..anim.quantize import SHORT, stored_values_of, weight_component
 from ..anim.quaternion import are_unit
 from ..anim.rewrite import (
     NewSampler,
@@ -258,11 +258,11 @@ def stored_as(new: dict[int, NewSampler], quantized: dict[int, int]) -> dict[int
     """The samplers with those in `quantized` as normalized integers of their component
     type, their values as they decode (the writer encodes them back to the same codes)."""
     result = dict(new)
-    for index in quantized.keys() & new.keys():
-        sampler, kind = new[index], quantized[index]
-        if sampler.interpolation != "CUBICSPLINE":
-            values = stored_values(sampler.path, sampler.values, kind)
-            result[index] = replace(sampler, values=values, component_type=kind, normalized=True)
+    chosen = [i for i in quantized.keys() & new.keys() if new[i].interpolation != "CUBICSPLINE"]
+    stored = stored_values_of({i: (new[i].path, new[i].values, quantized[i]) for i in chosen})
+    for index, values in stored.items():
+        kind = quantized[index]
+        result[index] = replace(new[index], values=values, component_type=kind, normalized=True)
     return result
 
 
