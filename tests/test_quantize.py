@@ -20,6 +20,8 @@ from gltf_framecull.anim.quantize import (
     UNSIGNED_SHORT,
     quantize_rotations,
     quantized,
+    stored_values,
+    stored_values_of,
     stored_weights,
     weight_component,
 )
@@ -120,8 +122,6 @@ def test_a_bound_tighter_than_16_bits_keeps_floats(synthetic: Path, tmp_path: Pa
 def test_stored_values_of_many_is_each_on_its_own() -> None:
     """`stored_values_of` decodes the rotations of many samplers in one call and the weights
     by their type: the same values as `stored_values` sampler by sampler."""
-    from gltf_framecull.anim.quantize import SHORT, UNSIGNED_SHORT, stored_values, stored_values_of
-
     rng = np.random.default_rng(11)
     keys = {
         3: ("rotation", rng.normal(size=(5, 4)), SHORT),
