@@ -166,6 +166,16 @@ def test_help_is_printed_whole_and_exits_0(monkeypatch: pytest.MonkeyPatch) -> N
     assert len(done.stdout) > 4096  # more than one write of a pipe's buffered stdout
 
 
+def test_a_closed_stdout_is_no_error(synthetic: Path, tmp_path: Path) -> None:
+    """With stdout closed by the shell (`>&-`, so sys.stdout is None) the run writes its
+    output and exits 0, with nothing on stderr."""
+    out = tmp_path / "out.glb"
+    command = f'"{sys.executable}" -m gltf_framecull "{synthetic / "chain.glb"}" "{out}" >&-'
+    done = subprocess.run(["sh", "-c", command], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert out.is_file()
+
+
 def test_a_run_does_not_load_numpy_ma(synthetic: Path, tmp_path: Path) -> None:
     """np.unique imports numpy.ma (13 ms) at its first call; a run of the command uses
     `anim.sample.distinct` instead, so that no small file pays for it."""

@@ -332,9 +332,10 @@ def console() -> NoReturn:
     elif not isinstance(code, int):
         print(code, file=sys.stderr)
         code = 1
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except OSError:  # a closed pipe: as the interpreter's own exit reports it
-        code = code or 120
+    for stream in (sys.stdout, sys.stderr):  # None where the shell closed it (`>&-`)
+        try:
+            if stream is not None:
+                stream.flush()
+        except OSError:  # a closed pipe: as the interpreter's own exit reports it
+            code = code or 120
     os._exit(code)
