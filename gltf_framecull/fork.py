@@ -2,7 +2,9 @@
 the animations of a file (each one's plan, each one's final measure) and the slices of
 evaluation rows of one long animation (its measures at every row) with `spread`; work
 that this process will want later begun in a copy now with `ahead` (a long animation's
-per-channel search, while its shared frames are selected).
+per-channel search, while its shared frames are selected). Also the command line's two
+settings of how this process's memory pages are handed out (`small_pages`,
+`reuse_freed_memory`), since forks make every first write to a page cost a copy.
 
 The items are cut into as many runs, in order, as there are cores (balanced by the
 caller's weights). This process works through the first run itself while each forked copy
@@ -33,7 +35,7 @@ from bisect import bisect_left
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
 from itertools import accumulate
-from typing import Any, TypeVar
+from typing import Any, BinaryIO, TypeVar
 
 Result = TypeVar("Result")
 
@@ -82,7 +84,9 @@ def small_pages() -> None:
     pages on arrays from 4 MiB: each first write then copies 2 MiB. Measured on the
     100-joint × 10,000-frame clip, 4 alternating runs on 2 cores: 9.5–12.0 s against
     11.5–15.5 s, 1.6 s less kernel time on average; no difference without forks (3 runs
-    each), none beyond noise on jumps, Knight and the spider (5 runs each)."""
+    each), none beyond noise on jumps, Knight and the spider (5 runs each). Again with
+    `reuse_freed_memory`: 5.06 s against 5.90 s (best of 3), jumps, Knight and salsa within
+    3% either way (best of 7)."""
     import numpy as np
 
     core = getattr(np, "_core", None) or getattr(np, "core", None)
@@ -136,13 +140,7 @@ class _Copy:
 
     def __init__(self, task: Callable[[int], Any], items: list[int]) -> None:
         self.items, self.found = items, None
-        readable, writable = os.pipe()
-        self.pid = os.fork()
-        if self.pid == 0:  # the copy: never returns
-            os.close(readable)
-            _work(task, items, writable)
-        os.close(writable)
-        self.reader = os.fdopen(readable, "rb")
+        self.pid, self.reader = _forked(lambda writable: _work(task, items, writable))
 
     def result(self, item: int) -> Any:
         """The copy's result for `item`, or _MISSING when its task failed there."""
@@ -158,10 +156,27 @@ class _Copy:
     def close(self) -> None:
         if self.pid:
             self.reader.close()
-            with suppress(ProcessLookupError):  # it has exited: it is a zombie until waited for
-                os.kill(self.pid, signal.SIGKILL)
-            os.waitpid(self.pid, 0)
+            _stop(self.pid)
             self.pid = 0
+
+
+def _forked(child: Callable[[int], Any]) -> tuple[int, BinaryIO]:
+    """Fork a copy that runs child(the writable end of a new pipe), which never returns;
+    here, (the copy's pid, the pipe's readable end)."""
+    readable, writable = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(readable)
+        child(writable)
+    os.close(writable)
+    return pid, os.fdopen(readable, "rb")
+
+
+def _stop(pid: int) -> None:
+    """End a copy and reap it (one that has exited is a zombie until waited for)."""
+    with suppress(ProcessLookupError):
+        os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
 
 
 def _work(task: Callable[[int], Any], items: list[int], writable: int) -> None:
@@ -230,13 +245,7 @@ class Ahead:
         if produce is None:
             return
         self.store = os.memfd_create("gltf-framecull-ahead", os.MFD_CLOEXEC)
-        readable, writable = os.pipe()
-        self.pid = os.fork()
-        if self.pid == 0:  # the copy: never returns
-            os.close(readable)
-            _produce(produce, self.store, writable)
-        os.close(writable)
-        self.reader = os.fdopen(readable, "rb")
+        self.pid, self.reader = _forked(lambda writable: _produce(produce, self.store, writable))
 
     def running(self) -> bool:
         """The copy still works (it is reaped here once it has ended; what it sent stays
@@ -262,9 +271,7 @@ class Ahead:
             self.reader.close()
             self.reader = None
         if self.pid:
-            with suppress(ProcessLookupError):
-                os.kill(self.pid, signal.SIGKILL)
-            os.waitpid(self.pid, 0)
+            _stop(self.pid)
             self.pid = 0
         if self.store >= 0:
             os.close(self.store)

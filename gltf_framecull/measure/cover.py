@@ -127,9 +127,7 @@ def distinct_morphing(meshes: list[MeshPoints]) -> list[MeshPoints]:
         columns = [positions, np.swapaxes(deltas, 0, 1).reshape(positions.shape[0], -1)]
         joints = weights = None
         if group[0].skin is not None:
-            width = max(m.joints.shape[1] for m in group)
-            joints = np.concatenate([padded(m.joints, width) for m in group])
-            weights = np.concatenate([padded(m.weights, width) for m in group])
+            joints, weights = stacked_influences(group)
             columns += [joints, weights]
         keep = distinct_points(np.concatenate(columns, axis=1))
         first, many = group[0], len(group) > 1
@@ -147,9 +145,14 @@ def distinct_morphing(meshes: list[MeshPoints]) -> list[MeshPoints]:
     return found
 
 
-def padded(values: np.ndarray, width: int) -> np.ndarray:
-    """[V, K] values padded with zero columns to [V, width]."""
-    return np.pad(values, ((0, 0), (0, width - values.shape[1])))
+def stacked_influences(meshes: list[MeshPoints]) -> tuple[np.ndarray, np.ndarray]:
+    """The skin influences of meshes of one skin, one under the other: joints and weights
+    [ΣV, K], K the most any of them has (the others padded with zero weights)."""
+    width = max(m.joints.shape[1] for m in meshes)
+    pad = [((0, 0), (0, width - m.joints.shape[1])) for m in meshes]
+    joints = np.concatenate([np.pad(m.joints, p) for m, p in zip(meshes, pad, strict=True)])
+    weights = np.concatenate([np.pad(m.weights, p) for m, p in zip(meshes, pad, strict=True)])
+    return joints, weights
 
 
 def reach_below(parents: np.ndarray, rest_world: np.ndarray) -> np.ndarray:

@@ -211,15 +211,12 @@ class Poser:
             return self.pose(values, renormalize)
         fields, whole = Posed.__dataclass_fields__, None
         for part in parts:
-            posed = self.pose(values.take(part), renormalize)
-            if whole is None:
-                shapes = {k: getattr(posed, k) for k in fields}
-                whole = Posed(
-                    *(np.empty((values.rows, *a.shape[1:]), a.dtype) for a in shapes.values())
-                )
-            for k in fields:
-                getattr(whole, k)[part] = getattr(posed, k)
-        return whole
+            posed = [getattr(self.pose(values.take(part), renormalize), k) for k in fields]
+            if whole is None:  # room for every row, as the first slice's arrays are laid out
+                whole = [np.empty((values.rows, *a.shape[1:]), a.dtype) for a in posed]
+            for into, a in zip(whole, posed, strict=True):
+                into[part] = a
+        return Posed(*whole)
 
     def pose(self, values: Stacked, renormalize: bool = True, joints: bool = True) -> Posed:
         """What the probes see at sampler values [R rows] (renormalize=False: rotations as

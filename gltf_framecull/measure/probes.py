@@ -34,8 +34,8 @@ from .cover import (
     distinct_morphing,
     extreme_points,
     joint_hull_sets,
-    padded,
     reach_below,
+    stacked_influences,
     virtual_offsets,
 )
 
@@ -199,9 +199,7 @@ def _covering_points(probes: Probes) -> list[MeshPoints]:
         else:
             by_skin.setdefault(mesh.skin, []).append(mesh)
     for skin, meshes in by_skin.items():
-        width = max(m.joints.shape[1] for m in meshes)
-        joints = np.concatenate([padded(m.joints, width) for m in meshes])
-        weights = np.concatenate([padded(m.weights, width) for m in meshes])
+        joints, weights = stacked_influences(meshes)
         positions = np.concatenate([m.positions for m in meshes])
         sets = joint_hull_sets(joints, weights, positions, probes.skin_joints[skin].size)
         if not sets:

@@ -49,10 +49,11 @@ FIT_MIN_FRAMES = 100
 # After a repair, the rows re-measured: those within this many kept keys of a change.
 FIT_REACH = 12
 # Key times of an animation's samplers from which the per-channel search is begun in a
-# forked copy (`fork.ahead`). Measured, alternating runs: the mocap clips of 38,000–93,000
-# keys took 10–14% less time (best of 3); a run clip of 5,536 and the spider of 6,518 4–6%
-# more (best of 9: the copy's start and the pages it makes this process copy cost more
-# than the per-channel search it saves there).
+# forked copy (`fork.ahead`). Measured, alternating runs of the command against never
+# beginning it ahead (best of 5): the mocap clips of 38,000–93,000 keys 3–12% less time,
+# the 100 × 10,000 clip 26% less. Below this: a run clip of 5,536 keys and the spider of
+# 6,518 took 4–6% more (best of 9), and from 2,000 keys quad-creature took 36% more (the
+# copy's start and the pages it makes this process copy cost more than the search saves).
 AHEAD_MIN_KEYS = 20_000
 
 
