@@ -1,5 +1,5 @@
 """`python -m gltf_framecull` runs the command line."""
 
-from .shell.cli import console
+from .shell.entry import console
 
 console()

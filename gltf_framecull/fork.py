@@ -4,7 +4,8 @@ evaluation rows of one long animation (its measures at every row) with `spread`;
 that this process will want later begun in a copy now with `ahead` (a long animation's
 per-channel search, while its shared frames are selected). Also the command line's two
 settings of how this process's memory pages are handed out (`small_pages`,
-`reuse_freed_memory`), since forks make every first write to a page cost a copy.
+`reuse_freed_memory`), since forks make every first write to a page cost a copy, and the
+one thread of BLAS per process (`one_blas_thread`).
 
 The items are cut into as many runs, in order, as there are cores (balanced by the
 caller's weights). This process works through the first run itself while each forked copy
@@ -120,6 +121,41 @@ def reuse_freed_memory() -> None:
         return
     mallopt(M_TOP_PAD, KEPT_FREE_BYTES)
     mallopt(M_MMAP_THRESHOLD, HEAP_ARRAY_BYTES)
+
+
+BLAS_THREAD_VARIABLES = (  # read once, when numpy loads its BLAS
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
+_blas_single_from_start = False
+
+
+def one_blas_thread_from_start() -> None:
+    """Before numpy is imported (the command line does this first): its BLAS starts with
+    one thread, so that `one_blas_thread` has nothing left to do (threadpoolctl's import
+    and library search cost 3-5 ms, over 2% of a run on a small file). Nothing happens once
+    numpy is loaded."""
+    global _blas_single_from_start
+    if "numpy" in sys.modules:
+        return
+    os.environ.update(dict.fromkeys(BLAS_THREAD_VARIABLES, "1"))
+    _blas_single_from_start = True
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS on one thread within: the products are small, and a second thread only spins
+    (or competes with the forked copies for the cores). threadpoolctl sets it unless
+    `one_blas_thread_from_start` already has."""
+    if _blas_single_from_start:
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 def _runs(weights: Sequence[float], count: int) -> list[range]:

@@ -3,6 +3,7 @@ bytes, the same refusals, as one by one."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -274,3 +275,48 @@ print(rounds(), rounds())
     assert done.returncode == 0, done.stderr
     first, second = map(int, done.stdout.split())
     assert first > 1000 and second <= first / 10, (first, second)
+
+
+BLAS_THREADS_PROBE = """
+import json, sys
+{setup}
+import numpy, threadpoolctl
+from gltf_framecull.fork import one_blas_thread
+outside = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+with one_blas_thread():
+    inside = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+print(json.dumps([outside, inside]))
+"""
+
+
+def _blas_threads(setup: str) -> tuple[list[int], list[int]]:
+    """BLAS threads (per BLAS library numpy loaded) outside and inside `one_blas_thread`,
+    in a fresh process of two BLAS threads or more unless `setup` changes that."""
+    env = {k: v for k, v in os.environ.items() if k not in fork.BLAS_THREAD_VARIABLES}
+    env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = "2"  # as on a machine of 2 cores
+    probe = BLAS_THREADS_PROBE.format(setup=setup)
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    outside, inside = json.loads(done.stdout)
+    assert outside, "numpy loaded no BLAS that threadpoolctl knows"
+    return outside, inside
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="BLAS runs one thread on one core anyway")
+def test_one_blas_thread_from_start_sets_blas_before_numpy_loads() -> None:
+    """Called before numpy is imported (as the command does), BLAS has one thread from the
+    start; called after, it changes nothing, and `one_blas_thread` limits it itself."""
+    before = "from gltf_framecull import fork\nfork.one_blas_thread_from_start()"
+    outside, inside = _blas_threads(before)
+    assert outside == inside == [1] * len(outside)
+    after = "import numpy\n" + before
+    outside, inside = _blas_threads(after)
+    assert min(outside) >= 2 and inside == [1] * len(inside)
+
+
+def test_the_command_loads_numpy_after_its_set_up() -> None:
+    """The command's module imports nothing that loads numpy, so that `console` can set
+    BLAS up first (the package exports its names at their first use)."""
+    probe = "import sys, gltf_framecull.shell.entry; print('numpy' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "False", done.stderr

@@ -31,7 +31,7 @@ from .. import kernels
 from .quaternion import normalize, sign_continuous
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FitColumns:
     """What fitting the samplers {index: (path, values [F, C] at `frames`)} reads, prepared
     once for every fit of them (`fit_columns`; the planner refits after each repair): the

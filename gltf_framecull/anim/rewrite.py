@@ -32,7 +32,7 @@ from .quaternion import sign_continuous
 from .sample import Sampler, sample
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NewSampler:
     """A sampler to write: key times [K] s, values [K, C], and how to store them."""
 

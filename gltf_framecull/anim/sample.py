@@ -28,7 +28,7 @@ SPLINE_PARTS = 8  # evaluation times per frame interval of a CUBICSPLINE animati
 TIME_TOLERANCE = 1e-6  # s: key times closer than this are one frame of the grid
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sampler:
     """One animation sampler, decoded.
 

@@ -18,7 +18,7 @@ import numpy as np
 from .sample import Channel, Sampler, sample
 
 
-@dataclass
+@dataclass(eq=False)
 class LocalTransforms:
     """Local T/R/S of every node over F times: [F, N, 3], [F, N, 4] (x, y, z, w), [F, N, 3],
     and the animated morph weights by node: {node: [F, M]}."""
@@ -41,7 +41,7 @@ def rest_transforms(gltf: dict[str, Any]) -> LocalTransforms:
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Stacked:
     """Sampler values at R times, laid out by a `ChannelStack`: rotation [R, S_r, 4],
     other [R, C]."""

@@ -11,9 +11,7 @@ import base64
 import json
 import os
 import re
-import shutil
 import struct
-import tempfile
 import urllib.parse
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +36,7 @@ DATA_URI_PREFIX = "data:application/octet-stream;base64,"
 __all__ = ["GLB_MAGIC", "Asset", "AssetError", "parse_asset", "read_asset", "write_asset"]
 
 
-@dataclass
+@dataclass(eq=False)
 class Asset:
     """A glTF document with its buffers.
 
@@ -148,6 +146,18 @@ def _new_file_mode(target: Path) -> int:
     return 0o666 & ~umask
 
 
+def _staged_file(target: Path) -> tuple[Path, int]:
+    """A new file beside `target` under a hidden temporary name, opened for writing
+    (created exclusively: never an existing file or link)."""
+    for _ in range(100):
+        temp = target.with_name(f".{target.name}.{os.getpid()}.{os.urandom(4).hex()}.tmp")
+        try:
+            return temp, os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {target}")
+
+
 def _atomic_write(files: dict[Path, bytes]) -> None:
     """Write every file to a temporary name in its folder, then rename all of them."""
     staged: list[tuple[Path, Path]] = []
@@ -156,12 +166,11 @@ def _atomic_write(files: dict[Path, bytes]) -> None:
             raise AssetError(target, "is a folder, not a file to write")
     try:
         for target, content in files.items():
-            with tempfile.NamedTemporaryFile(
-                dir=target.parent, prefix=f".{target.name}.", suffix=".tmp", delete=False
-            ) as handle:
-                staged.append((Path(handle.name), target))
-                handle.write(content)
-            os.chmod(handle.name, _new_file_mode(target))
+            temp, handle = _staged_file(target)
+            staged.append((temp, target))
+            with open(handle, "wb") as stream:
+                stream.write(content)
+            os.chmod(temp, _new_file_mode(target))
         for temp, target in staged:
             os.replace(temp, target)
     finally:
@@ -278,4 +287,6 @@ def _copy_images(asset: Asset, out_dir: Path) -> None:
             continue
         regular_size(asset.path, source, uri, where)  # a FIFO is refused, never opened
         target.parent.mkdir(parents=True, exist_ok=True)
+        import shutil  # only here: most runs copy no image
+
         shutil.copyfile(source, target)

@@ -19,9 +19,16 @@ is: its error is measured against that input, not against the file before the fi
 
 from __future__ import annotations
 
-import hashlib
 import json
 from typing import Any
+
+try:  # CPython's own SHA-256 (3.12+: _sha2, 3.11: _sha256): hashlib would load OpenSSL first
+    from _sha2 import sha256  # (3 ms, over 1% of a run on a small file)
+except ImportError:
+    try:
+        from _sha256 import sha256
+    except ImportError:
+        from hashlib import sha256
 
 from ..options import DEFAULTS, OUTPUT_OPTIONS, UNRECORDED_DEFAULTS, Options
 from ..version import __version__
@@ -54,7 +61,7 @@ def _accessor_digest(digest: Any, asset: Asset, index: Any) -> None:
 def animation_digest(asset: Asset) -> str:
     """SHA-256 of every animation's channels, interpolations and stored keys (as stored:
     the same data written in another layout hashes the same)."""
-    digest = hashlib.sha256()
+    digest = sha256()
     for animation in asset.gltf.get("animations", []):
         targets = [(c.get("sampler"), c.get("target")) for c in animation.get("channels", [])]
         digest.update(json.dumps(targets, sort_keys=True).encode())

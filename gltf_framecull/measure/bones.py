@@ -38,7 +38,7 @@ from .. import kernels
 from ..anim.pose import runs
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BonePoints:
     """Static probe points (in their bone's frame) grouped by the one node matrix that
     moves each.

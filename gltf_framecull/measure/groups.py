@@ -54,7 +54,7 @@ def bone_points(probes: Probes) -> BonePoints:
     return probes._bones
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PositionProbes:
     """The probes measured by their positions: morphing meshes (every vertex) and static
     points that blend several matrices."""

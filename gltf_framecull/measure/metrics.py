@@ -47,7 +47,7 @@ POSES_KEY = "poses"
 Result = TypeVar("Result")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PointError:
     """Error of one animation over a set of points (joints or probe points), scene units.
 
@@ -61,7 +61,7 @@ class PointError:
     joint_maximum: float = 0.0  # the largest distance of the tracked joints (vertex_error)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Posed:
     """What the probes see at R times: bone matrices [R, B, 3, 4] (bones.BonePoints) and
     the positions [R, P, 3] of the probes measured as positions (probes.position_probes);

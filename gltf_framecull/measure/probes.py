@@ -40,7 +40,7 @@ from .cover import (
 )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MeshPoints:
     """Vertices [V, 3] of primitive `primitive` of mesh `mesh` drawn by `node` (subsampled),
     with morph deltas [M, V, 3] and, for skinned meshes, the influences: skin-joint indices
@@ -70,7 +70,7 @@ class MeshPoints:
         )
 
 
-@dataclass
+@dataclass(eq=False)
 class Probes:
     """Every probe point of an asset. `count` points; evaluate with `probe_positions`."""
 

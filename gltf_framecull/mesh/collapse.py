@@ -30,7 +30,7 @@ AGGRESSIVENESS = (3.0, 5.0, 7.0)
 REACHED_REL = 0.02  # a target is reached within 2% of its triangles
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Collapsed:
     """fast-simplification's result on a welded surface: survivor [W] (the welded vertex
     each one collapsed into, itself when it survives), positions [W, 3] (the new position of
@@ -54,7 +54,7 @@ def _roots(parent: np.ndarray) -> np.ndarray:
         root = up
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Attempt:
     """How one simplifier run sees the welded surface. scale [3]: positions are multiplied by
     it (the collapses found are replayed at the real scale); walls: the open border may slide
@@ -160,7 +160,7 @@ def _with_walls(
     return np.concatenate([positions, tops]), np.concatenate([triangles, faces])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Run:
     """One fast-simplification run on points [N, 3] and faces [F, 3]: result [A, 3] (the
     surviving points, in the order of `alive` [A]), kept_faces [F', 3] (its faces),

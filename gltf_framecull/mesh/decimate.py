@@ -30,7 +30,7 @@ MIN_TRIANGLES = 8  # smaller primitives (a card, a quad) pass through: halved, t
 KNOWN_PRIMITIVE_EXTENSIONS = frozenset({"KHR_materials_variants", DRACO})
 
 
-@dataclass
+@dataclass(eq=False)
 class Decimation:
     """Simplified primitives by (mesh, primitive) index, a report for every primitive of
     every mesh, and warnings. `apply` writes them into a document."""
@@ -89,7 +89,7 @@ def _unsupported(gltf: dict[str, Any], primitive: dict[str, Any]) -> str:
 _Result = tuple[NewPrimitive, "Simplified"] | None
 
 
-@dataclass
+@dataclass(eq=False)
 class _Primitives:
     """The simplified form of primitives of one asset, each distinct one made once.
     matrices: each skin's joint matrices [P, J, 4, 4] at the animated poses."""

@@ -20,7 +20,7 @@ MIN_SAMPLES, MAX_SAMPLES = 2_000, 20_000  # ... within these bounds
 SEED = 0  # the samples are the same on every run
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Nearby:
     """Dense samples of a mesh's surface in a KD-tree (scipy), each with its triangle [S]."""
 

@@ -41,7 +41,7 @@ WEIGHT_QUANTUM = 1e-4  # skin weights this close are the same influence when wel
 INTERPOLATED = ("NORMAL", "TANGENT", "TEXCOORD_", "COLOR_")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NewAccessor:
     """Accessor data to write: values [count, components] as stored (storage dtype)."""
 
@@ -63,7 +63,7 @@ class NewAccessor:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NewPrimitive:
     """The accessors of a simplified primitive, by attribute name; targets as in glTF."""
 
@@ -72,7 +72,7 @@ class NewPrimitive:
     targets: list[dict[str, NewAccessor]]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Stored:
     """A primitive's accessors, read: raw [V, C] as stored and decoded float [V, C]."""
 
@@ -254,7 +254,7 @@ def blends(attributes: dict[str, Stored], joint_matrices: np.ndarray) -> np.ndar
     return blend_matrices(joints, weights, joint_matrices)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ReadPrimitive:
     """A triangle primitive read for the simplifier: its attributes and morph targets
     (`Stored`, by name), triangles [T, 3] (original vertex indices) and positions [V, 3]."""

@@ -37,7 +37,7 @@ SEARCH_STEP_REL = 0.02  # decimate_error: target counts are searched to 2% of th
 Found = tuple[Collapsed, float, float | None]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Simplified:
     """A simplified primitive (`Unwelded`) with its deviation from the original: at rest and
     for every morph target at full weight (scene units; the largest), the diagonal of the
@@ -72,7 +72,7 @@ def posed_collapses(
     return [done, replace(done, positions=positions)]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Search:
     """The candidate collapses of one welded primitive, measured against its original.
 

@@ -24,7 +24,7 @@ from .weld import Welded, first_of, group_firsts, row_ids
 REPROJECT_RINGS = 3  # how far from its source a moved vertex's place is searched (triangles)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Unwelded:
     """A simplified primitive: triangles [T', 3] over new vertices [V']. Each new vertex has
     its position [V', 3], an `anchor` [V'] (the original vertex whose skin influences and

@@ -39,7 +39,7 @@ def group_firsts(order: np.ndarray, groups: np.ndarray) -> np.ndarray:
     return order[np.r_[True, sorted_groups[1:] != sorted_groups[:-1]]]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Welded:
     """A primitive welded for the simplifier.
 

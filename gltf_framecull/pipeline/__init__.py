@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from ..fork import one_blas_thread
 from ..gltf.accessors import decoded_once
 from ..gltf.document import Asset, read_asset, serialize, write_asset
 from ..gltf.record import why_process
@@ -34,7 +34,7 @@ from .passthrough import (
 )
 
 
-@dataclass
+@dataclass(eq=False)
 class Result:
     """What `transform` gives: the new document (in memory), its report, and for the HTML
     report the plans and errors [per animation index] behind it."""
@@ -53,7 +53,7 @@ def _options(options: Options | None, given: dict[str, Any]) -> Options:
     return options.replace(**given) if given else options
 
 
-@threadpool_limits.wrap(limits=1, user_api="blas")  # small products: threads only spin
+@one_blas_thread()
 def transform(asset: Asset, options: Options | None = None, **given: Any) -> Result:
     """The whole pipeline on a document in memory; `asset` itself is not changed.
 

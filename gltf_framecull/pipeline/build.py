@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from ..mesh import Decimation
 
 
-@dataclass
+@dataclass(eq=False)
 class Built:
     """The rewritten document (one merged buffer), the samplers written per animation
     index, and the pruning's warnings."""

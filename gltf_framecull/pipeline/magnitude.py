@@ -61,7 +61,7 @@ def _lengths(values: np.ndarray) -> np.ndarray:
     return np.sqrt(np.square(values).sum(axis=-1))
 
 
-@dataclass
+@dataclass(eq=False)
 class _Mesh:
     """What bounds the vertices of one primitive drawn by `node`."""
 
@@ -73,7 +73,7 @@ class _Mesh:
     weight_sum: float  # max Σ|w| of a vertex (1 when rigid)
 
 
-@dataclass
+@dataclass(eq=False)
 class _Rest:
     """The local bounds S, T [N] and morph weights of the rest pose, with the pointer of
     what gave each its value; the meshes, and per skin (joints [J], ‖IBM‖ [J], |t_IBM| [J])."""

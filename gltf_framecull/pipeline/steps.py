@@ -54,7 +54,7 @@ MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
 FRAME_SHARES = (1.0, 0.85, 0.7)
 
 
-@dataclass
+@dataclass(eq=False)
 class Run:
     """One run of `transform`, filled by its steps in order."""
 

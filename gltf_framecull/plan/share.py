@@ -44,7 +44,7 @@ def sampler_bytes(new: dict[int, NewSampler]) -> int:
     return sum(len(t) for t in times) + outputs
 
 
-@dataclass
+@dataclass(eq=False)
 class ChannelCurves:
     """The LINEAR samplers of one path and width, laid end to end (perchannel.Curves), and
     each one's tolerance per unit of share [S] (1 / (chain depth × displacement scale))."""
@@ -119,7 +119,7 @@ def _attempt_samplers(
 Attempt = tuple[dict[int, NewSampler], float]  # an attempt's samplers and measured error
 
 
-@dataclass
+@dataclass(eq=False)
 class ShareSearch:
     """One animation's share search: its plan, what it is measured with, the bound, its
     curves; `known(factor)`: the attempt at that factor when it was made ahead (by

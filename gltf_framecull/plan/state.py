@@ -33,7 +33,7 @@ from ..measure.probes import Probes
 SELECTION_MARGIN = 0.995  # select against 99.5% of the bound: float32 storage costs a little
 
 
-@dataclass
+@dataclass(eq=False)
 class AnimationPlan:
     """One animation on its way through the pipeline: frames [F] (s), kept [F] bool."""
 
@@ -55,7 +55,7 @@ class AnimationPlan:
     fit_columns: FitColumns | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Geometry:
     """What the error bound is measured on: probes, rest pose [N, 4, 4], lever arms [N]
     (perchannel.lever_arms; needed in the error-bounded mode, None otherwise)."""

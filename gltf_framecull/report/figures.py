@@ -96,7 +96,7 @@ def _data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class AnimationView:
     """What one animation's figures show. Times in s; errors and scores in scene units."""
 

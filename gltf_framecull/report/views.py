@@ -22,7 +22,7 @@ from ..measure.probes import Probes, build_probes, probe_positions
 LIGHT = np.array([-0.35, 0.55, 1.0]) / np.linalg.norm([-0.35, 0.55, 1.0])  # from the viewer
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MeshView:
     """Every vertex of the animated meshes as probes (no subsampling, no virtual points),
     their triangles [T, 3] indexing the rows of `probe_positions(probes, ...)`, and the

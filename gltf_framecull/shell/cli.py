@@ -10,15 +10,13 @@ JSON) printed, bad input mapped to exit code 2 with one line on stderr (errors.p
 from __future__ import annotations
 
 import argparse
-import gc
 import importlib
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ..fork import reuse_freed_memory, small_pages
+from ..fork import small_pages
 from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_text
 from ..pipeline import cull
 from ..results import Report, RunStatus
@@ -307,35 +305,3 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             print(debug_trace(exc), file=sys.stderr, end="")
         return EXIT_INTERNAL
-
-
-def console() -> NoReturn:
-    """The installed command and `python -m gltf_framecull`: `main` in a process of its
-    own, which then ends at once with main's exit code, once stdout and stderr are flushed.
-    That skips the interpreter's teardown (freeing every module, object and array: 40-60 ms
-    with numpy loaded, more than the whole work on a small file), which would change
-    nothing: main has written and closed every file and reaped every forked copy when it
-    returns. Python's collector of cyclic garbage runs less often (the objects of the
-    imports frozen, the first generation at 10,000 allocations instead of 700): the run
-    makes little cyclic garbage, and the collections cost about 2% of a run with many
-    animations. Memory the run frees is kept for its next arrays (`reuse_freed_memory`).
-    An exception main does not handle ends the process the usual way."""
-    reuse_freed_memory()
-    gc.freeze()
-    gc.set_threshold(10_000, 10, 10)
-    try:
-        code = main()
-    except SystemExit as exc:  # argparse: --help, a bad flag
-        code = exc.code
-    if code is None:
-        code = EXIT_OK
-    elif not isinstance(code, int):
-        print(code, file=sys.stderr)
-        code = 1
-    for stream in (sys.stdout, sys.stderr):  # None where the shell closed it (`>&-`)
-        try:
-            if stream is not None:
-                stream.flush()
-        except OSError:  # a closed pipe: as the interpreter's own exit reports it
-            code = code or 120
-    os._exit(code)
