@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from ..gltf.document import Asset, AssetError
 from .quaternion import normalize, slerp
 
 PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
+NODE_PATHS = (*PATH_WIDTH, "weights")  # the paths a node channel animates
 # The output formats glTF 2.0 allows per path (§3.11, animation samplers): translations and
 # scales FLOAT; rotations and morph weights FLOAT or a normalized (unsigned) byte or short.
 NORMALIZED_OUTPUT_PATHS = ("rotation", "weights")
@@ -48,9 +49,9 @@ class Sampler:
         return self.values[:, 1] if self.interpolation == "CUBICSPLINE" else self.values
 
 
-@dataclass(frozen=True)
-class Channel:
-    """An animation channel: `sampler` index drives `path` of `node`."""
+class Channel(NamedTuple):
+    """An animation channel: `sampler` index drives `path` of `node` (a tuple: made for
+    every channel each time an animation is read, several times a run)."""
 
     sampler: int
     node: int
@@ -206,7 +207,7 @@ def channels(animation: dict[str, Any]) -> list[Channel]:
     found = []
     for channel in animation.get("channels", []):
         target = channel.get("target", {})
-        if "node" in target and target.get("path") in (*PATH_WIDTH, "weights"):
+        if "node" in target and target.get("path") in NODE_PATHS:
             found.append(Channel(channel["sampler"], target["node"], target["path"]))
     return found
 
