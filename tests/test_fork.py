@@ -69,6 +69,7 @@ def _forced(monkeypatch, forking: bool) -> list[int]:
     """Fork whatever the work (forking) or never; the items each copy made was given."""
     monkeypatch.setattr(fork, "cores", lambda: 2)
     monkeypatch.setattr(steps, "FORK_MIN_KEYS", 0 if forking else 10**12)
+    monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 0 if forking else 10**12)
     copies: list[int] = []
     made = fork._Copy.__init__
 
@@ -132,6 +133,7 @@ def test_row_slices_in_copies_write_the_same_bytes(
     for forking in (False, True):
         copies = _forced(monkeypatch, forking)
         monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # no animation in a copy
+        monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 10**12)
         monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2 if forking else 10**9)
         out = tmp_path / f"out_{forking}.glb"
         code, lines = run(capsys, synthetic / "chain.glb", out, *flags)
@@ -208,6 +210,7 @@ def test_per_channel_search_made_ahead_writes_the_same_bytes(
 
     monkeypatch.setattr(fork, "cores", lambda: 2)
     monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # every animation planned here
+    monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 10**12)
     taken = []
     attempt = share.ShareSearch.attempt
 
@@ -320,3 +323,20 @@ def test_the_command_loads_numpy_after_its_set_up() -> None:
     probe = "import sys, gltf_framecull.shell.entry; print('numpy' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout.strip() == "False", done.stderr
+
+
+def test_planning_work_counts_frames_keys_and_plans() -> None:
+    """An animation's estimated work: its longest sampler's keys, a 40th of all its keys,
+    and 15 per plan; the plans fork only where what is not the largest animation's reaches
+    FORK_MIN_MOVED_WORK."""
+    accessors = [{"count": 150}, {"count": 2}, {"count": 30}]
+    gltf = {
+        "accessors": accessors,
+        "animations": [
+            {"samplers": [{"input": 0}, {"input": 1}, {"input": 1}]},  # 150 frames, 154 keys
+            {"samplers": [{"input": 2}, {"input": 2}]},  # 30 frames, 60 keys
+        ],
+    }
+    work = steps.planning_work(gltf, [0, 1])
+    assert work == pytest.approx([150 + 154 / 40 + 15, 30 + 60 / 40 + 15])
+    assert sum(work) - max(work) < steps.FORK_MIN_MOVED_WORK  # 46.5: planned in one process

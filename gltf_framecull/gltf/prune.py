@@ -45,6 +45,9 @@ def _holds_integer(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+_CONTAINERS = (dict, list)  # a tuple: `dict | list` would be built again at every test
+
+
 def _extension_objects(value: Any) -> Iterator[tuple[str, Any]]:
     """Every (extension name, extension object) anywhere in the document (in no particular
     order; one walk with a stack, scalars and number arrays skipped)."""
@@ -55,9 +58,9 @@ def _extension_objects(value: Any) -> Iterator[tuple[str, Any]]:
             extensions = item.get("extensions")
             if isinstance(extensions, dict):
                 yield from extensions.items()
-            stack.extend(v for v in item.values() if isinstance(v, dict | list))
+            stack += [v for v in item.values() if isinstance(v, _CONTAINERS)]
         elif isinstance(item, list):
-            stack.extend(v for v in item if isinstance(v, dict | list))
+            stack += [v for v in item if isinstance(v, _CONTAINERS)]
 
 
 def hidden_reference_extensions(doc: dict[str, Any]) -> list[str]:

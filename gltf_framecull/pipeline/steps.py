@@ -48,6 +48,12 @@ from .passthrough import input_bytes
 if TYPE_CHECKING:  # the mesh stage is loaded only to decimate
     from ..mesh import Decimation
 
+# The animations are planned on forked copies where the work besides the largest one's
+# (what a copy can take off this process's path) is this many frames (`planning_work`) or
+# more: a fork, its copy's pickled plans and poses and the pages it makes this process copy
+# cost 8-10 ms. Alternating runs, best of 9: the quad creature (149 frames besides its
+# largest) 221 -> 204 ms forked; bird (100) and Fox (96) 3-7 ms slower forked.
+FORK_MIN_MOVED_WORK = 120.0
 MAX_REPAIRS = 4  # times the written file may be re-measured and frames restored
 # With meshopt filters on the keys: the shares of the bound the frame selection is given
 # (the rest is left to the filters' bits); the smallest file measured within the bound wins.
@@ -77,6 +83,18 @@ class Run:
     glb: bytes = b""  # those bytes
     compression: Compression | None = None  # how the output is compressed (gltf/compress.py)
     errors: dict[int, PointError] = field(default_factory=dict)
+
+
+def planning_work(gltf: dict[str, Any], indices: list[int]) -> list[float]:
+    """The planning work of each animation, estimated in frames: its longest sampler's key
+    count (the rows posed grow with the frames, whatever the samplers), a 40th of all its
+    keys (their rewriting), and 15 for what every plan costs (on the quad creature a plan
+    of 150 frames took 48 ms, one of 17 frames 10 ms, one of 2 frames 5 ms)."""
+    work = []
+    for index in indices:
+        counts = input_counts(gltf, index)
+        work.append(max(counts, default=0) + sum(counts) / 40 + 15.0)
+    return work
 
 
 def prepare(run: Run) -> None:
@@ -130,8 +148,9 @@ def plan(run: Run) -> None:
         found = plan_animation(original, index, run.options, run.geometry, bound)
         return found, kept_poses(original, index, probes)
 
-    keys = [sum(input_counts(original.gltf, i)) for i in each]
-    with spread(planned_with_poses, each, sum(keys) >= FORK_MIN_KEYS, keys) as result:
+    work = planning_work(original.gltf, each)
+    pays = sum(work) - max(work, default=0.0) >= FORK_MIN_MOVED_WORK
+    with spread(planned_with_poses, each, pays, work) as result:
         for index, animation in enumerate(animations):
             _plan_one(run, index, animation, result)
 
