@@ -7,15 +7,15 @@ settings of how this process's memory pages are handed out (`small_pages`,
 `reuse_freed_memory`), since forks make every first write to a page cost a copy, and the
 one thread of BLAS per process (`one_blas_thread`).
 
-The items are cut into as many runs, in order, as there are cores (balanced by the
-caller's weights). This process works through the first run itself while each forked copy
-works through one of the others, and sends back what it found (pickled). The copies see
-everything this process holds without copying it. A task that fails in a copy is not
-reported from there: this process runs it again when its turn comes, so that what is
-raised, and when, is what the one-by-one loop raises (bad input names the same place; a bug
-keeps its traceback). The items are the caller's own units (an animation, a slice of rows
-as the caller slices them anyway), so the results are the same bits whether they were found
-here or there, on two cores or on sixteen.
+The items are cut into as many runs, in order, as there are cores (balanced by the caller's
+weights, the first run OWN_SHARE times the others'). This process works through the first
+run itself while each forked copy works through one of the others, and sends back what it
+found (pickled). The copies see everything this process holds without copying it. A task
+that fails in a copy is not reported from there: this process runs it again when its turn
+comes, so that what is raised, and when, is what the one-by-one loop raises (bad input
+names the same place; a bug keeps its traceback). The items are the caller's own units (an
+animation, a slice of rows as the caller slices them anyway), so the results are the same
+bits whether they were found here or there, on two cores or on sixteen.
 
 Copies are forked only where the caller says it pays and where it is safe: on Linux, in a
 process of one thread that is not itself a pool's worker (a batch's), with two cores or
@@ -46,6 +46,11 @@ Result = TypeVar("Result")
 # RobotExpressive (14, 6,089) 0.13 s less, Knight (76, 90,748) 0.6 s less; with this version
 # Fox and bird were within the machine's noise either way.
 FORK_MIN_KEYS = 4_000
+# The share of the work this process keeps, against each copy's (`spread`): a copy also
+# pickles what it found, which this process then reads after its own run. Knight (76
+# animations, 2 cores): the process waited 220-250 ms for its copy at equal shares, 80-95
+# ms at 1.3; alternating runs, best of 5: 1,763 -> 1,619 ms (1.5: 2,012 -> 2,002).
+OWN_SHARE = 1.3
 _MISSING = object()
 _in_copy = False  # set in a forked copy, which forks no copies of its own
 _lent = 0  # cores this process's `spread` copies work on
@@ -158,14 +163,15 @@ def one_blas_thread() -> Iterator[None]:
         yield
 
 
-def _runs(weights: Sequence[float], count: int) -> list[range]:
-    """`count` runs of consecutive indices of `weights` (count ≤ len(weights)), each about
-    an equal share of their sum, none empty."""
+def _runs(weights: Sequence[float], count: int, first: float = 1.0) -> list[range]:
+    """`count` runs of consecutive indices of `weights` (count ≤ len(weights)), none empty,
+    the first about `first` times the share of each other one in their sum."""
     prefix = list(accumulate(weights))
     total, size = (prefix[-1] if prefix else 0.0) or 1.0, len(prefix)
+    shares = first + count - 1
     bounds = [0]
     for k in range(1, count):  # each run ends where the sum first reaches its share
-        end = bisect_left(prefix, total * k / count) + 1
+        end = bisect_left(prefix, total * (first + k - 1) / shares) + 1
         bounds.append(min(max(end, bounds[-1] + 1), size - (count - k)))
     bounds.append(size)
     return [range(bounds[k], bounds[k + 1]) for k in range(count)]
@@ -248,7 +254,7 @@ def spread(
     if not pays or workers < 2 or not _forkable():
         yield task
         return
-    runs = _runs(weights if weights is not None else [1.0] * len(items), workers)
+    runs = _runs(weights if weights is not None else [1.0] * len(items), workers, OWN_SHARE)
     copies: dict[int, _Copy] = {}
     _lent += workers - 1
     try:

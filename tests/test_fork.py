@@ -65,6 +65,18 @@ def test_runs_share_the_weight(weights, count, expected) -> None:
     assert [(r.start, r.stop) for r in fork._runs(weights, count)] == expected
 
 
+@pytest.mark.parametrize(
+    ("weights", "count", "first", "expected"),
+    [
+        ([1] * 10, 2, 1.5, [(0, 6), (6, 10)]),  # 6 of 10 = 1.5 × 4
+        ([1] * 9, 3, 1.25, [(0, 4), (4, 7), (7, 9)]),  # each ends on reaching 3.46 and 6.23
+        ([1] * 10, 2, 3.0, [(0, 8), (8, 10)]),
+    ],
+)
+def test_the_first_run_takes_its_share(weights, count, first, expected) -> None:
+    assert [(r.start, r.stop) for r in fork._runs(weights, count, first)] == expected
+
+
 def _forced(monkeypatch, forking: bool) -> list[int]:
     """Fork whatever the work (forking) or never; the items each copy made was given."""
     monkeypatch.setattr(fork, "cores", lambda: 2)

@@ -222,6 +222,18 @@ def read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]
     return cache[id(animation)][1]
 
 
+def keep_samplers(asset: Asset, animation: dict[str, Any], samplers: dict[int, Sampler]) -> None:
+    """Keep `samplers`, which `read_samplers` gave for `animation` in a copy of `asset` (a
+    forked copy's plan), as read_samplers would have kept them (read-only, as the decoded
+    accessors they came from); samplers already kept are left as they are."""
+    cache = asset.decoded.setdefault("samplers", {})
+    if id(animation) not in cache:
+        for sampler in samplers.values():
+            sampler.times.setflags(write=False)
+            sampler.values.setflags(write=False)
+        cache[id(animation)] = (animation, samplers)
+
+
 def _read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]:
     decoded: dict[int, Sampler] = {}
     pointer = _animation_pointer(asset, animation)

@@ -46,29 +46,36 @@ def output_settings(options: dict[str, Any]) -> dict[str, Any]:
     return Options.make(**options).record()
 
 
-def _accessor_digest(digest: Any, asset: Asset, index: Any) -> None:
+def _accessor_bytes(asset: Asset, index: Any) -> bytes:
+    """What the digest takes of the accessor a sampler names: its stored dtype, shape and
+    values, or the JSON of an accessor (or index) that cannot be read."""
     try:
         values = read_accessor(asset, int(index), raw=True)
     except (AssetError, KeyError, TypeError, ValueError):
         accessors = asset.gltf.get("accessors", [])
         known = isinstance(index, int) and 0 <= index < len(accessors)
-        digest.update(json.dumps(accessors[index] if known else index, sort_keys=True).encode())
-        return
-    digest.update(f"{values.dtype.str}{values.shape}".encode())
-    digest.update(values.tobytes())
+        return json.dumps(accessors[index] if known else index, sort_keys=True).encode()
+    return f"{values.dtype.str}{values.shape}".encode() + values.tobytes()
 
 
 def animation_digest(asset: Asset) -> str:
     """SHA-256 of every animation's channels, interpolations and stored keys (as stored:
-    the same data written in another layout hashes the same)."""
+    the same data written in another layout hashes the same). An accessor that several
+    samplers share (their key times) is read once."""
     digest = sha256()
+    known: dict[int, bytes] = {}
     for animation in asset.gltf.get("animations", []):
         targets = [(c.get("sampler"), c.get("target")) for c in animation.get("channels", [])]
         digest.update(json.dumps(targets, sort_keys=True).encode())
         for sampler in animation.get("samplers", []):
             digest.update(json.dumps(sampler.get("interpolation", "LINEAR")).encode())
-            _accessor_digest(digest, asset, sampler.get("input"))
-            _accessor_digest(digest, asset, sampler.get("output"))
+            for index in (sampler.get("input"), sampler.get("output")):
+                if type(index) is not int:
+                    digest.update(_accessor_bytes(asset, index))
+                    continue
+                if index not in known:
+                    known[index] = _accessor_bytes(asset, index)
+                digest.update(known[index])
     return "sha256:" + digest.hexdigest()
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from ..anim.pose import world_matrices
-from ..anim.sample import frame_grid
+from ..anim.sample import frame_grid, keep_samplers
 from ..anim.stack import rest_transforms
 from ..fork import FORK_MIN_KEYS, spread
 from ..gltf.accessors import decoded_once
@@ -133,11 +133,15 @@ def plan(run: Run) -> None:
     animations = original.gltf.get("animations", [])
     parents, probes = run.geometry.parents, run.geometry.probes
     each = [i for i, animation in enumerate(animations) if not unprocessable(original, animation)]
-    try:  # all at once; only when that fails, one by one, to name the one that does
-        check_measurable(original, parents, probes, each)
-        measurable = set(each)
+    work = planning_work(original.gltf, each)
+    forks = sum(work) - max(work, default=0.0) >= FORK_MIN_MOVED_WORK
+    measurable: set[int] = set()
+    try:  # all at once (unless each plan checks, and decodes, its own in the copy making it);
+        if not forks:  # only when that fails, one by one, to name the one that does
+            check_measurable(original, parents, probes, each)
+            measurable = set(each)
     except AssetError:
-        measurable = set()
+        pass
     bound = None if run.bound is None else run.bound * run.frame_share
 
     def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
@@ -148,9 +152,7 @@ def plan(run: Run) -> None:
         found = plan_animation(original, index, run.options, run.geometry, bound)
         return found, kept_poses(original, index, probes)
 
-    work = planning_work(original.gltf, each)
-    pays = sum(work) - max(work, default=0.0) >= FORK_MIN_MOVED_WORK
-    with spread(planned_with_poses, each, pays, work) as result:
+    with spread(planned_with_poses, each, forks, work) as result:
         for index, animation in enumerate(animations):
             _plan_one(run, index, animation, result)
 
@@ -165,6 +167,7 @@ def _plan_one(
     if not reason:
         try:
             found, poses = planned(index)
+            keep_samplers(run.original, animation, found.samplers)
             keep_poses(run.original, index, poses, run.geometry.probes)
             run.plans.append(found)
             if repeats := repeated_targets(animation):
