@@ -8,14 +8,15 @@ settings of how this process's memory pages are handed out (`small_pages`,
 one thread of BLAS per process (`one_blas_thread`).
 
 The items are cut into as many runs, in order, as there are cores (balanced by the caller's
-weights, the first run OWN_SHARE times the others'). This process works through the first
-run itself while each forked copy works through one of the others, and sends back what it
-found (pickled). The copies see everything this process holds without copying it. A task
-that fails in a copy is not reported from there: this process runs it again when its turn
-comes, so that what is raised, and when, is what the one-by-one loop raises (bad input
-names the same place; a bug keeps its traceback). The items are the caller's own units (an
-animation, a slice of rows as the caller slices them anyway), so the results are the same
-bits whether they were found here or there, on two cores or on sixteen.
+weights, this process's run larger where the copies send back much: OWN_SHARE). This
+process works through the first run itself while each forked copy works through one of the
+others, and sends back what it found (pickled). The copies see everything this process
+holds without copying it. A task that fails in a copy is not reported from there: this
+process runs it again when its turn comes, so that what is raised, and when, is what the
+one-by-one loop raises (bad input names the same place; a bug keeps its traceback). The
+items are the caller's own units (an animation, a slice of rows as the caller slices them
+anyway), so the results are the same bits whether they were found here or there, on two
+cores or on sixteen.
 
 Copies are forked only where the caller says it pays and where it is safe: on Linux, in a
 process of one thread that is not itself a pool's worker (a batch's), with two cores or
@@ -46,10 +47,12 @@ Result = TypeVar("Result")
 # RobotExpressive (14, 6,089) 0.13 s less, Knight (76, 90,748) 0.6 s less; with this version
 # Fox and bird were within the machine's noise either way.
 FORK_MIN_KEYS = 4_000
-# The share of the work this process keeps, against each copy's (`spread`): a copy also
-# pickles what it found, which this process then reads after its own run. Knight (76
-# animations, 2 cores): the process waited 220-250 ms for its copy at equal shares, 80-95
-# ms at 1.3; alternating runs, best of 5: 1,763 -> 1,619 ms (1.5: 2,012 -> 2,002).
+# The share of the work this process keeps against each copy's where the copies send back
+# much (`spread`'s own_share; the plans, with the original's poses): a copy pickles what it
+# found, which this process then reads after its own run. Knight (76 animations, 2 cores):
+# the process waited 220-250 ms for its copy at equal shares, 80-95 ms at 1.3; alternating
+# runs, best of 5: 1,763 -> 1,619 ms (1.5: 2,012 -> 2,002). Results of a few floats (the
+# measures) share equally.
 OWN_SHARE = 1.3
 _MISSING = object()
 _in_copy = False  # set in a forked copy, which forks no copies of its own
@@ -245,16 +248,18 @@ def spread(
     items: Sequence[int],
     pays: bool,
     weights: Sequence[float] | None = None,
+    own_share: float = 1.0,
 ) -> Iterator[Callable[[int], Result]]:
     """A function result(item) → task(item), to be called for the items in order: found
     here for the first run of items, by a forked copy for the others (module docstring).
-    `weights`: each item's share of the work (default: equal)."""
+    `weights`: each item's share of the work (default: equal); `own_share`: this process's
+    run against each copy's (more where the copies send back much, OWN_SHARE)."""
     global _lent
     workers = min(_free_cores(), len(items))
     if not pays or workers < 2 or not _forkable():
         yield task
         return
-    runs = _runs(weights if weights is not None else [1.0] * len(items), workers, OWN_SHARE)
+    runs = _runs(weights if weights is not None else [1.0] * len(items), workers, own_share)
     copies: dict[int, _Copy] = {}
     _lent += workers - 1
     try:
