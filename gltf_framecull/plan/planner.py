@@ -51,11 +51,10 @@ FIT_REACH = 12
 # Key times of an animation's samplers from which the per-channel search is begun in a
 # forked copy (`fork.ahead`). Measured, alternating runs of the command against never
 # beginning it ahead (best of 5): the mocap clips of 38,000–93,000 keys 3–12% less time,
-# the 100 × 10,000 clip 26% less; with BLAS on one thread from the start (the second core
-# free), best of 9-11: the spider (6,518 keys) 207 -> 192 ms, a run clip (5,536) 156 -> 153;
-# from 2,000 keys CesiumMan (2,736) and the tentacle (2,520) took 3-6 ms more (the copy's
-# start and the pages it makes this process copy cost more than the search saves).
-AHEAD_MIN_KEYS = 5_000
+# the 100 × 10,000 clip 26% less. Below this: a run clip of 5,536 keys and the spider of
+# 6,518 took 4–6% more (best of 9), and from 2,000 keys quad-creature took 36% more (the
+# copy's start and the pages it makes this process copy cost more than the search saves).
+AHEAD_MIN_KEYS = 20_000
 
 
 def frame_scores(
