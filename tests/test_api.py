@@ -84,3 +84,29 @@ def test_a_preset_from_python_is_the_preset_on_the_command_line(
     assert tighter.report.settings["decimate"] == PRESETS["mobile"]["decimate"]
     paper = transform(read_asset(source), Options.make(preset="mobile", keep=0.5))
     assert paper.report.error_bound is None and paper.report.settings["decimate"] == 0.5
+
+
+def _containers(value: object) -> list[int]:
+    """The ids of every dict and list in a JSON document (each time it is met)."""
+    found, stack = [], [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, dict | list):
+            found.append(id(item))
+            stack.extend(item.values() if isinstance(item, dict) else item)
+    return found
+
+
+def test_the_output_document_is_a_copy_that_shares_nothing(synthetic: Path) -> None:
+    """A document made in memory may hold one object in two places (here a primitive, in a
+    second mesh): the output holds two objects there, none of them the input's, so that
+    renumbering its accessors renumbers each place once."""
+    asset = read_asset(synthetic / "chain.glb")
+    primitive = asset.gltf["meshes"][0]["primitives"][0]
+    asset.gltf["meshes"].append({"primitives": [primitive]})
+    done = transform(asset, max_error_rel=0.002)
+    output = _containers(done.asset.gltf)
+    assert len(output) == len(set(output))
+    assert not set(output) & set(_containers(asset.gltf))
+    meshes = done.asset.gltf["meshes"]
+    assert meshes[0]["primitives"][0] == meshes[1]["primitives"][0]

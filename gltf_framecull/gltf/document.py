@@ -120,9 +120,11 @@ def _pad(data: bytes, fill: bytes) -> bytes:
 
 
 def _json_bytes(doc: dict[str, Any], pretty: bool) -> bytes:
+    """The document as UTF-8 JSON (ValueError for NaN or infinity, which JSON lacks)."""
     if pretty:
-        return json.dumps(doc, indent=2, ensure_ascii=False).encode("utf-8")
-    return json.dumps(doc, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+        return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False).encode("utf-8")
+    compact = json.dumps(doc, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    return compact.encode("utf-8")
 
 
 def glb_bytes(doc: dict[str, Any], binary: bytes | None) -> bytes:
@@ -216,9 +218,11 @@ def serialize(
     """The files `write_asset(asset, path)` writes and their bytes (see there): the one
     encoder of a document."""
     path = Path(path)
-    doc = json.loads(json.dumps(asset.gltf, allow_nan=False))
-    for key in [k for k, v in doc.items() if v == []]:
-        del doc[key]  # an empty top-level array is not valid glTF (what pruning left)
+    # a shallow copy: only the buffers (and, for a GLB with fallback data, the views) are
+    # changed below; an empty top-level array is not valid glTF (what pruning left)
+    doc = {key: value for key, value in asset.gltf.items() if value != []}
+    if isinstance(doc.get("buffers"), list):
+        doc["buffers"] = [dict(buffer) for buffer in doc["buffers"]]
     buffers = list(asset.buffers)
     for index, data in enumerate(buffers[1:], 1):
         if data and not meshopt.is_fallback(doc["buffers"][index]):
@@ -257,6 +261,8 @@ def _inline_fallbacks(doc: dict[str, Any], buffers: list[bytes]) -> bytes:
     """Buffer 0's bytes with every fallback buffer that holds data appended (a GLB holds one
     binary chunk), its bufferViews pointed there and the buffer removed from `doc`."""
     binary = bytearray(buffers[0])
+    if any(buffers[1:]):  # their views are repointed: copies, not the asset's own
+        doc["bufferViews"] = [dict(view) for view in doc.get("bufferViews", [])]
     for index in range(len(buffers) - 1, 0, -1):
         if not buffers[index]:
             continue

@@ -3,7 +3,7 @@ primitives written, then everything no longer referenced pruned into one buffer.
 
 from __future__ import annotations
 
-import json
+import marshal
 from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -23,6 +23,12 @@ from ..plan.state import AnimationPlan, new_samplers
 
 if TYPE_CHECKING:
     from ..mesh import Decimation
+
+
+# The document is copied with marshal's format 2, which writes every object anew (later
+# formats keep what is shared shared): a deep copy, in C like the JSON round trip it
+# replaces, of the JSON types only, at twice its speed (Knight: 33 against 75 ms).
+COPY_MARSHAL_VERSION = 2
 
 
 @dataclass(eq=False)
@@ -45,7 +51,7 @@ def build(
     """The rewritten document and its merged buffer. `decimation`: simplified mesh
     primitives to write too (the old geometry is pruned); `compression`: the bufferViews
     to compress (gltf/compress.py), the animation keys first regrouped by element size."""
-    doc = json.loads(json.dumps(original.gltf))  # a copy without Python recursion
+    doc = marshal.loads(marshal.dumps(original.gltf, COPY_MARSHAL_VERSION))
     writer = AccessorWriter(doc, buffer_index=len(original.buffers))
     written = {}
     animations = doc.get("animations", [])
