@@ -142,9 +142,11 @@ _blas_single_from_start = False
 
 def one_blas_thread_from_start() -> None:
     """Before numpy is imported (the command line does this first): its BLAS starts with
-    one thread, so that `one_blas_thread` has nothing left to do (threadpoolctl's import
-    and library search cost 3-5 ms, over 2% of a run on a small file). Nothing happens once
-    numpy is loaded."""
+    one thread. OpenBLAS otherwise starts a worker thread as numpy loads, which spun for
+    about 100 ms of CPU beside the run on a machine of 2 cores (`python -c "import numpy"`:
+    0.15-0.22 s of user time, 0.07-0.10 s with one thread), and `one_blas_thread` then has
+    nothing left to do (threadpoolctl's import and library search: 3-5 ms). Nothing happens
+    once numpy is loaded."""
     global _blas_single_from_start
     if "numpy" in sys.modules:
         return

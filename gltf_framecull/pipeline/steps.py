@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from contextlib import suppress
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -135,13 +136,11 @@ def plan(run: Run) -> None:
     each = [i for i, animation in enumerate(animations) if not unprocessable(original, animation)]
     work = planning_work(original.gltf, each)
     forks = sum(work) - max(work, default=0.0) >= FORK_MIN_MOVED_WORK
-    measurable: set[int] = set()
-    try:  # all at once (unless each plan checks, and decodes, its own in the copy making it);
-        if not forks:  # only when that fails, one by one, to name the one that does
+    measurable: set[int] = set()  # checked here: all at once, and only when that fails
+    if not forks:  # one by one, to name the one that does (forked: each plan checks, and
+        with suppress(AssetError):  # decodes, its own animation in the copy making it)
             check_measurable(original, parents, probes, each)
             measurable = set(each)
-    except AssetError:
-        pass
     bound = None if run.bound is None else run.bound * run.frame_share
 
     def planned_with_poses(index: int) -> tuple[AnimationPlan, dict]:
