@@ -244,6 +244,12 @@ def _work(task: Callable[[int], Any], items: list[int], writable: int) -> None:
         os._exit(code)
 
 
+def spreads(count: int, pays: bool) -> bool:
+    """`spread` of `count` items, where the caller says it pays, forks copies here and now
+    (for a caller that prepares differently when it will)."""
+    return pays and min(_free_cores(), count) >= 2 and _forkable()
+
+
 @contextmanager
 def spread(
     task: Callable[[int], Result],
@@ -258,7 +264,7 @@ def spread(
     run against each copy's (more where the copies send back much, OWN_SHARE)."""
     global _lent
     workers = min(_free_cores(), len(items))
-    if not pays or workers < 2 or not _forkable():
+    if not spreads(len(items), pays):
         yield task
         return
     runs = _runs(weights if weights is not None else [1.0] * len(items), workers, own_share)

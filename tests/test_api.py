@@ -110,3 +110,24 @@ def test_the_output_document_is_a_copy_that_shares_nothing(synthetic: Path) -> N
     assert not set(output) & set(_containers(asset.gltf))
     meshes = done.asset.gltf["meshes"]
     assert meshes[0]["primitives"][0] == meshes[1]["primitives"][0]
+
+
+def test_the_public_names_are_listed_alike() -> None:
+    """The package's three lists of its public names agree: `__all__`, the modules they are
+    imported from at first use, and the imports type checkers read; each name resolves."""
+    import ast
+
+    import gltf_framecull
+
+    tree = ast.parse(Path(gltf_framecull.__file__).read_text())
+    checked = next(n for n in tree.body if isinstance(n, ast.If))  # if TYPE_CHECKING:
+    typed = {
+        alias.name: "." + node.module
+        for node in checked.body
+        if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    }
+    assert typed == gltf_framecull._EXPORTS
+    assert sorted(gltf_framecull.__all__) == sorted([*gltf_framecull._EXPORTS, "__version__"])
+    for name in gltf_framecull.__all__:
+        assert getattr(gltf_framecull, name) is not None

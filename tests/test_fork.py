@@ -339,8 +339,7 @@ def test_the_command_loads_numpy_after_its_set_up() -> None:
 
 def test_planning_work_counts_frames_keys_and_plans() -> None:
     """An animation's estimated work: its longest sampler's keys, a 40th of all its keys,
-    and 15 per plan; the plans fork only where what is not the largest animation's reaches
-    FORK_MIN_MOVED_WORK."""
+    and 15 per plan (hand-computed)."""
     accessors = [{"count": 150}, {"count": 2}, {"count": 30}]
     gltf = {
         "accessors": accessors,
@@ -351,4 +350,30 @@ def test_planning_work_counts_frames_keys_and_plans() -> None:
     }
     work = steps.planning_work(gltf, [0, 1])
     assert work == pytest.approx([150 + 154 / 40 + 15, 30 + 60 / 40 + 15])
-    assert sum(work) - max(work) < steps.FORK_MIN_MOVED_WORK  # 46.5: planned in one process
+
+
+@pytest.mark.parametrize("forking", [False, True])
+def test_the_plans_check_up_front_only_where_they_do_not_fork(
+    capsys, monkeypatch, synthetic: Path, tmp_path: Path, forking: bool
+) -> None:
+    """All animations checked at once before planning where the plans stay here (also where
+    they would pay but cannot fork: one core); none where copies plan, each checks its own."""
+    from gltf_framecull.pipeline import magnitude
+
+    copies = _forced(monkeypatch, forking)
+    monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 0)  # they would pay
+    if not forking:
+        monkeypatch.setattr(fork, "cores", lambda: 1)
+    checked: list = []
+    check = magnitude.check_measurable
+
+    def counted(asset, parents, probes=None, animation=None):
+        checked.append(animation)
+        return check(asset, parents, probes, animation)
+
+    monkeypatch.setattr(steps, "check_measurable", counted)
+    code, lines = run(capsys, synthetic / "multi.glb", tmp_path / "out.glb")
+    assert code == 0, lines
+    assert bool(copies) == forking
+    at_once = [a for a in checked if isinstance(a, list) and len(a) > 1]
+    assert bool(at_once) != forking

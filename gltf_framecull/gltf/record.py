@@ -22,8 +22,10 @@ from __future__ import annotations
 import json
 from typing import Any
 
-try:  # CPython's own SHA-256 (3.12+: _sha2, 3.11: _sha256): hashlib would load OpenSSL first
-    from _sha2 import sha256  # (3 ms, over 1% of a run on a small file)
+# CPython's own SHA-256 (3.12+: _sha2, 3.11: _sha256), the same digest: hashlib loads
+# OpenSSL first (its import 3.8 ms against 1.2 ms, over 1% of a run on a small file)
+try:
+    from _sha2 import sha256
 except ImportError:
     try:
         from _sha256 import sha256

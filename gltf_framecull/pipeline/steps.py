@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid, keep_samplers
 from ..anim.stack import rest_transforms
-from ..fork import FORK_MIN_KEYS, OWN_SHARE, spread
+from ..fork import FORK_MIN_KEYS, OWN_SHARE, spread, spreads
 from ..gltf.accessors import decoded_once
 from ..gltf.compress import Compression, compression_for
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
@@ -135,10 +135,14 @@ def plan(run: Run) -> None:
     parents, probes = run.geometry.parents, run.geometry.probes
     each = [i for i, animation in enumerate(animations) if not unprocessable(original, animation)]
     work = planning_work(original.gltf, each)
-    forks = sum(work) - max(work, default=0.0) >= FORK_MIN_MOVED_WORK
-    measurable: set[int] = set()  # checked here: all at once, and only when that fails
-    if not forks:  # one by one, to name the one that does (forked: each plan checks, and
-        with suppress(AssetError):  # decodes, its own animation in the copy making it)
+    pays = sum(work) - max(work, default=0.0) >= FORK_MIN_MOVED_WORK
+    forks = spreads(len(each), pays)
+    # Checked all at once here (and only when that fails, one by one, to name the one that
+    # does); where the plans fork, each plan checks and decodes its own animation instead,
+    # in the copy that makes it.
+    measurable: set[int] = set()
+    if not forks:
+        with suppress(AssetError):
             check_measurable(original, parents, probes, each)
             measurable = set(each)
     bound = None if run.bound is None else run.bound * run.frame_share
@@ -151,7 +155,7 @@ def plan(run: Run) -> None:
         found = plan_animation(original, index, run.options, run.geometry, bound)
         return found, kept_poses(original, index, probes)
 
-    with spread(planned_with_poses, each, forks, work, OWN_SHARE) as result:
+    with spread(planned_with_poses, each, pays, work, OWN_SHARE) as result:
         for index, animation in enumerate(animations):
             _plan_one(run, index, animation, result)
 
