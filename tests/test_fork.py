@@ -4,6 +4,7 @@ bytes, the same refusals, as one by one."""
 from __future__ import annotations
 
 import json
+import mmap
 import os
 import subprocess
 import sys
@@ -15,8 +16,11 @@ import pytest
 from strict_cases import edited_floats, glb_parts, run
 
 from gltf_framecull import fork, read_asset
-from gltf_framecull.anim.stack import Stacked
+from gltf_framecull.anim.pose import world_matrices
+from gltf_framecull.anim.stack import Stacked, rest_transforms
+from gltf_framecull.gltf.scene import node_parents
 from gltf_framecull.measure import metrics
+from gltf_framecull.measure.probes import build_probes, model_size
 from gltf_framecull.pipeline import steps
 
 
@@ -153,6 +157,53 @@ def test_row_slices_in_copies_write_the_same_bytes(
         assert bool(copies) == forking  # some slices were measured in copies
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
+
+
+def _base_is_shared_memory(array: np.ndarray) -> bool:
+    """The array's memory is a mapping (mmap.mmap), through views and buffers."""
+    base = array
+    while not isinstance(base, mmap.mmap) and base is not None:
+        base = base.obj if isinstance(base, memoryview) else base.base
+    return base is not None
+
+
+def test_poses_made_in_copies_are_written_into_shared_memory(
+    monkeypatch, synthetic: Path
+) -> None:
+    """`Poser.pose_all` in slices over copies: every copy writes its slices into arrays
+    this process sees (an anonymous shared mapping), the same bits as posed here; a slice
+    whose copy fails is posed here."""
+    asset = read_asset(synthetic / "chain.glb")
+    parents = node_parents(asset)
+    rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
+    probes = build_probes(asset, rest, model_size(asset, rest))
+    monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
+    poser = metrics.Poser(asset, 0, parents, probes)
+    times = metrics.evaluation_times(asset, 0)
+    values = poser.sample(times)
+    assert len(poser.slices(values.rows)) >= 4
+    poses = []
+    for forking in (False, True):
+        copies = _forced(monkeypatch, forking)
+        monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2 if forking else 10**9)
+        poses.append(poser.pose_all(values))
+        assert bool(copies) == forking
+        assert _base_is_shared_memory(poses[-1].bones) == forking
+    for field in ("bones", "points", "joints"):
+        here, there = getattr(poses[0], field), getattr(poses[1], field)
+        assert here.shape == there.shape and here.tobytes() == there.tobytes()
+    whole = poser.pose(values)
+    assert np.array_equal(whole.bones, poses[1].bones)
+    pid, made = os.getpid(), poser.pose
+
+    def failing_in_copies(*args, **kwargs):
+        if os.getpid() != pid:
+            raise RuntimeError("a copy fails")
+        return made(*args, **kwargs)
+
+    monkeypatch.setattr(poser, "pose", failing_in_copies)
+    again = poser.pose_all(values)
+    assert again.bones.tobytes() == poses[0].bones.tobytes()
 
 
 def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> None:

@@ -13,6 +13,7 @@ this frame cost?", is answered on the same poses by measure/evaluator.py.
 
 from __future__ import annotations
 
+import mmap
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import pairwise
@@ -31,7 +32,7 @@ from ..anim.sample import (
     subdivide,
 )
 from ..anim.stack import ChannelStack, Stacked
-from ..fork import spread
+from ..fork import spread, spreads
 from ..gltf.document import Asset
 from ..gltf.scene import node_parents
 from .bones import BonePoints, largest_errors
@@ -202,21 +203,32 @@ class Poser:
         return None if posed is None else posed.joints[::parts]
 
     def pose_all(self, values: Stacked, renormalize: bool = True) -> Posed:
-        """`pose` of every row of `values`, a slice of rows at a time (`slices`), in this
-        process: the poses are as large as the work of making them, so forked copies spend
-        more sending them back than they save (on a mocap clip of 4,207 rows, 44 ms here
-        against 74 ms over 2 cores)."""
+        """`pose` of every row of `values`, a slice of rows at a time (`slices`): from
+        FORK_MIN_STEPS steps of rows on the other cores too, each forked copy writing its
+        slices straight into the arrays (memory shared with the copies, `_shared_empty`),
+        so that nothing is sent back (pickled, the poses cost more to send than to make).
+        Measured (best of 3, the original's poses at every evaluation time): jumps 79 →
+        51 ms, salsa 90 → 55 ms, the 100 × 10,000 clip 795 → 373 ms."""
         parts = self.slices(values.rows)
         if not parts:
             return self.pose(values, renormalize)
-        fields, whole = Posed.__dataclass_fields__, None
-        for part in parts:
-            posed = [getattr(self.pose(values.take(part), renormalize), k) for k in fields]
-            if whole is None:  # room for every row, as the first slice's arrays are laid out
-                whole = [np.empty((values.rows, *a.shape[1:]), a.dtype) for a in posed]
-            for into, a in zip(whole, posed, strict=True):
-                into[part] = a
-        return Posed(*whole)
+        fields = Posed.__dataclass_fields__
+        first = self.pose(values.take(parts[0]), renormalize)
+        pays = values.rows >= FORK_MIN_STEPS * self.step
+        room = _shared_empty if spreads(len(parts) - 1, pays) else np.empty
+        whole = {k: room((values.rows, *getattr(first, k).shape[1:])) for k in fields}
+
+        def fill(index: int, posed: Posed | None = None) -> None:
+            if posed is None:
+                posed = self.pose(values.take(parts[index]), renormalize)
+            for k, into in whole.items():
+                into[parts[index]] = getattr(posed, k)
+
+        fill(0, first)
+        with spread(fill, range(1, len(parts)), pays) as filled:
+            for index in range(1, len(parts)):
+                filled(index)
+        return Posed(**whole)
 
     def pose(self, values: Stacked, renormalize: bool = True, joints: bool = True) -> Posed:
         """What the probes see at sampler values [R rows] (renormalize=False: rotations as
@@ -226,6 +238,14 @@ class Poser:
         points = position_probes(self.probes).positions(world, local.weights)
         tracked = self.tracked if joints else self.tracked[:0]
         return Posed(self.bones.matrices(world), points, joint_positions(world, tracked))
+
+
+def _shared_empty(shape: tuple[int, ...]) -> np.ndarray:
+    """An uninitialized float64 array in memory shared with the copies this process forks
+    (an anonymous shared mapping): what a copy writes there, this process sees."""
+    count = int(np.prod(shape))
+    buffer = mmap.mmap(-1, max(8 * count, 1))
+    return np.frombuffer(buffer, np.float64, count=count).reshape(shape)
 
 
 def pose_errors(
