@@ -50,7 +50,10 @@ _CONTAINERS = (dict, list)  # a tuple: `dict | list` would be built again at eve
 
 def _extension_objects(value: Any) -> Iterator[tuple[str, Any]]:
     """Every (extension name, extension object) anywhere in the document (in no particular
-    order; one walk with a stack, scalars and number arrays skipped)."""
+    order; one walk with a stack). Scalars are skipped, and so is every array whose first
+    item is not an object or an array: glTF's arrays hold one kind of item, so that one
+    holds data (numbers, strings, indices), and an object further in it would be no glTF
+    object (Knight, 8,839 accessors: 46 → 24 ms)."""
     stack = [value]
     while stack:
         item = stack.pop()
@@ -59,7 +62,7 @@ def _extension_objects(value: Any) -> Iterator[tuple[str, Any]]:
             if isinstance(extensions, dict):
                 yield from extensions.items()
             stack += [v for v in item.values() if isinstance(v, _CONTAINERS)]
-        elif isinstance(item, list):
+        elif item and isinstance(item[0], _CONTAINERS):
             stack += [v for v in item if isinstance(v, _CONTAINERS)]
 
 
