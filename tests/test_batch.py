@@ -158,25 +158,46 @@ def test_a_terminal_gets_a_progress_bar_and_a_table(tree: Path) -> None:
     assert "1 file: 1 processed" in screen
 
 
+# The cluster and its client run in a process of their own: distributed leaves threads
+# behind (its event loop), and a test process with threads forks no copies (fork.py), so
+# the tests of forking that a worker runs later would find no copy.
+DASK_CLUSTER_RUN = """
+import json, os, subprocess, sys
+from pathlib import Path
+import distributed
+from gltf_framecull import cull_many
+tree = Path(sys.argv[1])
+with distributed.LocalCluster(
+    n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+) as cluster:
+    address = cluster.scheduler_address
+    command = [sys.executable, "-m", "gltf_framecull", "--out-dir", str(tree / "dask"),
+               str(tree / "src"), str(tree / "extra"), "--dask", address]
+    done = subprocess.run(command, capture_output=True, text=True)
+    with distributed.Client(address) as client:
+        api = cull_many([tree / "src"], tree / "dask-api", executor=client.get_executor())
+        workers = client.run(os.getpid)
+print(json.dumps({"code": done.returncode, "stderr": done.stderr, "pid": os.getpid(),
+                  "statuses": [r.status for r in api], "workers": list(workers.values())}))
+"""
+
+
 def test_dask_cluster_gives_the_same_files(tree: Path) -> None:
-    distributed = pytest.importorskip("distributed")
+    pytest.importorskip("distributed")
     cull_many([tree / "src", tree / "extra"], tree / "local", jobs=1)
-    with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        address = cluster.scheduler_address
-        done = run("--out-dir", tree / "dask", tree / "src", tree / "extra", "--dask", address)
-        with distributed.Client(address) as client:
-            api = cull_many([tree / "src"], tree / "dask-api", executor=client.get_executor())
-            workers = client.run(os.getpid)
-    assert done.returncode == 2, done.stderr  # broken.glb
-    assert "broken.glb" in done.stderr
+    ran = subprocess.run(
+        [sys.executable, "-c", DASK_CLUSTER_RUN, str(tree)], capture_output=True, text=True
+    )
+    assert ran.returncode == 0, ran.stderr
+    found = json.loads(ran.stdout.strip().splitlines()[-1])
+    assert found["code"] == 2, found["stderr"]  # broken.glb
+    assert "broken.glb" in found["stderr"]
     assert files_below(tree / "dask") == files_below(tree / "local")
     assert files_below(tree / "dask-api") == {
         k: v for k, v in files_below(tree / "local").items() if k != "multi.glb"
     }
-    assert [r.status for r in api].count("processed") == 3
-    assert os.getpid() not in workers.values()  # the files really ran in a worker process
+    assert found["statuses"].count("processed") == 3
+    assert found["pid"] not in found["workers"]  # the files really ran in a worker process
 
 
 def test_an_unreachable_scheduler_is_one_line(tree: Path) -> None:

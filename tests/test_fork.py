@@ -8,6 +8,7 @@ import mmap
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -83,6 +84,8 @@ def test_the_first_run_takes_its_share(weights, count, first, expected) -> None:
 
 def _forced(monkeypatch, forking: bool) -> list[int]:
     """Fork whatever the work (forking) or never; the items each copy made was given."""
+    # a process with threads forks nothing (fork._forkable): name the cause if one is left
+    assert threading.active_count() == 1, f"threads left by other tests: {threading.enumerate()}"
     monkeypatch.setattr(fork, "cores", lambda: 2)
     monkeypatch.setattr(steps, "FORK_MIN_KEYS", 0 if forking else 10**12)
     monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 0 if forking else 10**12)

@@ -53,6 +53,9 @@ class AnimationPlan:
     # what every refit of the same samplers reads (derived from samplers and frames, kept
     # between the refits of the selection's repairs; None: prepared at the next fit)
     fit_columns: FitColumns | None = None
+    # the last `new_samplers` made and what they were made of (`_made_of`): the build
+    # writes the samplers the plan measured last without making them again
+    made: tuple[tuple, dict[int, NewSampler]] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +128,11 @@ def new_samplers(
     resampled at the kept frames, or with its own keys (lossless: only constant values and
     STEP keys that change nothing dropped) when `lossless_all` or, bounded, when it is not
     dense (the measure does not cover a sparse sampler's frames); the `held` ones as one
-    constant key of their held value."""
+    constant key of their held value. Made once per state of the plan (`_made_of`): the
+    samplers are the same values, their arrays read-only."""
+    key = _made_of(plan, bounded, lossless_all)
+    if plan.made is not None and plan.made[0] == key:
+        return dict(plan.made[1])
     animation = asset.gltf["animations"][plan.index]
     kept_times = plan.frames[plan.kept]
     new = {}
@@ -148,7 +155,27 @@ def new_samplers(
             )
     if plan.fitted and not lossless_all:
         _fit(plan, new, kept_times)
-    return stored_as(new, plan.quantized)
+    new = stored_as(new, plan.quantized)
+    for sampler in new.values():
+        sampler.times.setflags(write=False)
+        sampler.values.setflags(write=False)
+    plan.made = (key, new)
+    return dict(new)
+
+
+def _made_of(plan: AnimationPlan, bounded: bool, lossless_all: bool) -> tuple:
+    """Everything of a plan that `new_samplers` reads besides its samplers and frames
+    (which a plan never changes)."""
+    return (
+        bounded,
+        lossless_all,
+        plan.kept.tobytes(),
+        plan.fitted,
+        None if plan.pinned is None else plan.pinned.tobytes(),
+        tuple(sorted(plan.dense)),
+        tuple(sorted(plan.quantized.items())),
+        tuple((i, v.tobytes()) for i, v in sorted(plan.held.items())),
+    )
 
 
 def _fit(plan: AnimationPlan, new: dict[int, NewSampler], kept_times: np.ndarray) -> None:
