@@ -17,7 +17,7 @@ import numpy as np
 from ..anim.pose import transform_points
 from ..gltf.document import Asset
 from .collapse import REACHED_REL, Collapsed, collapse
-from .deviation import Deviation, sample_count
+from .deviation import Deviation, ShapesDeviation, sample_count
 from .primitive_io import (
     NewPrimitive,
     blends,
@@ -77,9 +77,10 @@ class _Search:
     """The candidate collapses of one welded primitive, measured against its original.
 
     diagonal: the original's bounding-box diagonal (scene units); total: its welded
-    triangles; shapes [1 + K, W, 3]: zero and every morph target's position offsets, with a
-    `Deviation` each (rest, every target at full weight); blends: each pose's blended
-    skinning matrices [W, 3, 4], with the posed `Deviation` and posed diagonal each.
+    triangles; shapes [1 + K, W, 3]: zero and every morph target's position offsets, all
+    measured by one `ShapesDeviation` (rest, every target at full weight); blends: each
+    pose's blended skinning matrices [W, 3, 4], with the posed `Deviation` and posed
+    diagonal each.
     """
 
     welded: Welded
@@ -87,7 +88,7 @@ class _Search:
     free_border: bool
     max_error_rel: float | None
     shapes: np.ndarray
-    deviations: list[Deviation]
+    deviation: ShapesDeviation
     blends: list[np.ndarray]
     posed: list[tuple[Deviation, float]]
 
@@ -109,7 +110,7 @@ class _Search:
         # border inside the surface: it must stay locked, or it would open
         distinct = np.unique(welded.positions, axis=0).shape[0] == welded.positions.shape[0]
         samples = sample_count(welded.triangles.shape[0])
-        deviations = [Deviation(welded.positions + s, welded.triangles, samples) for s in shapes]
+        deviation = ShapesDeviation(welded.positions, welded.triangles, shapes, samples)
         blends = [] if poses is None else list(poses[:, welded.first])  # a welded vertex's skin
         posed = []
         for blend in blends:
@@ -117,7 +118,7 @@ class _Search:
             size = float(np.linalg.norm(np.ptp(moved[np.unique(welded.triangles)], axis=0)))
             posed.append((Deviation(moved, welded.triangles, samples), max(size, 1e-30)))
         free = free_border and distinct
-        return cls(welded, diagonal, free, max_error_rel, shapes, deviations, blends, posed)
+        return cls(welded, diagonal, free, max_error_rel, shapes, deviation, blends, posed)
 
     @property
     def total(self) -> int:
@@ -132,11 +133,10 @@ class _Search:
             return done, np.inf, np.inf
         if not np.isfinite(done.positions[done.triangles]).all():
             return done, np.inf, np.inf  # the simplifier's quadrics failed (degenerate faces)
-        rest, limit = 0.0, bound * self.diagonal
-        for d, s in zip(self.deviations, self.shapes, strict=True):
-            rest = max(rest, d.to(done.positions + s, done.triangles, limit))
-            if rest > limit:
-                return done, rest, None
+        limit = bound * self.diagonal
+        rest = self.deviation.to(done.positions, done.triangles, limit)
+        if rest > limit:
+            return done, rest, None
         moved = []
         for blend, (d, size) in zip(self.blends, self.posed, strict=True):
             posed = transform_points(blend, done.positions)
