@@ -410,6 +410,13 @@ def main(argv: list[str] | None = None) -> int:
             "synthetic input: textured.glb from fixtures/generate.py (a skinned, morphing, "
             "textured vase with a UV seam and hard cap edges, 816 triangles)"
         )
+        face = work / "face.glb"  # 52 morph targets, each measured at every candidate
+        face.write_bytes(fixtures_module().faces.build_face()["face.glb"])
+        inputs.append(("face.glb (synthetic)", face))
+        notes.append(
+            "synthetic input: face.glb from fixtures/faces.py (a head of 3,002 vertices and "
+            "6,000 triangles with 52 morph targets, skinned to 3 joints)"
+        )
         if args.only:
             inputs = [(n, p) for n, p in inputs if args.only in n]
             notes.append(f"partial run: only inputs whose name contains {args.only!r}")
