@@ -43,10 +43,19 @@ def _upper_bounds(
     (`nearby`, made with 4 per point when not given): at least the distance to the mesh, and
     close to it."""
     nearby = nearby or _Nearby.of(mesh, 4 * points.shape[0])
+    return _candidates(mesh, points, nearby)[2].min(axis=1)
+
+
+def _candidates(
+    mesh: trimesh.Trimesh, points: np.ndarray, nearby: _Nearby
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For points [P, 3], the triangles of their 4 nearest dense samples [P, 4], the closest
+    point on each [P, 4, 3] and its distance [P, 4]."""
     nearest = nearby.face[nearby.tree.query(points, k=4)[1]]  # [P, 4]
     repeated = np.repeat(points, nearest.shape[1], axis=0)
     closest = trimesh.triangles.closest_point(mesh.triangles[nearest.ravel()], repeated)
-    return np.linalg.norm(closest - repeated, axis=1).reshape(points.shape[0], -1).min(axis=1)
+    distance = np.linalg.norm(closest - repeated, axis=1).reshape(points.shape[0], -1)
+    return nearest, closest.reshape(*nearest.shape, 3), distance
 
 
 def _exact(mesh: trimesh.Trimesh, points: np.ndarray, bounds: np.ndarray) -> np.ndarray:
@@ -187,12 +196,9 @@ def _near_on_rest(
     its 4 nearest dense samples (as `_upper_bounds`), as `_Samples` of the mesh (weights NaN
     on a degenerate triangle), and its distance [P] (`_upper_bounds`'s value)."""
     rows = np.arange(points.shape[0])
-    nearest = nearby.face[nearby.tree.query(points, k=4)[1]]  # [P, 4]
-    repeated = np.repeat(points, nearest.shape[1], axis=0)
-    closest = trimesh.triangles.closest_point(mesh.triangles[nearest.ravel()], repeated)
-    distance = np.linalg.norm(closest - repeated, axis=1).reshape(points.shape[0], -1)
+    nearest, closest, distance = _candidates(mesh, points, nearby)
     best = distance.argmin(axis=1)
-    face, spot = nearest[rows, best], closest.reshape(points.shape[0], -1, 3)[rows, best]
+    face, spot = nearest[rows, best], closest[rows, best]
     with np.errstate(all="ignore"):
         weights = trimesh.triangles.points_to_barycentric(mesh.triangles[face], spot)
     return _Samples(mesh.faces[face], weights, spot), distance[rows, best]
