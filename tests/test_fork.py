@@ -271,28 +271,40 @@ def test_per_channel_search_made_ahead_writes_the_same_bytes(
     capsys, monkeypatch, synthetic: Path, tmp_path: Path, name: str
 ) -> None:
     """The per-channel search begun in a copy while the shared frames are selected: the
-    same file as the search made here alone, with some attempt taken from the copy."""
+    same file as the search made here alone, with some attempt taken from the copy. The
+    search's fixed part (lossless samplers, curves) is made here once per search that makes
+    an attempt here, and not at all by one whose every attempt the copy made."""
     from gltf_framecull.plan import planner, share
 
     monkeypatch.setattr(fork, "cores", lambda: 2)
     monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # every animation planned here
     monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 10**12)
-    taken = []
-    attempt = share.ShareSearch.attempt
+    taken, made, pid = [], [], os.getpid()
+    attempt, curves = share.ShareSearch.attempt, share.channel_curves
 
     def counted(self, factor, bytes_first):
-        taken.append(self.known is not None and self.known(factor) is not None)
+        known = self.known is not None and self.known(factor) is not None
+        taken.append((id(self), known))
         return attempt(self, factor, bytes_first)
 
+    def made_here(*args, **kwargs):
+        if os.getpid() == pid:
+            made.append(args[1].index)
+        return curves(*args, **kwargs)
+
     monkeypatch.setattr(share.ShareSearch, "attempt", counted)
+    monkeypatch.setattr(share, "channel_curves", made_here)
     outputs = []
     for ahead in (False, True):
         monkeypatch.setattr(planner, "AHEAD_MIN_KEYS", 0 if ahead else 10**12)
         taken.clear()
+        made.clear()
         out = tmp_path / f"out_{ahead}.glb"
         code, lines = run(capsys, synthetic / name, out)
         assert code == 0, lines
-        assert any(taken) == ahead
+        assert any(known for _, known in taken) == ahead
+        searches_here = {s for s, known in taken if not known}
+        assert len(made) == len(set(made)) == len(searches_here)
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
 

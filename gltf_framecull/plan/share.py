@@ -121,19 +121,28 @@ Attempt = tuple[dict[int, NewSampler], float]  # an attempt's samplers and measu
 
 @dataclass(eq=False)
 class ShareSearch:
-    """One animation's share search: its plan, what it is measured with, the bound, its
-    curves; `known(factor)`: the attempt at that factor when it was made ahead (by
-    `speculate`, in another process), else None; `record(factor, attempt)`: called with
-    every attempt measured here."""
+    """One animation's share search: its plan, what it is measured with, the bound, how its
+    fixed part is made (`fixed`: the lossless samplers and the curves, made at the first
+    attempt made here: a search whose every attempt was made ahead never makes them);
+    `known(factor)`: the attempt at that factor when it was made ahead (by `speculate`, in
+    another process), else None; `record(factor, attempt)`: called with every attempt
+    measured here."""
 
     plan: AnimationPlan
     evaluator: AnimationEvaluator
     target: float  # the bound × SELECTION_MARGIN (scene units)
     beat_bytes: int | None
-    lossless: dict[int, NewSampler]
-    groups: list[ChannelCurves]
+    fixed: Callable[[], tuple[dict[int, NewSampler], list[ChannelCurves]]]
     known: Callable[[float], Attempt | None] | None = None
     record: Callable[[float, Attempt], None] | None = None
+    _parts: tuple[dict[int, NewSampler], list[ChannelCurves]] | None = None
+
+    @property
+    def parts(self) -> tuple[dict[int, NewSampler], list[ChannelCurves]]:
+        """(the lossless samplers, the curves), made once."""
+        if self._parts is None:
+            self._parts = self.fixed()
+        return self._parts
 
     def attempt(
         self, factor: float, bytes_first: bool
@@ -151,7 +160,8 @@ class ShareSearch:
             new, error = known
             loses = self.loses(new)
             return new, (np.nan if bytes_first and loses else error), loses
-        new = _attempt_samplers(self.plan, self.groups, self.target * factor, self.lossless)
+        lossless, groups = self.parts
+        new = _attempt_samplers(self.plan, groups, self.target * factor, lossless)
         new = stored_as(new, self.plan.quantized)
         loses = self.loses(new)
         if bytes_first and loses:
@@ -179,12 +189,17 @@ def share_search(
     evaluator: AnimationEvaluator,
     bound: float,
 ) -> ShareSearch:
-    """One animation's share search, its fixed part made (the lossless samplers and the
-    curves, which depend on neither the shared frames nor the share), measured against the
-    bound × SELECTION_MARGIN; `beat_bytes` and `known` are set when they are known."""
-    lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
-    groups = channel_curves(asset, plan, geometry, rank, lossless)
-    return ShareSearch(plan, evaluator, bound * SELECTION_MARGIN, None, lossless, groups)
+    """One animation's share search, measured against the bound × SELECTION_MARGIN; its
+    fixed part (the lossless samplers and the curves, which depend on neither the shared
+    frames nor the share) made when first needed; `beat_bytes` and `known` are set when
+    they are known. Measured on the 100 × 10,000 clip, whose copy makes every attempt
+    ahead: 270-460 ms less before its shared frames are selected."""
+
+    def fixed() -> tuple[dict[int, NewSampler], list[ChannelCurves]]:
+        lossless = new_samplers(asset, plan, bounded=True, lossless_all=True)
+        return lossless, channel_curves(asset, plan, geometry, rank, lossless)
+
+    return ShareSearch(plan, evaluator, bound * SELECTION_MARGIN, None, fixed)
 
 
 def speculate(search: ShareSearch, record: Callable[[float, Attempt], None]) -> None:

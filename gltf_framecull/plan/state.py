@@ -159,7 +159,8 @@ def new_samplers(
     for sampler in new.values():
         sampler.times.setflags(write=False)
         sampler.values.setflags(write=False)
-    plan.made = (key, new)
+    if not lossless_all:  # those are the share search's (plan/share.py), made once anyway
+        plan.made = (key, new)
     return dict(new)
 
 
