@@ -211,13 +211,15 @@ class ShapesDeviation:
 
     The samples of each surface are `Deviation`'s (random area-weighted points, seeded, and
     every vertex), taken once at the first shape, each as weights of its triangle's
-    vertices: in every shape a sample is the same point of the surface. For each sample, a
-    point of the other surface near it at the first shape (`_near_on_rest`) is, with its
-    own weights, a point of the other surface in every shape, so its distance bounds the
-    sample's distance to that surface from above. The exact distances (`_exact`) are taken
-    in order of those bounds, over every shape at once, until no bound exceeds the largest
-    found: the result is the largest exact distance of every sample in every shape, most
-    of them never measured. With one shape it is `Deviation.to`, the same bits."""
+    vertices: in every shape a sample is the same point of the surface. At the first shape
+    every sample is measured exactly (`_exact_closest`, from `_near_on_rest`'s bound), and
+    its closest point is, with its own weights, a point of the other surface in every
+    shape: its distance bounds the sample's distance there from above, and is the exact
+    distance at rest where the shape moves no vertex of either triangle. The other shapes'
+    exact distances (`_distances`) are taken in order of those bounds, over every shape at
+    once, until no bound exceeds the largest found: the result is the largest exact
+    distance of every sample in every shape, most of them never measured. With one shape
+    it is `Deviation.to`, the same bits."""
 
     CHUNK = 2_048  # samples measured exactly at a time
 
