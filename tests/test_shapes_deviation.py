@@ -1,17 +1,12 @@
-"""The deviation of a surface in many shapes at once (mesh/deviation.py `ShapesDeviation`)
-against trimesh's exact closest point of every sample in every shape."""
+"""The deviation of a surface, in one shape or many at once (mesh/deviation.py
+`Deviation`), against trimesh's exact closest point of every sample in every shape."""
 
 from __future__ import annotations
 
 import numpy as np
 import trimesh
 
-from gltf_framecull.mesh.deviation import (
-    Deviation,
-    ShapesDeviation,
-    _on_triangles,
-    sample_count,
-)
+from gltf_framecull.mesh.deviation import Deviation, _on_triangles, sample_count
 
 
 def _grid(size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -42,7 +37,7 @@ def _brute_force(
         (other, other_triangles, positions, triangles),
     ):
         rest = trimesh.Trimesh(source, source_triangles, process=False)
-        points = _on_triangles(rest, samples)
+        points = _on_triangles(rest, samples, moving=True)
         for offset in offsets:
             moved = trimesh.Trimesh(target + offset, target_triangles, process=False)
             at = points.at(source + offset)
@@ -68,7 +63,7 @@ def test_every_sample_of_every_shape_as_trimesh_measures_it() -> None:
     offsets[3] = [0.01, -0.02, 0.03]
     offsets[4, unused, 2] = 0.05
     samples = 300
-    measured = ShapesDeviation(positions, triangles, offsets, samples)
+    measured = Deviation(positions, triangles, samples, offsets)
     got = measured.to(other, _coarse(size))
     expected = _brute_force(positions, triangles, other, _coarse(size), offsets, samples)
     assert got == expected
@@ -76,15 +71,22 @@ def test_every_sample_of_every_shape_as_trimesh_measures_it() -> None:
     assert measured.to(other, _coarse(size), stop_above=expected / 2) > expected / 2
 
 
-def test_one_shape_is_the_single_deviation_bit_for_bit() -> None:
-    """Without morph targets, the same bits as `Deviation.to` (the simplifier's choices on
-    meshes without targets do not change)."""
+def test_one_shape_as_trimesh_measures_every_sample() -> None:
+    """Without morph targets (one shape: the bounds of the first shape only, measured in
+    order), also trimesh's largest distance over every sample: a grid against a coarser
+    triangulation of its moved vertices, and a sphere against a larger, coarser one."""
+    size = 11
+    positions, triangles = _grid(size)
+    other = positions + np.random.default_rng(5).normal(0, 0.01, positions.shape)
+    rest = np.zeros((1, *positions.shape))
+    got = Deviation(positions, triangles, 300).to(other, _coarse(size))
+    assert got == _brute_force(positions, triangles, other, _coarse(size), rest, 300)
     sphere = trimesh.creation.icosphere(3)
     coarse = trimesh.creation.icosphere(2, radius=1.01)
     vertices = np.concatenate([sphere.vertices, coarse.vertices])
     faces = coarse.faces + len(sphere.vertices)
-    samples = sample_count(len(sphere.faces))
-    one = Deviation(sphere.vertices, sphere.faces, samples).to(vertices, faces)
     padded = np.concatenate([sphere.vertices, np.zeros_like(coarse.vertices)])
-    shapes = ShapesDeviation(padded, sphere.faces, np.zeros((1, *padded.shape)), samples)
-    assert shapes.to(vertices, faces) == one
+    samples = sample_count(len(sphere.faces))
+    got = Deviation(padded, sphere.faces, samples).to(vertices, faces)
+    still = np.zeros((1, *vertices.shape))
+    assert got == _brute_force(padded, sphere.faces, vertices, faces, still, samples)

@@ -36,16 +36,6 @@ class _Nearby:
         return cls(cKDTree(dense), np.concatenate([face, np.arange(mesh.faces.shape[0])]))
 
 
-def _upper_bounds(
-    mesh: trimesh.Trimesh, points: np.ndarray, nearby: _Nearby | None = None
-) -> np.ndarray:
-    """Distance [P] from each point to the triangles of its 4 nearest dense surface samples
-    (`nearby`, made with 4 per point when not given): at least the distance to the mesh, and
-    close to it."""
-    nearby = nearby or _Nearby.of(mesh, 4 * points.shape[0])
-    return _candidates(mesh, points, nearby)[2].min(axis=1)
-
-
 def _candidates(
     mesh: trimesh.Trimesh, points: np.ndarray, nearby: _Nearby
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -84,85 +74,16 @@ def _exact_closest(
     return exact, face, spot
 
 
-def surface_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Exact distance [P] from each point [P, 3] to the closest point of a triangle mesh."""
-    return _exact(mesh, points, _upper_bounds(mesh, points))
-
-
-def largest_distance(
-    mesh: trimesh.Trimesh,
-    points: np.ndarray,
-    chunk: int = 512,
-    stop_above: float = np.inf,
-    nearby: _Nearby | None = None,
-) -> float:
-    """The largest exact distance from the points [P, 3] to a triangle mesh. Points are
-    measured exactly in order of their upper bound, until no bound exceeds the largest
-    exact distance found, or that exceeds `stop_above` (then a distance above it, not
-    necessarily the largest). nearby: the mesh's dense samples, when kept for many calls."""
-    bounds = _upper_bounds(mesh, points, nearby)
-    order = np.argsort(-bounds)
-    found = 0.0
-    for start in range(0, order.size, chunk):
-        part = order[start : start + chunk]
-        if bounds[part[0]] <= found or found > stop_above:
-            break
-        found = max(found, float(_exact(mesh, points[part], bounds[part]).max()))
-    return found
-
-
-class Deviation:
-    """Two-sided surface distance from one original surface to simplified ones.
-
-    Samples: `samples` area-weighted random points on each surface (seeded) plus all its
-    vertices; each is measured to the exact closest point of the other surface. The result
-    is the largest distance either way (scene units): a sampled two-sided Hausdorff distance.
-    """
-
-    def __init__(self, positions: np.ndarray, triangles: np.ndarray, samples: int) -> None:
-        self.samples = samples
-        self.original = trimesh.Trimesh(positions, triangles, process=False)
-        self.points = self._points(self.original)
-        self.nearby = _Nearby.of(self.original, 4 * self.points.shape[0])
-
-    def _points(self, mesh: trimesh.Trimesh) -> np.ndarray:
-        random, _ = trimesh.sample.sample_surface(mesh, self.samples, seed=SEED)
-        return np.concatenate([random, mesh.vertices[np.unique(mesh.faces)]])
-
-    def to(self, positions: np.ndarray, triangles: np.ndarray, stop_above: float = np.inf) -> float:
-        """The largest two-sided distance to the surface (positions [V, 3], triangles); once
-        it is above `stop_above`, a distance above it (see `largest_distance`)."""
-        other = trimesh.Trimesh(positions, triangles, process=False)
-        there = largest_distance(other, self.points, stop_above=stop_above)
-        if there > stop_above:
-            return there
-        back = largest_distance(
-            self.original, self._points(other), stop_above=stop_above, nearby=self.nearby
-        )
-        return max(there, back)
-
-
 def sample_count(triangles: int) -> int:
     """Deviation samples on each surface for a primitive of this many triangles."""
     return int(np.clip(SAMPLES_PER_TRIANGLE * triangles, MIN_SAMPLES, MAX_SAMPLES))
 
 
-def surface_deviation(
-    positions_a: np.ndarray,
-    triangles_a: np.ndarray,
-    positions_b: np.ndarray,
-    triangles_b: np.ndarray,
-) -> float:
-    """Two-sided sampled distance between two surfaces (scene units); see `Deviation`."""
-    probe = Deviation(positions_a, triangles_a, sample_count(triangles_a.shape[0]))
-    return probe.to(positions_b, triangles_b)
-
-
-
 @dataclass(frozen=True, eq=False)
 class _Samples:
     """Samples of a surface that move with its vertices: each the weights [P, 3] of its
-    triangle's vertices [P, 3], and where it lies at the first shape [P, 3]."""
+    triangle's vertices [P, 3] (none of either for samples that need not move), and where
+    it lies at the first shape [P, 3]."""
 
     corners: np.ndarray
     weights: np.ndarray
@@ -174,65 +95,85 @@ class _Samples:
         return np.einsum("pj,pjc->pc", weights, positions[corners])
 
 
-def _on_triangles(mesh: trimesh.Trimesh, count: int) -> _Samples:
+def _on_triangles(mesh: trimesh.Trimesh, count: int, moving: bool) -> _Samples:
     """The `Deviation` samples of a mesh (`count` area-weighted random points, seeded, and
-    every vertex of a triangle), as `_Samples`."""
+    every vertex of a triangle), as `_Samples`; without `moving` (one shape), only where
+    they lie (no weights, which cost 7 ms a call for 20,000 samples)."""
     random, face = trimesh.sample.sample_surface(mesh, count, seed=SEED)
-    weights = trimesh.triangles.points_to_barycentric(mesh.triangles[face], random)
     vertices = np.unique(mesh.faces)
+    at_rest = np.concatenate([random, mesh.vertices[vertices]])
+    if not moving:
+        return _Samples(np.zeros((0, 3), np.int64), np.zeros((0, 3)), at_rest)
+    weights = trimesh.triangles.points_to_barycentric(mesh.triangles[face], random)
     one = np.zeros((vertices.size, 3))
     one[:, 0] = 1.0
     return _Samples(
         np.concatenate([mesh.faces[face], np.repeat(vertices[:, None], 3, axis=1)]),
         np.concatenate([weights, one]),
-        np.concatenate([random, mesh.vertices[vertices]]),
+        at_rest,
     )
 
 
 def _near_on_rest(
     mesh: trimesh.Trimesh, points: np.ndarray, nearby: _Nearby
-) -> tuple[_Samples, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For points [P, 3], a point of the mesh near each: the closest one on the triangles of
-    its 4 nearest dense samples (as `_upper_bounds`), as `_Samples` of the mesh (weights NaN
-    on a degenerate triangle), and its distance [P] (`_upper_bounds`'s value)."""
+    its 4 nearest dense samples, as its triangle [P] and place [P, 3], and its distance
+    [P]: at least the distance to the mesh, and close to it."""
     rows = np.arange(points.shape[0])
     nearest, closest, distance = _candidates(mesh, points, nearby)
     best = distance.argmin(axis=1)
-    face, spot = nearest[rows, best], closest[rows, best]
+    return nearest[rows, best], closest[rows, best], distance[rows, best]
+
+
+def _on_mesh(mesh: trimesh.Trimesh, face: np.ndarray, spot: np.ndarray) -> _Samples:
+    """Points [P, 3] on triangles [P] of a mesh as `_Samples` (weights NaN on a degenerate
+    triangle)."""
     with np.errstate(all="ignore"):
         weights = trimesh.triangles.points_to_barycentric(mesh.triangles[face], spot)
-    return _Samples(mesh.faces[face], weights, spot), distance[rows, best]
+    return _Samples(mesh.faces[face], weights, spot)
 
 
-class ShapesDeviation:
-    """Two-sided surface distance between an original surface and simplified ones, in many
-    shapes at once: positions + offsets[k] for every shape k (the first: rest, then every
-    morph target at full weight), the largest over the shapes (scene units).
+class Deviation:
+    """Two-sided surface distance between an original surface and simplified ones, in one
+    shape or many at once: positions + offsets[k] for every shape k (the first: rest, then
+    every morph target at full weight), the largest over the shapes (scene units): a
+    sampled two-sided Hausdorff distance.
 
-    The samples of each surface are `Deviation`'s (random area-weighted points, seeded, and
-    every vertex), taken once at the first shape, each as weights of its triangle's
-    vertices: in every shape a sample is the same point of the surface. At the first shape
-    every sample is measured exactly (`_exact_closest`, from `_near_on_rest`'s bound), and
-    its closest point is, with its own weights, a point of the other surface in every
-    shape: its distance bounds the sample's distance there from above, and is the exact
-    distance at rest where the shape moves no vertex of either triangle. The other shapes'
-    exact distances (`_distances`) are taken in order of those bounds, over every shape at
-    once, until no bound exceeds the largest found: the result is the largest exact
-    distance of every sample in every shape, most of them never measured. With one shape
-    it is `Deviation.to`, the same bits."""
+    The samples of each surface are `samples` area-weighted random points (seeded) and
+    every vertex, taken at the first shape, each as weights of its triangle's vertices: in
+    every shape a sample is the same point of the surface. Each sample's distance to the
+    other surface is bounded from above by its distance to a nearby point of it
+    (`_near_on_rest`), and the exact distances (`_distances`) are taken in order of those
+    bounds until no bound exceeds the largest found: the result is the largest exact
+    distance of every sample, most of them never measured (at the first shape with the
+    surface's r-tree, `_exact`; at the others, each wanted for a few samples, with
+    `_distances`).
 
-    CHUNK = 2_048  # samples measured exactly at a time
+    With more shapes than one, every sample is first measured exactly at the first shape
+    (`_exact_closest`); its closest point is, with its own weights, a point of the other
+    surface in every shape, which bounds the sample's distance there, and is the exact
+    distance at rest where the shape moves no vertex of either triangle. The bounds of every
+    shape are then taken in order at once."""
+
+    CHUNK = 512  # samples measured exactly at a time, in order of their bounds
 
     def __init__(
-        self, positions: np.ndarray, triangles: np.ndarray, offsets: np.ndarray, samples: int
+        self,
+        positions: np.ndarray,
+        triangles: np.ndarray,
+        samples: int,
+        offsets: np.ndarray | None = None,
     ) -> None:
-        """positions [V, 3], triangles [T, 3], offsets [K, V, 3] (the first all zero: rest),
-        samples: random samples on each surface (`sample_count`)."""
+        """positions [V, 3], triangles [T, 3], samples: random samples on each surface
+        (`sample_count`); offsets [K, V, 3] (the first all zero: rest; default: rest only)."""
+        if offsets is None:
+            offsets = np.zeros((1, *positions.shape))
         self.positions, self.triangles, self.offsets = positions, triangles, offsets
         self.moving = np.any(offsets != 0, axis=2)  # [K, V] the vertices each shape moves
         self.samples = samples
-        self.original = trimesh.Trimesh(positions + offsets[0], triangles, process=False)
-        self.points = _on_triangles(self.original, samples)
+        self.original = trimesh.Trimesh(positions, triangles, process=False)
+        self.points = _on_triangles(self.original, samples, offsets.shape[0] > 1)
         self.nearby = _Nearby.of(self.original, 4 * self.points.at_rest.shape[0])
         self._meshes: dict[int, trimesh.Trimesh] = {0: self.original}
 
@@ -244,9 +185,10 @@ class ShapesDeviation:
 
     def to(self, positions: np.ndarray, triangles: np.ndarray, stop_above: float = np.inf) -> float:
         """The largest two-sided distance over every shape to the simplified surface of
-        vertex positions [V, 3] (the original's vertices, moved by the same offsets) and
-        `triangles`; once it is above `stop_above`, a distance above it."""
-        other = trimesh.Trimesh(positions + self.offsets[0], triangles, process=False)
+        vertex positions [V, 3] and `triangles` (with more shapes than one, the original's
+        vertices, moved by the same offsets); once it is above `stop_above`, a distance
+        above it."""
+        other = trimesh.Trimesh(positions, triangles, process=False)
         meshes = {0: other}
 
         def other_at(shape: int) -> trimesh.Trimesh:
@@ -259,7 +201,7 @@ class ShapesDeviation:
         there = self._largest(self.points, self.positions, positions, nearby, other_at, stop_above)
         if there > stop_above:
             return there
-        back = _on_triangles(other, self.samples)
+        back = _on_triangles(other, self.samples, self.offsets.shape[0] > 1)
         back_largest = self._largest(
             back, positions, self.positions, self.nearby, self._original_at, stop_above
         )
@@ -272,18 +214,18 @@ class ShapesDeviation:
         target: np.ndarray,
         nearby: _Nearby,
         target_rest: trimesh.Trimesh,
-    ) -> np.ndarray:
-        """[K, P] upper bounds of each sample's distance to the target surface per shape."""
-        near, bound = _near_on_rest(target_rest, points.at_rest, nearby)
+    ) -> tuple[np.ndarray, bool]:
+        """[K, P] upper bounds of each sample's distance to the target surface per shape,
+        and whether those of the first shape are exact (with more shapes than one)."""
+        face, spot, bound = _near_on_rest(target_rest, points.at_rest, nearby)
+        if self.offsets.shape[0] == 1:
+            return bound[None], False
         bounds = np.empty((self.offsets.shape[0], points.at_rest.shape[0]))
         # the first shape measured exactly, its closest points the other shapes' near ones
-        bounds[0], face, spot = _exact_closest(target_rest, points.at_rest, bound)
-        found = face >= 0
-        with np.errstate(all="ignore"):
-            weights = trimesh.triangles.points_to_barycentric(
-                target_rest.triangles[face[found]], spot[found]
-            )
-        near.corners[found], near.weights[found] = target_rest.faces[face[found]], weights
+        bounds[0], closest_face, closest = _exact_closest(target_rest, points.at_rest, bound)
+        found = closest_face >= 0
+        face[found], spot[found] = closest_face[found], closest[found]
+        near = _on_mesh(target_rest, face, spot)
         for shape in range(1, self.offsets.shape[0]):  # where the shape moves nothing: exact
             moving = self.moving[shape]
             rows = np.flatnonzero(moving[points.corners].any(1) | moving[near.corners].any(1))
@@ -292,7 +234,7 @@ class ShapesDeviation:
             bounds[shape] = bounds[0]
             bounds[shape, rows] = np.linalg.norm(moved, axis=1)
         bounds[~np.isfinite(bounds)] = np.inf  # degenerate triangles: measured whole
-        return bounds
+        return bounds, True
 
     def _largest(
         self,
@@ -308,49 +250,74 @@ class ShapesDeviation:
         `target`; its mesh at shape k: `target_at(k)`; `nearby`: its dense samples at the
         first shape); once above `stop_above`, a distance above it."""
         count = points.at_rest.shape[0]
-        flat = self._bounds(points, source, target, nearby, target_at(0)).ravel()
-        measured = np.zeros(flat.size, bool)
-        measured[:count] = True  # the first shape is exact (`_bounds`)
-        found = float(flat[:count].max(initial=0.0))
-        while found <= stop_above:
-            open_ = np.flatnonzero((flat > found) & ~measured)
-            if not open_.size:
+        bounds, rest_exact = self._bounds(points, source, target, nearby, target_at(0))
+        flat = bounds.ravel()
+        first = count if rest_exact else 0  # the bounds to measure start here
+        found = float(flat[:first].max(initial=0.0))
+        open_ = first + np.flatnonzero(flat[first:] > found)
+        order = open_[np.argsort(-flat[open_], kind="stable")]
+        for start in range(0, order.size, self.CHUNK):
+            chunk = order[start : start + self.CHUNK]
+            if flat[chunk[0]] <= found or found > stop_above:
                 break
-            if open_.size > self.CHUNK:
-                open_ = open_[np.argpartition(-flat[open_], self.CHUNK)[: self.CHUNK]]
-            measured[open_] = True
-            shapes, rows = np.divmod(open_, count)
+            shapes, rows = np.divmod(chunk, count)
             for shape in np.unique(shapes).tolist():
                 pick = rows[shapes == shape]
-                at = points.at(source + self.offsets[shape], pick)
-                exact = _distances(target_at(shape), at, flat[shape * count + pick])
+                bound = flat[shape * count + pick]
+                if shape == 0:  # its r-tree serves every chunk (and the original's, every call)
+                    exact = _exact(target_at(0), points.at_rest[pick], bound)
+                else:
+                    at = points.at(source + self.offsets[shape], pick)
+                    exact = _distances(target_at(shape), at, bound)
                 found = max(found, float(exact.max()))
         return found
 
 
+# Candidate triangles per point, on average, above which `_distances` asks the mesh's
+# r-tree instead of its KD-tree of centres (one very large triangle widens every query).
+KD_MAX_CANDIDATES = 64
+
+
 def _distances(mesh: trimesh.Trimesh, points: np.ndarray, bounds: np.ndarray) -> np.ndarray:
-    """Exact distance [P] from a few points [P, 3] to a mesh given upper bounds [P]: every
+    """Exact distance [P] from points [P, 3] to a mesh given upper bounds [P]: every
     triangle whose centre lies within the bound plus the largest distance from a
     triangle's centre to its corners (so every triangle with a point within the bound) is
-    measured; a KD-tree of the centres is made in a few ms, trimesh's r-tree (`_exact`)
-    in tens. Where a bound is infinite, trimesh's closest point."""
+    measured; a KD-tree of the centres is made in a few ms, trimesh's r-tree (`_exact`,
+    used where the KD-tree would give more than KD_MAX_CANDIDATES a point) in tens. Where
+    a bound is infinite, trimesh's closest point."""
     finite = np.isfinite(bounds)
     exact = np.empty(points.shape[0])
     if not finite.all():
         exact[~finite] = trimesh.proximity.closest_point(mesh, points[~finite])[1]
     if not finite.any():
         return exact
+    points, bounds = points[finite], bounds[finite]
     centres = mesh.triangles.mean(axis=1)
     spread = float(np.linalg.norm(mesh.triangles - centres[:, None], axis=2).max(initial=0.0))
-    near = cKDTree(centres).query_ball_point(
-        points[finite], bounds[finite] * (1 + 1e-9) + 1e-12 + spread
-    )
+    tree, reach = cKDTree(centres), bounds * (1 + 1e-9) + 1e-12 + spread
+    if tree.query_ball_point(points, reach, return_length=True).sum() > (
+        KD_MAX_CANDIDATES * points.shape[0]
+    ):
+        exact[finite] = _exact(mesh, points, bounds)
+        return exact
+    near = tree.query_ball_point(points, reach)
     counts = np.array([len(n) for n in near], np.int64)
     ids = np.fromiter((i for n in near for i in n), np.int64, int(counts.sum()))
     owner = np.repeat(np.arange(counts.size), counts)
-    inside = points[finite][owner]
+    inside = points[owner]
     closest = trimesh.triangles.closest_point(mesh.triangles[ids], inside)
-    found = bounds[finite].copy()
+    found = bounds.copy()
     np.minimum.at(found, owner, np.linalg.norm(closest - inside, axis=1))
     exact[finite] = found
     return exact
+
+
+def surface_deviation(
+    positions_a: np.ndarray,
+    triangles_a: np.ndarray,
+    positions_b: np.ndarray,
+    triangles_b: np.ndarray,
+) -> float:
+    """Two-sided sampled distance between two surfaces (scene units); see `Deviation`."""
+    probe = Deviation(positions_a, triangles_a, sample_count(triangles_a.shape[0]))
+    return probe.to(positions_b, triangles_b)

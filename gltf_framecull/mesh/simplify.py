@@ -17,7 +17,7 @@ import numpy as np
 from ..anim.pose import transform_points
 from ..gltf.document import Asset
 from .collapse import REACHED_REL, Collapsed, collapse
-from .deviation import Deviation, ShapesDeviation, sample_count
+from .deviation import Deviation, sample_count
 from .primitive_io import (
     NewPrimitive,
     blends,
@@ -78,7 +78,7 @@ class _Search:
 
     diagonal: the original's bounding-box diagonal (scene units); total: its welded
     triangles; shapes [1 + K, W, 3]: zero and every morph target's position offsets, all
-    measured by one `ShapesDeviation` (rest, every target at full weight); blends: each
+    measured by one `Deviation` (rest, every target at full weight); blends: each
     pose's blended skinning matrices [W, 3, 4], with the posed `Deviation` and posed
     diagonal each.
     """
@@ -88,7 +88,7 @@ class _Search:
     free_border: bool
     max_error_rel: float | None
     shapes: np.ndarray
-    deviation: ShapesDeviation
+    deviation: Deviation
     blends: list[np.ndarray]
     posed: list[tuple[Deviation, float]]
 
@@ -110,7 +110,7 @@ class _Search:
         # border inside the surface: it must stay locked, or it would open
         distinct = np.unique(welded.positions, axis=0).shape[0] == welded.positions.shape[0]
         samples = sample_count(welded.triangles.shape[0])
-        deviation = ShapesDeviation(welded.positions, welded.triangles, shapes, samples)
+        deviation = Deviation(welded.positions, welded.triangles, samples, shapes)
         blends = [] if poses is None else list(poses[:, welded.first])  # a welded vertex's skin
         posed = []
         for blend in blends:
