@@ -90,3 +90,25 @@ def test_one_shape_as_trimesh_measures_every_sample() -> None:
     got = Deviation(padded, sphere.faces, samples).to(vertices, faces)
     still = np.zeros((1, *vertices.shape))
     assert got == _brute_force(padded, sphere.faces, vertices, faces, still, samples)
+
+
+def test_distances_are_exact_with_or_without_the_kd_tree(monkeypatch) -> None:
+    """`_distances` given upper bounds: trimesh's exact distances, through the KD-tree of
+    triangle centres on an even grid, and through the r-tree once one very large triangle
+    would widen every KD query past KD_MAX_CANDIDATES."""
+    from gltf_framecull.mesh import deviation
+
+    positions, triangles = _grid(21)
+    points = np.random.default_rng(7).uniform(0, 1, (200, 3)) * [1, 1, 0.1]
+    bounds = points[:, 2] + 0.02  # above the distance to the plane of the grid
+    used = []
+    exact = deviation._exact
+    monkeypatch.setattr(deviation, "_exact", lambda *a: used.append(1) or exact(*a))
+    for extra in (False, True):
+        if extra:  # one triangle far larger than the rest, away from the points
+            positions = np.concatenate([positions, [[0, 0, -5], [50, 0, -5], [0, 50, -5]]])
+            triangles = np.concatenate([triangles, [[441, 442, 443]]])
+        mesh = trimesh.Trimesh(positions, triangles, process=False)
+        got = deviation._distances(mesh, points, bounds)
+        assert np.allclose(got, trimesh.proximity.closest_point(mesh, points)[1], atol=1e-12)
+        assert bool(used) == extra
