@@ -216,7 +216,10 @@ class Poser:
         first = self.pose(values.take(parts[0]), renormalize)
         pays = values.rows >= FORK_MIN_STEPS * self.step
         room = _shared_empty if spreads(len(parts) - 1, pays) else np.empty
-        whole = {k: room((values.rows, *getattr(first, k).shape[1:])) for k in fields}
+        whole = {
+            k: room((values.rows, *getattr(first, k).shape[1:]), getattr(first, k).dtype)
+            for k in fields
+        }
 
         def fill(index: int, posed: Posed | None = None) -> None:
             if posed is None:
@@ -240,12 +243,12 @@ class Poser:
         return Posed(self.bones.matrices(world), points, joint_positions(world, tracked))
 
 
-def _shared_empty(shape: tuple[int, ...]) -> np.ndarray:
-    """An uninitialized float64 array in memory shared with the copies this process forks
-    (an anonymous shared mapping): what a copy writes there, this process sees."""
+def _shared_empty(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """An uninitialized array in memory shared with the copies this process forks (an
+    anonymous shared mapping): what a copy writes there, this process sees."""
     count = int(np.prod(shape))
-    buffer = mmap.mmap(-1, max(8 * count, 1))
-    return np.frombuffer(buffer, np.float64, count=count).reshape(shape)
+    buffer = mmap.mmap(-1, max(np.dtype(dtype).itemsize * count, 1))
+    return np.frombuffer(buffer, dtype, count=count).reshape(shape)
 
 
 def pose_errors(
