@@ -66,6 +66,23 @@ def test_animation_structure_is_checked(capsys, synthetic, tmp_path, edit, expec
     assert run(capsys, source, tmp_path / "out.glb", "--keep-invalid")[0] == 0
 
 
+def test_the_first_problem_in_channel_order_is_named(capsys, synthetic, tmp_path) -> None:
+    """Samplers are decoded first and their times and values checked all at once; with
+    more than one problem, the one named is still the first a sampler-by-sampler read
+    meets: here an infinite rotation key in sampler 0 before a count that does not match
+    in sampler 4 (whose decoding fails first), and a zero quaternion in sampler 0 before
+    an infinite translation in sampler 4."""
+    source = edited_floats(synthetic / "chain.glb", tmp_path / "a.glb", 7, {5: float("inf")})
+    both = edited(source, tmp_path / "in.glb", lambda d: set_path(d, "/accessors/11/count", 59))
+    expected = "/animations/0/samplers/0/output: output values are not finite"
+    assert_refused(capsys, both, tmp_path / "out.glb", expected)
+    zero = {0: 0.0, 1: 0.0, 2: 0.0, 3: 0.0}
+    source = edited_floats(synthetic / "chain.glb", tmp_path / "b.glb", 7, zero)
+    both = edited_floats(source, tmp_path / "in2.glb", 11, {4: float("inf")})
+    expected = "/animations/0/samplers/0/output: a rotation key is the zero quaternion"
+    assert_refused(capsys, both, tmp_path / "out.glb", expected)
+
+
 def test_rotations_of_other_lengths_are_written_as_they_are(synthetic, tmp_path) -> None:
     """chain.glb with its rotation keys of lengths 0.5 to 1.1 (glTF requires unit keys;
     three.js plays their length, other runtimes renormalize): those samplers are written

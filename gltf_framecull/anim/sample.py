@@ -8,6 +8,7 @@ of an animation at once with it, and turns them into the local T/R/S of every no
 from __future__ import annotations
 
 from collections.abc import Iterable
+from contextlib import suppress
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -94,11 +95,17 @@ def _animation_pointer(asset: Asset, animation: dict[str, Any]) -> str:
 
 
 def read_sampler(
-    asset: Asset, animation: dict[str, Any], index: int, path: str, at: str | None = None
+    asset: Asset,
+    animation: dict[str, Any],
+    index: int,
+    path: str,
+    at: str | None = None,
+    checked: bool = True,
 ) -> Sampler:
     """Decode sampler `index` of `animation` for a channel of `path`; refuses (AssetError
     with a pointer) keys the tool cannot decode. at: the sampler's JSON pointer (found when
-    not given)."""
+    not given). checked=False: the key times and output values are not looked at (the
+    caller checks them, `_all_valid`), but for empty times."""
     spec = animation["samplers"][index]
     at = at or f"{_animation_pointer(asset, animation)}/samplers/{index}"
     interpolation = spec.get("interpolation", "LINEAR")
@@ -110,7 +117,8 @@ def read_sampler(
         raise AssetError(asset.path, "the input accessor is not FLOAT", at + "/input")
     _check_output_format(asset, asset.gltf["accessors"][spec["output"]], path, at + "/output")
     times = read_accessor(asset, spec["input"])[:, 0]
-    _check_times(asset, times, at + "/input")
+    if checked or times.size == 0:
+        _check_times(asset, times, at + "/input")
     output = read_accessor(asset, spec["output"])
     elements_per_key = 3 if interpolation == "CUBICSPLINE" else 1
     if output.shape[0] % (times.size * elements_per_key):
@@ -120,7 +128,8 @@ def read_sampler(
         raise AssetError(asset.path, f"a {path} sampler has {width} components per key", at)
     shape = (times.size, 3, width) if elements_per_key == 3 else (times.size, width)
     sampler = Sampler(times, output.reshape(shape), interpolation, path)
-    _check_values(asset, sampler, at + "/output")
+    if checked:
+        _check_values(asset, sampler, at + "/output")
     return sampler
 
 
@@ -235,13 +244,42 @@ def keep_samplers(asset: Asset, animation: dict[str, Any], samplers: dict[int, S
 
 
 def _read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler]:
+    """Every sampler decoded, the key times of each input accessor and all output values
+    checked at once (`_all_valid`: a few numpy calls for the whole animation instead of a
+    few for each sampler; Knight's 8,712 samplers: 15 µs each, 8 of them in the checks).
+    When anything is refused, the samplers are read again one by one with every check, so
+    that the problem named is the first one, in the order of the channels."""
+    with suppress(AssetError):
+        decoded = _read_each(asset, animation, checked=False)
+        if _all_valid(decoded, animation):
+            return decoded
+    return _read_each(asset, animation, checked=True)
+
+
+def _all_valid(decoded: dict[int, Sampler], animation: dict[str, Any]) -> bool:
+    """The checks of `_check_times` (once per input accessor) and `_check_values` (on every
+    sampler at once) pass."""
+    inputs = {animation["samplers"][i]["input"]: s.times for i, s in decoded.items()}
+    for times in inputs.values():
+        if not np.isfinite(times).all() or times[0] < 0:
+            return False
+        if times.size > 1 and not (times[1:] > times[:-1]).all():
+            return False
+    samplers = list(decoded.values())
+    if samplers and not np.isfinite(np.concatenate([s.values.ravel() for s in samplers])).all():
+        return False
+    rotations = [s.key_values.reshape(-1, 4) for s in samplers if s.path == "rotation"]
+    return not rotations or not np.any(np.abs(np.concatenate(rotations)).sum(axis=-1) == 0)
+
+
+def _read_each(asset: Asset, animation: dict[str, Any], checked: bool) -> dict[int, Sampler]:
     decoded: dict[int, Sampler] = {}
     pointer = _animation_pointer(asset, animation)
     for channel in channels(animation):
         if channel.sampler not in decoded:
             at = f"{pointer}/samplers/{channel.sampler}"
             decoded[channel.sampler] = read_sampler(
-                asset, animation, channel.sampler, channel.path, at
+                asset, animation, channel.sampler, channel.path, at, checked
             )
         first = decoded[channel.sampler].path
         if first != channel.path and {first, channel.path} - {"translation", "scale"}:
