@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 
 import numpy as np
@@ -15,7 +16,7 @@ from test_strict import assert_refused, run
 
 from gltf_framecull.anim.sample import Sampler, sample
 from gltf_framecull.pipeline import steps
-from gltf_framecull.pipeline.magnitude import _curve_bound
+from gltf_framecull.pipeline.magnitude import _curve_bound, _curve_bounds, _row_norms
 from gltf_framecull.shell import cli
 
 TOO_LARGE = ": values too large to measure"
@@ -154,3 +155,34 @@ def test_the_cubic_bound_holds_the_curve() -> None:
     assert _curve_bound(spline).tolist() == [21.0]
     curve = sample(spline, np.linspace(0.0, 2.0, 2001))
     assert np.abs(curve).max() == pytest.approx(3.5)
+
+
+def test_row_norms_are_the_lengths_without_overflow() -> None:
+    """Against math.hypot (exact to an ulp, no overflow), from 1e-300 to 1e307; rows
+    beyond float64 are infinite, as hypot's are; zero rows are zero."""
+    rng = np.random.default_rng(3)
+    rows = rng.standard_normal((3000, 3)) * 10.0 ** rng.integers(-300, 307, (3000, 1))
+    rows[::5, 1] = 0.0
+    rows[7] = 0.0
+    expected = [math.hypot(*row) for row in rows]
+    np.testing.assert_allclose(_row_norms(rows), expected, rtol=1e-15, atol=0.0)
+    huge = np.full((1, 3), 1.7e308)
+    assert _row_norms(huge)[0] == math.hypot(*huge[0]) == math.inf
+
+
+def test_curve_bounds_of_an_animation_are_each_samplers_own() -> None:
+    """The samplers' bounds made at once (STEP and LINEAR ones grouped by width, splines
+    alone) equal `_curve_bound` of each."""
+    rng = np.random.default_rng(4)
+    samplers = {}
+    for index, (width, kind, keys) in enumerate(
+        [(3, "LINEAR", 5), (4, "STEP", 1), (3, "STEP", 7), (4, "LINEAR", 3), (2, "LINEAR", 4),
+         (3, "CUBICSPLINE", 4)]
+    ):  # fmt: skip
+        shape = (keys, 3, width) if kind == "CUBICSPLINE" else (keys, width)
+        values = rng.standard_normal(shape) * 10.0 ** rng.integers(-3, 4)
+        samplers[index] = Sampler(np.arange(keys, dtype=float), values, kind, "translation")
+    found = _curve_bounds(samplers)
+    assert found.keys() == samplers.keys()
+    for index, sampler in samplers.items():
+        assert np.array_equal(found[index], _curve_bound(sampler)), index

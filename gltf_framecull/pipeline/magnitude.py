@@ -49,11 +49,19 @@ def _curve_bound(sampler: Sampler) -> np.ndarray:
 
 def _norm(values: Any) -> float:
     """The Euclidean (Frobenius) norm of JSON numbers, without overflow for finite ones."""
-    values = np.abs(np.asarray(values, float))
-    largest = float(values.max(initial=0.0))
-    if largest == 0.0 or not np.isfinite(largest):
-        return largest
-    return largest * float(np.sqrt(np.sum((values / largest) ** 2)))
+    return float(_row_norms(np.ravel(np.asarray(values, float))[None])[0])
+
+
+def _row_norms(rows: np.ndarray) -> np.ndarray:
+    """[R] the Euclidean norms of the rows [R, C], each scaled by its largest |component|
+    first (no overflow for finite values); a row whose largest is 0 or not finite: that."""
+    rows = np.abs(rows)
+    largest = rows.max(axis=1, initial=0.0)
+    scaled = largest > 0.0
+    scaled &= np.isfinite(largest)
+    units = rows / np.where(scaled, largest, 1.0)[:, None]
+    with np.errstate(over="ignore"):  # a norm beyond float64 is infinite, as Python's is
+        return np.where(scaled, largest * np.sqrt(np.square(units).sum(axis=1)), largest)
 
 
 def _lengths(values: np.ndarray) -> np.ndarray:
@@ -162,12 +170,33 @@ def _skins(asset: Asset) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     return found
 
 
+def _curve_bounds(samplers: dict[int, Sampler]) -> dict[int, np.ndarray]:
+    """`_curve_bound` of every sampler: the STEP and LINEAR ones of each width at once (a
+    few numpy calls per animation, not per sampler: Knight's 115 a clip)."""
+    found, groups = {}, {}
+    for index, sampler in samplers.items():
+        if sampler.interpolation == "CUBICSPLINE":
+            found[index] = _curve_bound(sampler)
+        else:
+            groups.setdefault(sampler.values.shape[1], []).append(index)
+    for members in groups.values():
+        parts = [samplers[index].values for index in members]
+        starts = np.cumsum([0] + [part.shape[0] for part in parts[:-1]])
+        largest = np.maximum.reduceat(np.abs(np.concatenate(parts)), starts)
+        found.update(zip(members, largest, strict=True))
+    return found
+
+
 def _animate(bounds: _Rest, asset: Asset, index: int) -> None:
     """Raise the bounds by the keys of animation `index`."""
     animation = asset.gltf["animations"][index]
-    samplers = read_samplers(asset, animation)
-    for channel in channels(animation):
-        bound = _curve_bound(samplers[channel.sampler])
+    curve_bounds = _curve_bounds(read_samplers(asset, animation))
+    chans = channels(animation)
+    moved = sorted({c.sampler for c in chans if c.path == "translation"})
+    lengths = _row_norms(np.array([curve_bounds[k] for k in moved])) if moved else np.zeros(0)
+    length = dict(zip(moved, lengths.tolist(), strict=True))
+    for channel in chans:
+        bound = curve_bounds[channel.sampler]
         where, node = f"/animations/{index}/samplers/{channel.sampler}/output", channel.node
         if channel.path == "weights":
             old = bounds.weights.get(node, np.zeros(0))
@@ -178,7 +207,7 @@ def _animate(bounds: _Rest, asset: Asset, index: int) -> None:
             bounds.sources["W"][node] = where
         elif channel.path in ("scale", "translation"):
             key, array = ("S", bounds.scale) if channel.path == "scale" else ("T", bounds.move)
-            value = bound.max() if channel.path == "scale" else _norm(bound)
+            value = bound.max() if channel.path == "scale" else length[channel.sampler]
             if value > array[node]:
                 array[node], bounds.sources[key][node] = value, where
 
