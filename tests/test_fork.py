@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from strict_cases import edited_floats, glb_parts, run
 
-from gltf_framecull import fork, read_asset
+from gltf_framecull import fork, machine, read_asset
 from gltf_framecull.anim.pose import world_matrices
 from gltf_framecull.anim.stack import Stacked, rest_transforms
 from gltf_framecull.gltf.scene import node_parents
@@ -31,7 +31,7 @@ def _pid_or_raise(item: int) -> tuple[int, int]:
     return item, os.getpid()
 
 
-def test_spread_runs_later_items_in_a_copy_and_raises_in_order(monkeypatch) -> None:
+def test_spread_raises_in_order(monkeypatch) -> None:
     monkeypatch.setattr(fork, "cores", lambda: 2)
     found = []
     with (
@@ -41,8 +41,35 @@ def test_spread_runs_later_items_in_a_copy_and_raises_in_order(monkeypatch) -> N
         for item in range(7):
             found.append(result(item))
     assert [item for item, _ in found] == [0, 1, 2, 3, 4]  # in order, up to the failing one
-    assert {pid for _, pid in found[:4]} == {os.getpid()}  # the first run here: 0 to 3
-    assert found[4][1] != os.getpid()  # the second run (4 to 6) in a copy; 5 failed there
+
+
+def _slow_first(item: int) -> tuple[int, int]:
+    time.sleep(0.5 if item == 0 else 0.01)
+    return item, os.getpid()
+
+
+def test_spread_shares_the_items_as_they_are_done(monkeypatch) -> None:
+    """Equal weights would give this process items 0 to 3 and the copy 4 to 7; item 0 takes
+    50 times longer than the others, so while this process makes it, the copy makes every
+    other item, from the last down, and this process finds them made."""
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    with fork.spread(_slow_first, list(range(8)), True) as result:
+        found = [result(item) for item in range(8)]
+    assert [item for item, _ in found] == list(range(8))
+    assert found[0][1] == os.getpid()
+    assert {pid for _, pid in found[1:]} == {found[7][1]} != {os.getpid()}
+
+
+def _unpicklable_in_copies(item: int) -> tuple[int, int, object]:
+    return item, os.getpid(), lambda: item  # a local function does not pickle
+
+
+def test_a_result_a_copy_cannot_send_is_made_here(monkeypatch) -> None:
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    with fork.spread(_unpicklable_in_copies, [0, 1], True) as result:
+        found = [result(0), result(1)]
+    here = os.getpid()
+    assert [(item, pid, f()) for item, pid, f in found] == [(0, here, 0), (1, here, 1)]
 
 
 def test_spread_runs_everything_here_where_forking_does_not_pay(monkeypatch) -> None:
@@ -70,33 +97,21 @@ def test_runs_share_the_weight(weights, count, expected) -> None:
     assert [(r.start, r.stop) for r in fork._runs(weights, count)] == expected
 
 
-@pytest.mark.parametrize(
-    ("weights", "count", "first", "expected"),
-    [
-        ([1] * 10, 2, 1.5, [(0, 6), (6, 10)]),  # 6 of 10 = 1.5 × 4
-        ([1] * 9, 3, 1.25, [(0, 4), (4, 7), (7, 9)]),  # each ends on reaching 3.46 and 6.23
-        ([1] * 10, 2, 3.0, [(0, 8), (8, 10)]),
-    ],
-)
-def test_the_first_run_takes_its_share(weights, count, first, expected) -> None:
-    assert [(r.start, r.stop) for r in fork._runs(weights, count, first)] == expected
-
-
 def _forced(monkeypatch, forking: bool) -> list[int]:
-    """Fork whatever the work (forking) or never; the items each copy made was given."""
+    """Fork whatever the work (forking) or never; the position each copy began at."""
     # a process with threads forks nothing (fork._forkable): name the cause if one is left
     assert threading.active_count() == 1, f"threads left by other tests: {threading.enumerate()}"
     monkeypatch.setattr(fork, "cores", lambda: 2)
     monkeypatch.setattr(steps, "FORK_MIN_KEYS", 0 if forking else 10**12)
     monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 0 if forking else 10**12)
     copies: list[int] = []
-    made = fork._Copy.__init__
+    made = fork._claiming
 
-    def counted(self, task, items) -> None:
-        copies.append(len(items))
-        made(self, task, items)
+    def counted(task, items, last, claims, mark):
+        copies.append(last)
+        return made(task, items, last, claims, mark)
 
-    monkeypatch.setattr(fork._Copy, "__init__", counted)
+    monkeypatch.setattr(fork, "_claiming", counted)
     return copies
 
 
@@ -343,7 +358,7 @@ def test_freed_memory_is_reused_without_new_faults() -> None:
     faults at most a tenth as often. In a fresh process, so that its heap is known."""
     probe = """
 import resource, numpy as np
-from gltf_framecull.fork import reuse_freed_memory
+from gltf_framecull.machine import reuse_freed_memory
 reuse_freed_memory()
 def rounds():
     start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -362,7 +377,7 @@ BLAS_THREADS_PROBE = """
 import json, sys
 {setup}
 import numpy, threadpoolctl
-from gltf_framecull.fork import one_blas_thread
+from gltf_framecull.machine import one_blas_thread
 outside = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
 with one_blas_thread():
     inside = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
@@ -373,7 +388,7 @@ print(json.dumps([outside, inside]))
 def _blas_threads(setup: str) -> tuple[list[int], list[int]]:
     """BLAS threads (per BLAS library numpy loaded) outside and inside `one_blas_thread`,
     in a fresh process of two BLAS threads or more unless `setup` changes that."""
-    env = {k: v for k, v in os.environ.items() if k not in fork.BLAS_THREAD_VARIABLES}
+    env = {k: v for k, v in os.environ.items() if k not in machine.BLAS_THREAD_VARIABLES}
     env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = "2"  # as on a machine of 2 cores
     probe = BLAS_THREADS_PROBE.format(setup=setup)
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
@@ -387,7 +402,7 @@ def _blas_threads(setup: str) -> tuple[list[int], list[int]]:
 def test_one_blas_thread_from_start_sets_blas_before_numpy_loads() -> None:
     """Called before numpy is imported (as the command does), BLAS has one thread from the
     start; called after, it changes nothing, and `one_blas_thread` limits it itself."""
-    before = "from gltf_framecull import fork\nfork.one_blas_thread_from_start()"
+    before = "from gltf_framecull import machine\nmachine.one_blas_thread_from_start()"
     outside, inside = _blas_threads(before)
     assert outside == inside == [1] * len(outside)
     after = "import numpy\n" + before

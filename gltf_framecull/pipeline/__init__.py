@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from ..fork import one_blas_thread
 from ..gltf.accessors import decoded_once
 from ..gltf.document import Asset, read_asset, serialize, write_asset
 from ..gltf.record import why_process
+from ..machine import one_blas_thread
 from ..measure.metrics import PointError
 from ..options import Options
 from ..plan.state import AnimationPlan

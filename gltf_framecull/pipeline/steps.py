@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from ..anim.pose import world_matrices
 from ..anim.sample import frame_grid, keep_samplers
 from ..anim.stack import rest_transforms
-from ..fork import FORK_MIN_KEYS, OWN_SHARE, spread, spreads
+from ..fork import FORK_MIN_KEYS, spread, spreads
 from ..gltf.accessors import decoded_once
 from ..gltf.compress import Compression, compression_for
 from ..gltf.document import Asset, AssetError, parse_asset, serialize
@@ -155,7 +155,7 @@ def plan(run: Run) -> None:
         found = plan_animation(original, index, run.options, run.geometry, bound)
         return found, kept_poses(original, index, probes)
 
-    with spread(planned_with_poses, each, pays, work, OWN_SHARE) as result:
+    with spread(planned_with_poses, each, pays, work) as result:
         for index, animation in enumerate(animations):
             _plan_one(run, index, animation, result)
 

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ..fork import small_pages
+from ..machine import small_pages
 from ..options import SPECS, Options, OptionsError, Role, check, layered, parse_text
 from ..pipeline import cull
 from ..results import Report, RunStatus

@@ -8,7 +8,7 @@ import os
 import sys
 from typing import NoReturn
 
-from ..fork import one_blas_thread_from_start, reuse_freed_memory
+from ..machine import one_blas_thread_from_start, reuse_freed_memory
 
 
 def console() -> NoReturn:
