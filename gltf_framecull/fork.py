@@ -140,8 +140,17 @@ def _claiming(
 
 def spreads(count: int, pays: bool) -> bool:
     """`spread` of `count` items, where the caller says it pays, forks copies here and now
-    (for a caller that prepares differently when it will)."""
-    return pays and min(_free_cores(), count) >= 2 and _forkable()
+    (for a caller that prepares differently when it will). Where it would fork but for the
+    cores lent to `ahead` copies, those are asked to yield them once they have emitted a
+    value (`Ahead.yield_core`): the first value is what their callers wait for, later ones
+    are guesses, and this process's own work is not."""
+    if not (pays and count >= 2 and _forkable()):
+        return False
+    if _free_cores() >= 2:
+        return True
+    for copy in _ahead:
+        copy.yield_core()
+    return False
 
 
 @contextmanager
@@ -192,15 +201,27 @@ class Ahead:
     is the value the copy emitted for key, waiting for the copy while it still works, or
     None when it never emits one (it has finished, failed, or was never started). Values
     travel pickled through an anonymous memory file; the pipe carries only their places
-    in it, so the copy never waits for this process to read."""
+    in it, so the copy never waits for this process to read. `yield_core()` asks the copy
+    to end once it has emitted a value."""
 
     def __init__(self, produce: Callable[[Callable[[Any, Any], None]], None] | None) -> None:
         self.found: dict[Any, Any] = {}
         self.pid, self.reader, self.store = 0, None, -1
+        self.flags = mmap.mmap(-1, 2)  # shared with the copy: [wanted back, emitted one]
         if produce is None:
             return
         self.store = os.memfd_create("gltf-framecull-ahead", os.MFD_CLOEXEC)
-        self.pid, self.reader = _forked(lambda writable: _produce(produce, self.store, writable))
+        self.pid, self.reader = _forked(
+            lambda writable: _produce(produce, self.store, writable, self.flags)
+        )
+
+    def yield_core(self) -> None:
+        """End the copy now if it has emitted a value, else once it has emitted one; what
+        it sent stays readable."""
+        if self.pid and self.flags[1]:
+            _stop(self.pid)
+            self.pid = 0
+        self.flags[0] = 1
 
     def running(self) -> bool:
         """The copy still works (it is reaped here once it has ended; what it sent stays
@@ -236,9 +257,11 @@ class Ahead:
 _PLACE = struct.Struct("<QQ")  # (offset, size) of one emitted value in the memory file
 
 
-def _produce(produce: Callable, store: int, writable: int) -> None:
+def _produce(produce: Callable, store: int, writable: int, flags: mmap.mmap) -> None:
     """In the copy of `Ahead`: run produce(emit), each emitted (key, value) appended to the
-    memory file and its place sent on the pipe; then exit as `_work` does."""
+    memory file and its place sent on the pipe (flags[1] set once one is), until produce
+    returns or flags[0] is set; then exit without running anything of the parent's (no
+    atexit, no buffered output)."""
     global _in_copy
     _in_copy, code, end = True, 0, 0
 
@@ -248,6 +271,9 @@ def _produce(produce: Callable, store: int, writable: int) -> None:
         os.pwrite(store, data, end)
         os.write(writable, _PLACE.pack(end, len(data)))
         end += len(data)
+        flags[1] = 1
+        if flags[0]:  # this process wants the core back: what is sent stays readable
+            os._exit(0)
 
     try:
         with suppress(Exception):  # what it did not emit, this process works out itself

@@ -281,6 +281,32 @@ def test_spread_forks_no_copy_while_an_ahead_copy_works(monkeypatch) -> None:
             assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
 
 
+def _emit_slowly(emit) -> None:
+    for k in range(50):
+        emit(k, os.getpid())
+        time.sleep(0.05)
+
+
+def _emit_late(emit) -> None:
+    time.sleep(0.3)
+    for k in range(3):
+        emit(k, k)
+
+
+def test_a_spread_that_would_fork_takes_back_the_core_of_an_ahead_copy(monkeypatch) -> None:
+    """A copy that has emitted a value ends as soon as a spread wants its core (which then
+    forks); one that has not ends after its first value. What they sent stays readable."""
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    with fork.ahead(_emit_slowly, True) as made:
+        assert made.get(0) not in (None, os.getpid())  # the first value, from the copy
+        assert not fork.spreads(2, True)  # its core was lent: not now, but it is asked back
+        assert fork._free_cores() == 2 and fork.spreads(2, True)
+        assert made.get(1) in (None, made.get(0)) and made.get(49) is None
+    with fork.ahead(_emit_late, True) as made:
+        assert not fork.spreads(2, True)
+        assert made.get(0) == 0 and made.get(1) is None and made.get(2) is None
+
+
 @pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])
 def test_per_channel_search_made_ahead_writes_the_same_bytes(
     capsys, monkeypatch, synthetic: Path, tmp_path: Path, name: str
