@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import gc
 import shutil
+import weakref
 from pathlib import Path
 
 from gltf_framecull import PRESETS, Options, cull, cull_many, read_asset, transform, write_asset
@@ -131,3 +133,31 @@ def test_the_public_names_are_listed_alike() -> None:
     assert sorted(gltf_framecull.__all__) == sorted([*gltf_framecull._EXPORTS, "__version__"])
     for name in gltf_framecull.__all__:
         assert getattr(gltf_framecull, name) is not None
+
+
+def test_only_the_command_leaves_its_last_run_for_the_exit(
+    synthetic: Path, tmp_path: Path, monkeypatch
+) -> None:
+    """A library's runs are freed as `cull` returns; after `leave_last_run_for_exit` (the
+    command, which ends with os._exit) the last run's input stays, and the one before it
+    is freed, so that a batch does not grow."""
+    from gltf_framecull import pipeline
+
+    inputs: list[weakref.ref] = []
+    reader = pipeline.read_asset
+    monkeypatch.setattr(pipeline, "read_asset", lambda p: _noted(reader(p), inputs))
+    for leave in (False, True):
+        monkeypatch.setattr(pipeline, "_left_for_exit", None)
+        if leave:
+            pipeline.leave_last_run_for_exit()
+        inputs.clear()
+        for name in ("chain.glb", "multi.glb"):
+            cull(synthetic / name, tmp_path / name)
+        gc.collect()
+        alive = [ref() is not None for ref in inputs]
+        assert alive == ([False, True] if leave else [False, False])
+
+
+def _noted(asset, refs: list) -> object:
+    refs.append(weakref.ref(asset))
+    return asset

@@ -47,6 +47,21 @@ class Result:
     glb: bytes = b""  # those bytes (empty when the input was passed through)
 
 
+# The command (shell/entry.py) ends its process with os._exit: there the last run's
+# documents and arrays are left for the exit to drop (`leave_last_run_for_exit`) instead of
+# being freed object by object as `cull` returns (Knight: 50-70 ms, 8,500 page faults on
+# memory the forked copies had shared). Only the last run's: the one before is freed when
+# the next is left here, so a batch does not grow.
+_left_for_exit: list[Any] | None = None
+
+
+def leave_last_run_for_exit() -> None:
+    """In a process that ends with os._exit, and only there: `cull` keeps its last run's
+    input, output and measures instead of freeing them as it returns."""
+    global _left_for_exit
+    _left_for_exit = []
+
+
 def _options(options: Options | None, given: dict[str, Any]) -> Options:
     if options is None:
         return Options.make(**given)
@@ -133,4 +148,6 @@ def cull(
     if report_path is not None:
         with decoded_once(original):
             write_report(report_path, summary, original, done.measured, done.plans, done.errors)
+    if _left_for_exit is not None:
+        _left_for_exit[:] = [original, done]
     return summary

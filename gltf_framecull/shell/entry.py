@@ -21,12 +21,15 @@ def console() -> NoReturn:
     imports frozen, the first generation at 10,000 allocations instead of 700): the run
     makes little cyclic garbage, and the collections cost about 2% of a run with many
     animations. Memory the run frees is kept for its next arrays (`reuse_freed_memory`).
-    BLAS is set to one thread before numpy loads (`one_blas_thread_from_start`). An
+    BLAS is set to one thread before numpy loads (`one_blas_thread_from_start`). The last
+    run's documents are not freed before the exit (`leave_last_run_for_exit`). An
     exception main does not handle ends the process the usual way."""
     one_blas_thread_from_start()
     reuse_freed_memory()
+    from ..pipeline import leave_last_run_for_exit
     from .cli import EXIT_OK, main  # numpy loads here, after the BLAS thread setting
 
+    leave_last_run_for_exit()
     gc.freeze()
     gc.set_threshold(10_000, 10, 10)
     try:
