@@ -54,11 +54,7 @@ class NewSampler:
 
 def is_constant(sampler: Sampler) -> bool:
     """True when the sampler yields the same value at every time (exactly)."""
-    values = sampler.key_values
-    same = bool(np.all(values == values[0]))
-    if sampler.interpolation == "CUBICSPLINE":
-        same = same and not np.any(sampler.values[:, [0, 2]])
-    return same
+    return sampler.constant
 
 
 def values_at(sampler: Sampler, times: np.ndarray) -> np.ndarray:

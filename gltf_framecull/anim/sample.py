@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from contextlib import suppress
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -48,6 +49,16 @@ class Sampler:
     def key_values(self) -> np.ndarray:
         """The values at the keys, [K, C] (the middle element for CUBICSPLINE)."""
         return self.values[:, 1] if self.interpolation == "CUBICSPLINE" else self.values
+
+    @cached_property
+    def constant(self) -> bool:
+        """The sampler yields the same value at every time, exactly (found once: the plan
+        asks it of each sampler several times, Knight's 8,712 about 26,000 times)."""
+        values = self.key_values
+        same = bool(np.all(values == values[0]))
+        if self.interpolation == "CUBICSPLINE":
+            same = same and not np.any(self.values[:, [0, 2]])
+        return same
 
 
 class Channel(NamedTuple):
