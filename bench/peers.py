@@ -42,9 +42,9 @@ GLTFPACK_DEFAULT = "gltfpack"
 GLTFPACK_NOQ = "gltfpack -noq"
 GLTFPACK_CC = "gltfpack -cc"
 
-# The tools whose wall times the time targets compare are run this many times in a row and
-# timed by the shortest run (the machine's speed varies from minute to minute); every other
-# row is one run.
+# The tools whose wall times the time targets compare are run this many times, taking turns
+# after their first runs (run.time_in_turns), and timed by the shortest run (the machine's
+# speed varies from minute to minute); every other row is one run.
 TIMED_TOOLS = (FRAMECULL_DEFAULT, RESAMPLE, GLTFPACK_DEFAULT)
 TIMING_RUNS = 3
 

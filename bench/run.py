@@ -78,16 +78,6 @@ def run_tool(
     safe = "".join(c if c.isalnum() else "_" for c in f"{original.name}-{tool}")
     dst = out_dir / f"{safe}.glb"
     row.process = run_process(tool_command(tool, original.path, dst, bound))
-    if tool in TIMED_TOOLS and row.process.returncode == 0:  # the shortest of TIMING_RUNS
-        again = out_dir / f"{safe}.again.glb"
-        for _ in range(TIMING_RUNS - 1):
-            rerun = run_process(tool_command(tool, original.path, again, bound))
-            if rerun.returncode == 0:
-                row.process = replace(
-                    row.process,
-                    wall=min(row.process.wall, rerun.wall),
-                    peak_mib=max(row.process.peak_mib, rerun.peak_mib),
-                )
     if row.process.returncode != 0 or not dst.exists():
         lines = row.process.output.strip().splitlines() or [""]
         row.failure = f"exit {row.process.returncode}: {lines[-1][:120]}"
@@ -121,7 +111,27 @@ def bench_input(original: Original, out_dir: Path, log: Any, strict: bool = True
         if bound is not None:
             rows[tool] = run_tool(original, tool, out_dir, bound)
             log(rows[tool])
+    time_in_turns(original, out_dir, [rows[t] for t in TIMED_TOOLS if t in rows])
     return list(rows.values())
+
+
+def time_in_turns(original: Original, out_dir: Path, rows: list[Row]) -> None:
+    """The TIMED_TOOLS' rows timed by the shortest of TIMING_RUNS runs: after each one's
+    first run, TIMING_RUNS − 1 rounds of one more run of each, taking turns, so that the
+    tools the time targets compare meet the same moments of the machine (its speed drifts
+    from minute to minute; runs of one tool in a row would meet it at one moment)."""
+    timed = [row for row in rows if row.process.returncode == 0]
+    for _ in range(TIMING_RUNS - 1):
+        for row in timed:
+            safe = "".join(c if c.isalnum() else "_" for c in f"{original.name}-{row.tool}")
+            again = out_dir / f"{safe}.again.glb"
+            rerun = run_process(tool_command(row.tool, original.path, again, row.bound_given))
+            if rerun.returncode == 0:
+                row.process = replace(
+                    row.process,
+                    wall=min(row.process.wall, rerun.wall),
+                    peak_mib=max(row.process.peak_mib, rerun.peak_mib),
+                )
 
 
 def main(argv: list[str] | None = None) -> int:
