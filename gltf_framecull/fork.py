@@ -138,19 +138,18 @@ def _claiming(
     return produce
 
 
-def spreads(count: int, pays: bool) -> bool:
+def spreads(count: int, pays: bool, take_back: bool = False) -> bool:
     """`spread` of `count` items, where the caller says it pays, forks copies here and now
-    (for a caller that prepares differently when it will). Where it would fork but for the
-    cores lent to `ahead` copies, those are asked to yield them once they have emitted a
-    value (`Ahead.yield_core`): the first value is what their callers wait for, later ones
-    are guesses, and this process's own work is not."""
-    if not (pays and count >= 2 and _forkable()):
-        return False
-    if _free_cores() >= 2:
-        return True
-    for copy in _ahead:
-        copy.yield_core()
-    return False
+    (for a caller that prepares differently when it will, and then passes this answer to
+    `spread` as `pays`: a core may come free in between). `take_back`: where it would fork
+    but for the cores lent to `ahead` copies, those are asked to yield them once they have
+    emitted a value (`Ahead.yield_core`), for the spreads that follow: the first value is
+    what their callers wait for, later ones are guesses, and this process's work is not."""
+    forks = pays and min(_free_cores(), count) >= 2 and _forkable()
+    if take_back and not forks and pays and min(cores(), count) >= 2 and _forkable():
+        for copy in _ahead:
+            copy.yield_core()
+    return forks
 
 
 @contextmanager
@@ -165,7 +164,7 @@ def spread(
     each item's share of the work (default: equal), where the copies begin."""
     global _lent
     workers = min(_free_cores(), len(items), HERE)
-    if not spreads(len(items), pays):
+    if not spreads(len(items), pays, take_back=True):
         yield task
         return
     runs = _runs(weights if weights is not None else [1.0] * len(items), workers)
@@ -269,9 +268,9 @@ def _produce(produce: Callable, store: int, writable: int, flags: mmap.mmap) -> 
         nonlocal end
         data = pickle.dumps((key, value), protocol=pickle.HIGHEST_PROTOCOL)
         os.pwrite(store, data, end)
+        flags[1] = 1  # before the place is sent: whoever reads it may end this copy at once
         os.write(writable, _PLACE.pack(end, len(data)))
         end += len(data)
-        flags[1] = 1
         if flags[0]:  # this process wants the core back: what is sent stays readable
             os._exit(0)
 

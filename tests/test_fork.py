@@ -224,6 +224,33 @@ def test_poses_made_in_copies_are_written_into_shared_memory(
     assert again.bones.tobytes() == poses[0].bones.tobytes()
 
 
+def test_poses_made_while_an_ahead_copy_holds_a_core_are_right(
+    monkeypatch, synthetic: Path
+) -> None:
+    """`pose_all` decides once whether it forks, and so whether its arrays are shared: while
+    an ahead copy that has sent a value holds the second core, it poses here (and the copy
+    is asked for the core), and after that in copies, into shared memory; the same bits."""
+    asset = read_asset(synthetic / "chain.glb")
+    parents = node_parents(asset)
+    rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
+    probes = build_probes(asset, rest, model_size(asset, rest))
+    monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
+    monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2)
+    poser = metrics.Poser(asset, 0, parents, probes)
+    values = poser.sample(metrics.evaluation_times(asset, 0))
+    expected = poser.pose(values)
+    monkeypatch.setattr(fork, "cores", lambda: 2)
+    with fork.ahead(_emit_slowly, True) as made:
+        assert made.get(0) is not None
+        first = poser.pose_all(values)
+        assert not _base_is_shared_memory(first.bones)
+        second = poser.pose_all(values)
+        assert _base_is_shared_memory(second.bones)
+    for posed in (first, second):
+        assert posed.bones.tobytes() == expected.bones.tobytes()
+        assert posed.points.tobytes() == expected.points.tobytes()
+
+
 def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> None:
     """A plan made in a copy brings back the original's poses only for the probes it was
     asked about; ones the process keeps already are left as they are."""
@@ -299,11 +326,15 @@ def test_a_spread_that_would_fork_takes_back_the_core_of_an_ahead_copy(monkeypat
     monkeypatch.setattr(fork, "cores", lambda: 2)
     with fork.ahead(_emit_slowly, True) as made:
         assert made.get(0) not in (None, os.getpid())  # the first value, from the copy
-        assert not fork.spreads(2, True)  # its core was lent: not now, but it is asked back
+        assert not fork.spreads(2, True)  # its core is lent; asking changes nothing
+        assert made.running()
+        with fork.spread(_pid_or_raise, [0, 1], True) as result:  # not now, but asked back
+            assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
         assert fork._free_cores() == 2 and fork.spreads(2, True)
         assert made.get(1) in (None, made.get(0)) and made.get(49) is None
     with fork.ahead(_emit_late, True) as made:
-        assert not fork.spreads(2, True)
+        with fork.spread(_pid_or_raise, [0, 1], True) as result:
+            assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
         assert made.get(0) == 0 and made.get(1) is None and made.get(2) is None
 
 
@@ -325,7 +356,7 @@ def test_per_channel_search_made_ahead_writes_the_same_bytes(
 
     def counted(self, factor, bytes_first):
         known = self.known is not None and self.known(factor) is not None
-        taken.append((id(self), known))
+        taken.append((self.plan.index, known))  # one search per animation (an id is reused)
         return attempt(self, factor, bytes_first)
 
     def made_here(*args, **kwargs):

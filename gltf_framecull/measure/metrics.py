@@ -215,7 +215,8 @@ class Poser:
         fields = Posed.__dataclass_fields__
         first = self.pose(values.take(parts[0]), renormalize)
         pays = values.rows >= FORK_MIN_STEPS * self.step
-        room = _shared_empty if spreads(len(parts) - 1, pays) else np.empty
+        forks = spreads(len(parts) - 1, pays, take_back=True)
+        room = _shared_empty if forks else np.empty  # no fork below unless shared
         whole = {
             k: room((values.rows, *getattr(first, k).shape[1:]), getattr(first, k).dtype)
             for k in fields
@@ -228,7 +229,7 @@ class Poser:
                 into[parts[index]] = getattr(posed, k)
 
         fill(0, first)
-        with spread(fill, range(1, len(parts)), pays) as filled:
+        with spread(fill, range(1, len(parts)), forks) as filled:
             for index in range(1, len(parts)):
                 filled(index)
         return Posed(**whole)
