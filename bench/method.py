@@ -37,10 +37,10 @@ one (a compressed bufferView shared by several such accessors counted once), oth
 count × element size (the decoded size, as stored uncompressed); **file bytes** = the size
 of the file as written, plus any external buffer file; **wall s** = wall time of the whole
 process, from spawn to exit, for gltf-framecull (default), gltf-transform resample and
-gltfpack (the rows the time targets compare) the shortest of 3 runs: each one's first run,
-then 2 rounds of one more run of each of the three, taking turns, so that they meet the same
+gltfpack (the rows the time targets compare) the shortest of 5 runs: each one's first run,
+then 4 rounds of one more run of each of the three, taking turns, so that they meet the same
 moments of the machine, whose speed drifts from minute to minute; for the other rows one
-run; **peak MiB** = its peak resident set size (`wait4` rusage; of 3 runs, the largest),
+run; **peak MiB** = its peak resident set size (`wait4` rusage; of 5 runs, the largest),
 both taken by a bare Python launcher, so that the benchmark's own memory is not
 counted in the child's; **max error** = the largest distance of a probe point (skinned
 vertices, rigid vertices under animated nodes, virtual points around bare animated nodes;

@@ -46,7 +46,7 @@ GLTFPACK_CC = "gltfpack -cc"
 # after their first runs (run.time_in_turns), and timed by the shortest run (the machine's
 # speed varies from minute to minute); every other row is one run.
 TIMED_TOOLS = (FRAMECULL_DEFAULT, RESAMPLE, GLTFPACK_DEFAULT)
-TIMING_RUNS = 3
+TIMING_RUNS = 5
 
 TOOL_ORDER = (
     FRAMECULL_DEFAULT,
