@@ -70,20 +70,40 @@ class Channel(NamedTuple):
     path: str
 
 
-def _check_times(asset: Asset, times: np.ndarray, where: str) -> None:
-    """Key times finite, ≥ 0 and strictly increasing (glTF 2.0 §3.11), or AssetError."""
+def _times_problem(times: np.ndarray) -> str | None:
+    """Why key times [K] are not finite, ≥ 0 and strictly increasing (glTF 2.0 §3.11)."""
     if times.size == 0 or not np.isfinite(times).all():
-        raise AssetError(asset.path, "key times are empty or not finite", where)
+        return "key times are empty or not finite"
     if times[0] < 0 or (times.size > 1 and not (times[1:] > times[:-1]).all()):
-        raise AssetError(asset.path, "key times are negative or not strictly increasing", where)
+        return "key times are negative or not strictly increasing"
+    return None
+
+
+def _values_problem(values: np.ndarray, rotation_keys: np.ndarray) -> str | None:
+    """Why output values (any shape) are refused: one not finite; or a rotation key [R, 4]
+    the zero quaternion (it cannot be normalized)."""
+    if not np.isfinite(values).all():
+        return "output values are not finite"
+    if rotation_keys.size and np.any(np.abs(rotation_keys).sum(axis=-1) == 0):
+        return "a rotation key is the zero quaternion"
+    return None
+
+
+def _rotation_keys(sampler: Sampler) -> np.ndarray:
+    """The key values [K, 4] of a rotation sampler; none [0, 4] for other paths."""
+    return sampler.key_values if sampler.path == "rotation" else np.zeros((0, 4))
+
+
+def _check_times(asset: Asset, times: np.ndarray, where: str) -> None:
+    """`_times_problem`, as an AssetError."""
+    if (problem := _times_problem(times)) is not None:
+        raise AssetError(asset.path, problem, where)
 
 
 def _check_values(asset: Asset, sampler: Sampler, where: str) -> None:
-    """Output values finite; rotation keys not zero quaternions (they cannot be normalized)."""
-    if not np.isfinite(sampler.values).all():
-        raise AssetError(asset.path, "output values are not finite", where)
-    if sampler.path == "rotation" and np.any(np.abs(sampler.key_values).sum(axis=-1) == 0):
-        raise AssetError(asset.path, "a rotation key is the zero quaternion", where)
+    """`_values_problem` of the sampler's values, as an AssetError."""
+    if (problem := _values_problem(sampler.values, _rotation_keys(sampler))) is not None:
+        raise AssetError(asset.path, problem, where)
 
 
 def _check_output_format(asset: Asset, accessor: dict[str, Any], path: str, where: str) -> None:
@@ -268,19 +288,16 @@ def _read_samplers(asset: Asset, animation: dict[str, Any]) -> dict[int, Sampler
 
 
 def _all_valid(decoded: dict[int, Sampler], animation: dict[str, Any]) -> bool:
-    """The checks of `_check_times` (once per input accessor) and `_check_values` (on every
-    sampler at once) pass."""
+    """The problems `_check_times` (once per input accessor) and `_check_values` (on all
+    samplers' values at once) look for are none."""
     inputs = {animation["samplers"][i]["input"]: s.times for i, s in decoded.items()}
-    for times in inputs.values():
-        if not np.isfinite(times).all() or times[0] < 0:
-            return False
-        if times.size > 1 and not (times[1:] > times[:-1]).all():
-            return False
-    samplers = list(decoded.values())
-    if samplers and not np.isfinite(np.concatenate([s.values.ravel() for s in samplers])).all():
+    if any(_times_problem(times) is not None for times in inputs.values()):
         return False
-    rotations = [s.key_values.reshape(-1, 4) for s in samplers if s.path == "rotation"]
-    return not rotations or not np.any(np.abs(np.concatenate(rotations)).sum(axis=-1) == 0)
+    if not decoded:
+        return True
+    values = np.concatenate([s.values.ravel() for s in decoded.values()])
+    rotations = np.concatenate([_rotation_keys(s).reshape(-1, 4) for s in decoded.values()])
+    return _values_problem(values, rotations) is None
 
 
 def _read_each(asset: Asset, animation: dict[str, Any], checked: bool) -> dict[int, Sampler]:
