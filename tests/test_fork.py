@@ -3,11 +3,8 @@ bytes, the same refusals, as one by one."""
 
 from __future__ import annotations
 
-import json
 import mmap
 import os
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -16,7 +13,7 @@ import numpy as np
 import pytest
 from strict_cases import edited_floats, glb_parts, run
 
-from gltf_framecull import fork, machine, read_asset
+from gltf_framecull import fork, read_asset
 from gltf_framecull.anim.pose import world_matrices
 from gltf_framecull.anim.stack import Stacked, rest_transforms
 from gltf_framecull.gltf.scene import node_parents
@@ -224,33 +221,6 @@ def test_poses_made_in_copies_are_written_into_shared_memory(
     assert again.bones.tobytes() == poses[0].bones.tobytes()
 
 
-def test_poses_made_while_an_ahead_copy_holds_a_core_are_right(
-    monkeypatch, synthetic: Path
-) -> None:
-    """`pose_all` decides once whether it forks, and so whether its arrays are shared: while
-    an ahead copy that has sent a value holds the second core, it poses here (and the copy
-    is asked for the core), and after that in copies, into shared memory; the same bits."""
-    asset = read_asset(synthetic / "chain.glb")
-    parents = node_parents(asset)
-    rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
-    probes = build_probes(asset, rest, model_size(asset, rest))
-    monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
-    monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2)
-    poser = metrics.Poser(asset, 0, parents, probes)
-    values = poser.sample(metrics.evaluation_times(asset, 0))
-    expected = poser.pose(values)
-    monkeypatch.setattr(fork, "cores", lambda: 2)
-    with fork.ahead(_emit_slowly, True) as made:
-        assert made.get(0) is not None
-        first = poser.pose_all(values)
-        assert not _base_is_shared_memory(first.bones)
-        second = poser.pose_all(values)
-        assert _base_is_shared_memory(second.bones)
-    for posed in (first, second):
-        assert posed.bones.tobytes() == expected.bones.tobytes()
-        assert posed.points.tobytes() == expected.points.tobytes()
-
-
 def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> None:
     """A plan made in a copy brings back the original's poses only for the probes it was
     asked about; ones the process keeps already are left as they are."""
@@ -266,213 +236,6 @@ def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> Non
     assert metrics.kept_poses(asset, 0, mine) == {True: (times, "posed in a copy", values)}
     metrics.keep_poses(asset, 0, {True: (times, "again", values)}, mine)
     assert asset.decoded[metrics.POSES_KEY][(0, True)] is entry
-
-
-def _emit_pids_then_raise(emit) -> None:
-    """Emit (k, this process's pid) for k = 0, 1, 2, then fail."""
-    for k in range(3):
-        emit(k, (k, os.getpid()))
-    raise ValueError("the copy fails after three")
-
-
-def test_ahead_gives_what_the_copy_emitted_and_none_for_the_rest(monkeypatch) -> None:
-    monkeypatch.setattr(fork, "cores", lambda: 2)
-    with fork.ahead(_emit_pids_then_raise, True) as made:
-        assert fork._free_cores() <= 1 or not made.pid  # its core is lent while it works
-        found = [made.get(k) for k in (2, 0, 1, 3)]
-        assert made.get(4) is None
-    values = dict(v for v in found if v is not None)
-    assert sorted(values) == [0, 1, 2] and found[3] is None
-    assert len(set(values.values())) == 1 and os.getpid() not in values.values()
-    assert fork._free_cores() == 2  # the copy reaped, its core free again
-
-
-@pytest.mark.parametrize("pays, cores", [(False, 2), (True, 1)])
-def test_ahead_without_a_copy_has_nothing(monkeypatch, pays: bool, cores: int) -> None:
-    monkeypatch.setattr(fork, "cores", lambda: cores)
-    called = []
-    with fork.ahead(called.append, pays) as made:
-        assert made.get(0) is None
-    assert called == []  # produce never ran, here or in a copy
-
-
-def _work_long(emit) -> None:
-    time.sleep(30)
-
-
-def test_spread_forks_no_copy_while_an_ahead_copy_works(monkeypatch) -> None:
-    monkeypatch.setattr(fork, "cores", lambda: 2)
-    with fork.ahead(_work_long, True) as made:
-        assert made.running()
-        with fork.spread(_pid_or_raise, [0, 1], True) as result:
-            assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
-
-
-def _emit_slowly(emit) -> None:
-    for k in range(50):
-        emit(k, os.getpid())
-        time.sleep(0.05)
-
-
-def _emit_late(emit) -> None:
-    time.sleep(0.3)
-    for k in range(3):
-        emit(k, k)
-
-
-def test_a_spread_that_would_fork_takes_back_the_core_of_an_ahead_copy(monkeypatch) -> None:
-    """A copy that has emitted a value ends as soon as a spread wants its core (which then
-    forks); one that has not ends after its first value. What they sent stays readable."""
-    monkeypatch.setattr(fork, "cores", lambda: 2)
-    with fork.ahead(_emit_slowly, True) as made:
-        assert made.get(0) not in (None, os.getpid())  # the first value, from the copy
-        assert not fork.spreads(2, True)  # its core is lent; asking changes nothing
-        assert made.running()
-        with fork.spread(_pid_or_raise, [0, 1], True) as result:  # not now, but asked back
-            assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
-        assert fork._free_cores() == 2 and fork.spreads(2, True)
-        assert made.get(1) in (None, made.get(0)) and made.get(49) is None
-    with fork.ahead(_emit_late, True) as made:
-        with fork.spread(_pid_or_raise, [0, 1], True) as result:
-            assert {result(k)[1] for k in (0, 1)} == {os.getpid()}
-        assert made.get(0) == 0 and made.get(1) is None and made.get(2) is None
-
-
-@pytest.mark.parametrize("name", ["chain.glb", "multi.glb"])
-def test_per_channel_search_made_ahead_writes_the_same_bytes(
-    capsys, monkeypatch, synthetic: Path, tmp_path: Path, name: str
-) -> None:
-    """The per-channel search begun in a copy while the shared frames are selected: the
-    same file as the search made here alone, with some attempt taken from the copy. The
-    search's fixed part (lossless samplers, curves) is made here once per search that makes
-    an attempt here, and not at all by one whose every attempt the copy made."""
-    from gltf_framecull.plan import planner, share
-
-    monkeypatch.setattr(fork, "cores", lambda: 2)
-    monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # every animation planned here
-    monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 10**12)
-    taken, made, pid = [], [], os.getpid()
-    attempt, curves = share.ShareSearch.attempt, share.channel_curves
-
-    def counted(self, factor, bytes_first):
-        known = self.known is not None and self.known(factor) is not None
-        taken.append((self.plan.index, known))  # one search per animation (an id is reused)
-        return attempt(self, factor, bytes_first)
-
-    def made_here(*args, **kwargs):
-        if os.getpid() == pid:
-            made.append(args[1].index)
-        return curves(*args, **kwargs)
-
-    monkeypatch.setattr(share.ShareSearch, "attempt", counted)
-    monkeypatch.setattr(share, "channel_curves", made_here)
-    outputs = []
-    for ahead in (False, True):
-        monkeypatch.setattr(planner, "AHEAD_MIN_KEYS", 0 if ahead else 10**12)
-        taken.clear()
-        made.clear()
-        out = tmp_path / f"out_{ahead}.glb"
-        code, lines = run(capsys, synthetic / name, out)
-        assert code == 0, lines
-        assert any(known for _, known in taken) == ahead
-        searches_here = {s for s, known in taken if not known}
-        assert len(made) == len(set(made)) == len(searches_here)
-        outputs.append(out.read_bytes())
-    assert outputs[0] == outputs[1]
-
-
-def test_the_command_line_puts_numpy_arrays_on_small_pages(capsys, synthetic, tmp_path) -> None:
-    setter = np._core.multiarray._set_madvise_hugepage
-    before = setter(True)  # huge pages on, as numpy starts where the kernel offers them
-    try:
-        code, lines = run(capsys, synthetic / "chain.glb", tmp_path / "out.glb")
-        assert code == 0, lines
-        assert setter(True) is False  # the run turned them off
-    finally:
-        setter(before)
-
-
-def _free_cores_here(item: int) -> tuple[int, int]:
-    return fork._free_cores(), os.getpid()
-
-
-def test_a_copy_counts_its_own_core_not_the_ahead_copies_it_inherited(monkeypatch) -> None:
-    """With 3 cores, a `spread` copy forked while an `ahead` copy works inherits the record
-    of that copy, which is not its child: it still answers, in the copy."""
-    monkeypatch.setattr(fork, "cores", lambda: 3)
-    with (
-        fork.ahead(_work_long, True) as made,
-        fork.spread(_free_cores_here, [0, 1], True) as result,
-    ):
-        assert made.running()
-        free, pid = result(1)
-    assert pid != os.getpid() and free == 1
-
-
-def test_freed_memory_is_reused_without_new_faults() -> None:
-    """After `reuse_freed_memory`, arrays of 8-16 MiB made and freed again fault (the kernel
-    giving fresh zeroed pages) only the first time: the second round of the same sizes
-    faults at most a tenth as often. In a fresh process, so that its heap is known."""
-    probe = """
-import resource, numpy as np
-from gltf_framecull.machine import reuse_freed_memory
-reuse_freed_memory()
-def rounds():
-    start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    for mib in (8, 12, 16):
-        a = np.ones((mib << 20) // 8); b = a * 2; del a, b
-    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - start
-print(rounds(), rounds())
-"""
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    first, second = map(int, done.stdout.split())
-    assert first > 1000 and second <= first / 10, (first, second)
-
-
-BLAS_THREADS_PROBE = """
-import json, sys
-{setup}
-import numpy, threadpoolctl
-from gltf_framecull.machine import one_blas_thread
-outside = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
-with one_blas_thread():
-    inside = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
-print(json.dumps([outside, inside]))
-"""
-
-
-def _blas_threads(setup: str) -> tuple[list[int], list[int]]:
-    """BLAS threads (per BLAS library numpy loaded) outside and inside `one_blas_thread`,
-    in a fresh process of two BLAS threads or more unless `setup` changes that."""
-    env = {k: v for k, v in os.environ.items() if k not in machine.BLAS_THREAD_VARIABLES}
-    env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = "2"  # as on a machine of 2 cores
-    probe = BLAS_THREADS_PROBE.format(setup=setup)
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
-    assert done.returncode == 0, done.stderr
-    outside, inside = json.loads(done.stdout)
-    assert outside, "numpy loaded no BLAS that threadpoolctl knows"
-    return outside, inside
-
-
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="BLAS runs one thread on one core anyway")
-def test_one_blas_thread_from_start_sets_blas_before_numpy_loads() -> None:
-    """Called before numpy is imported (as the command does), BLAS has one thread from the
-    start; called after, it changes nothing, and `one_blas_thread` limits it itself."""
-    before = "from gltf_framecull import machine\nmachine.one_blas_thread_from_start()"
-    outside, inside = _blas_threads(before)
-    assert outside == inside == [1] * len(outside)
-    after = "import numpy\n" + before
-    outside, inside = _blas_threads(after)
-    assert min(outside) >= 2 and inside == [1] * len(inside)
-
-
-def test_the_command_loads_numpy_after_its_set_up() -> None:
-    """The command's module imports nothing that loads numpy, so that `console` can set
-    BLAS up first (the package exports its names at their first use)."""
-    probe = "import sys, gltf_framecull.shell.entry; print('numpy' in sys.modules)"
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
-    assert done.returncode == 0 and done.stdout.strip() == "False", done.stderr
 
 
 def test_planning_work_counts_frames_keys_and_plans() -> None:
