@@ -1,4 +1,5 @@
-"""The compiled kernels (gltf_framecull/_kernels.c); everything else is in pyproject.toml."""
+"""The compiled kernels (gltf_framecull/_kernels.c, _posing.c); everything else is in
+pyproject.toml."""
 
 from setuptools import Extension, setup
 
@@ -6,8 +7,9 @@ setup(
     ext_modules=[
         Extension(
             "gltf_framecull._kernels",
-            ["gltf_framecull/_kernels.c"],
-            extra_compile_args=["-O2", "-ffp-contract=off"],
+            ["gltf_framecull/_kernels.c", "gltf_framecull/_posing.c"],
+            depends=["gltf_framecull/_kernels.h"],
+            extra_compile_args=["-O3", "-ffp-contract=off"],
         )
     ]
 )

@@ -1,15 +1,10 @@
-/* Compiled inner loops of the pose and of the bone error (gltf_framecull/kernels.py wraps
- * them; read that module's docstrings first). Plain C over contiguous float64 and int64
- * buffers, no NumPy headers: every buffer's size is checked against the shape given, every
- * index against its range, so a bad call raises ValueError instead of reading out of bounds.
- * Built with -ffp-contract=off: no fused multiply-add, the same bits on every machine.
+/* Compiled inner loops of the slerp and of the fit, and the module itself
+ * (gltf_framecull/kernels.py wraps them; read that module's docstrings first); the pose and
+ * the bone error are in _posing.c. See _kernels.h for the conventions.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
-#include <math.h>
-#include <stdint.h>
+#include "_kernels.h"
 
-static int check(Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item_size, const char *name)
+int kernels_check(Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item_size, const char *name)
 {
     if (buffer->len != items * item_size) {
         PyErr_Format(PyExc_ValueError, "%s holds %zd bytes, not %zd", name, buffer->len,
@@ -19,145 +14,7 @@ static int check(Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item_size, cons
     return 1;
 }
 
-/* trs(translation [R, 3], rotation [R, 4], scale [R, 3], out [R, 4, 4], renormalize):
- * out = T · R(q) · S for each of the R rows, q divided by its length first when
- * renormalize: the rotation matrix of the quaternion, then its columns scaled. */
-static PyObject *trs(PyObject *self, PyObject *args)
-{
-    Py_buffer t, r, s, o;
-    int renormalize;
-    if (!PyArg_ParseTuple(args, "y*y*y*w*p", &t, &r, &s, &o, &renormalize))
-        return NULL;
-    PyObject *result = NULL;
-    Py_ssize_t rows = o.len / (16 * (Py_ssize_t)sizeof(double));
-    if (!check(&o, rows, 16 * sizeof(double), "out") ||
-        !check(&t, rows, 3 * sizeof(double), "translation") ||
-        !check(&r, rows, 4 * sizeof(double), "rotation") ||
-        !check(&s, rows, 3 * sizeof(double), "scale"))
-        goto done;
-    const double *tv = t.buf, *rv = r.buf, *sv = s.buf;
-    double *out = o.buf;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t k = 0; k < rows; k++) {
-        double x = rv[4 * k], y = rv[4 * k + 1], z = rv[4 * k + 2], w = rv[4 * k + 3];
-        if (renormalize) {
-            double norm = sqrt(((x * x + y * y) + z * z) + w * w);
-            x /= norm, y /= norm, z /= norm, w /= norm;
-        }
-        double xx = x * x, yy = y * y, zz = z * z;
-        double xy = x * y, xz = x * z, yz = y * z, xw = x * w, yw = y * w, zw = z * w;
-        double sx = sv[3 * k], sy = sv[3 * k + 1], sz = sv[3 * k + 2];
-        double *m = out + 16 * k;
-        m[0] = (1 - 2 * (yy + zz)) * sx, m[1] = (2 * (xy - zw)) * sy;
-        m[2] = (2 * (xz + yw)) * sz, m[3] = tv[3 * k];
-        m[4] = (2 * (xy + zw)) * sx, m[5] = (1 - 2 * (xx + zz)) * sy;
-        m[6] = (2 * (yz - xw)) * sz, m[7] = tv[3 * k + 1];
-        m[8] = (2 * (xz - yw)) * sx, m[9] = (2 * (yz + xw)) * sy;
-        m[10] = (1 - 2 * (xx + yy)) * sz, m[11] = tv[3 * k + 2];
-        m[12] = 0.0, m[13] = 0.0, m[14] = 0.0, m[15] = 1.0;
-    }
-    Py_END_ALLOW_THREADS
-    result = Py_None;
-    Py_INCREF(result);
-done:
-    PyBuffer_Release(&t), PyBuffer_Release(&r), PyBuffer_Release(&s), PyBuffer_Release(&o);
-    return result;
-}
-
-/* compose(matrices [F, N, 4, 4], nodes [K], parents [N]): in place, for every row and for
- * each node n of `nodes` in the order given (a parent before its children),
- * M[n] = M[parents[n]] · M[n], each entry summed over j = 0..3 in order. */
-static PyObject *compose(PyObject *self, PyObject *args)
-{
-    Py_buffer m, nb, pb;
-    Py_ssize_t count;
-    if (!PyArg_ParseTuple(args, "w*y*y*n", &m, &nb, &pb, &count))
-        return NULL;
-    PyObject *result = NULL;
-    Py_ssize_t size = 16 * count, frames = count ? m.len / (size * (Py_ssize_t)sizeof(double)) : 0;
-    Py_ssize_t listed = nb.len / (Py_ssize_t)sizeof(int64_t);
-    if (count < 0 || !check(&m, frames * count, 16 * sizeof(double), "matrices") ||
-        !check(&nb, listed, sizeof(int64_t), "nodes") ||
-        !check(&pb, count, sizeof(int64_t), "parents"))
-        goto done;
-    const int64_t *nodes = nb.buf, *parents = pb.buf;
-    for (Py_ssize_t k = 0; k < listed; k++) {
-        int64_t n = nodes[k];
-        if (n < 0 || n >= count || parents[n] < 0 || parents[n] >= count || parents[n] == n) {
-            PyErr_Format(PyExc_ValueError, "node %lld has no parent among %zd nodes",
-                         (long long)n, count);
-            goto done;
-        }
-    }
-    double *all = m.buf;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t f = 0; f < frames; f++) {
-        double *row = all + f * size;
-        for (Py_ssize_t k = 0; k < listed; k++) {
-            const double *a = row + 16 * parents[nodes[k]];
-            double *b = row + 16 * nodes[k], product[16];
-            for (int i = 0; i < 4; i++)
-                for (int c = 0; c < 4; c++)
-                    product[4 * i + c] = ((a[4 * i] * b[c] + a[4 * i + 1] * b[4 + c]) +
-                                          a[4 * i + 2] * b[8 + c]) + a[4 * i + 3] * b[12 + c];
-            for (int e = 0; e < 16; e++)
-                b[e] = product[e];
-        }
-    }
-    Py_END_ALLOW_THREADS
-    result = Py_None;
-    Py_INCREF(result);
-done:
-    PyBuffer_Release(&m), PyBuffer_Release(&nb), PyBuffer_Release(&pb);
-    return result;
-}
-
-/* squared_reach(change [R, B, 3, 4], columns [B, 4, K], out [B, R]): out[b, r] = the
- * largest |D x|² over the K columns x of bone b, D = change[r, b]. */
-static PyObject *squared_reach(PyObject *self, PyObject *args)
-{
-    Py_buffer d, cb, o;
-    Py_ssize_t rows, bones, width;
-    if (!PyArg_ParseTuple(args, "y*y*w*nnn", &d, &cb, &o, &rows, &bones, &width))
-        return NULL;
-    PyObject *result = NULL;
-    if (rows < 0 || bones < 0 || width < 1 ||
-        !check(&d, rows * bones, 12 * sizeof(double), "change") ||
-        !check(&cb, bones * width, 4 * sizeof(double), "columns") ||
-        !check(&o, bones * rows, sizeof(double), "out"))
-        goto done;
-    const double *change = d.buf, *columns = cb.buf;
-    double *out = o.buf;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t b = 0; b < bones; b++) {
-        const double *x = columns + 4 * width * b;
-        for (Py_ssize_t r = 0; r < rows; r++) {
-            const double *m = change + 12 * (r * bones + b);
-            double largest = -INFINITY;
-            for (Py_ssize_t c = 0; c < width; c++) {
-                double total = 0.0;
-                for (int i = 0; i < 3; i++) {
-                    double v = ((m[4 * i] * x[c] + m[4 * i + 1] * x[width + c]) +
-                                m[4 * i + 2] * x[2 * width + c]) + m[4 * i + 3] * x[3 * width + c];
-                    total += v * v;
-                }
-                if (isnan(total)) { /* as NumPy's max: a NaN is the largest */
-                    largest = total;
-                    break;
-                }
-                if (total > largest)
-                    largest = total;
-            }
-            out[b * rows + r] = largest;
-        }
-    }
-    Py_END_ALLOW_THREADS
-    result = Py_None;
-    Py_INCREF(result);
-done:
-    PyBuffer_Release(&d), PyBuffer_Release(&cb), PyBuffer_Release(&o);
-    return result;
-}
+#define check kernels_check
 
 /* q / |q| into out, which may be q (a zero quaternion stays zero). */
 static inline void unit_of(const double *q, double *out)
@@ -400,11 +257,12 @@ done:
 }
 
 static PyMethodDef methods[] = {
-    {"trs", trs, METH_VARARGS, "Local matrices T·R·S of rows of T/R/S (see kernels.py)."},
-    {"compose", compose, METH_VARARGS, "Parent · child products in place (see kernels.py)."},
+    {"trs", kernels_trs, METH_VARARGS, "Local matrices T·R·S of rows of T/R/S (see kernels.py)."},
+    {"compose", kernels_compose, METH_VARARGS, "Parent · child products in place (see kernels.py)."},
+    {"pose_rows", kernels_pose_rows, METH_VARARGS, "Posed rows from sampler values (see kernels.py)."},
     {"slerp_pairs", slerp_pairs, METH_VARARGS, "Slerp of quaternion pairs (see kernels.py)."},
     {"slerp_keys", slerp_keys, METH_VARARGS, "Slerp of key sequences at rows (see kernels.py)."},
-    {"squared_reach", squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
+    {"squared_reach", kernels_squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
     {"interpolation_sums", interpolation_sums, METH_VARARGS, "Fit sums (see kernels.py)."},
     {"tridiagonal", tridiagonal, METH_VARARGS, "Thomas solve, many columns (see kernels.py)."},
     {NULL, NULL, 0, NULL},

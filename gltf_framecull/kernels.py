@@ -1,10 +1,12 @@
-"""The compiled inner loops (`_kernels.c`, built at install): loops that NumPy ran as many
-small batched products, temporaries or small calls, and that a profile of long clips put
-first.
+"""The compiled inner loops (`_kernels.c`, `_posing.c`, built at install): loops that NumPy
+ran as many small batched products, temporaries or small calls, and that a profile of long
+clips put first.
 
 - `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
 - `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
   one pass over the nodes in parent-first order, whatever the depth;
+- `pose_rows`: the same two, row by row, from stacked sampler values, keeping only what is
+  asked of each row (anim/pose.stacked_pose): the same bits as `trs` then `compose`;
 - `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
   of key sequences at many rows, each key normalized and each interval's arc taken once
   (anim/sample._slerp_keys): the same bits either way;
@@ -24,6 +26,7 @@ import numpy as np
 
 from ._kernels import compose as _compose
 from ._kernels import interpolation_sums as _interpolation_sums
+from ._kernels import pose_rows as _pose_rows
 from ._kernels import slerp_keys as _slerp_keys
 from ._kernels import slerp_pairs as _slerp_pairs
 from ._kernels import squared_reach as _squared_reach
@@ -66,18 +69,65 @@ def compose(matrices: np.ndarray, nodes: np.ndarray, parents: np.ndarray) -> Non
     _compose(matrices, _flat(nodes, np.int64), _flat(parents, np.int64), count)
 
 
-def squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, K] of each bone,
-    for matrix changes D [R, B, 3, 4] (NaN where a value is NaN)."""
-    if change.ndim != 4 or change.shape[2:] != (3, 4) or columns.ndim != 3:
-        raise ValueError(f"squared_reach takes [R, B, 3, 4] and [B, 4, K], not {change.shape}")
-    rows, bones = change.shape[:2]
+def pose_rows(
+    rest: tuple[np.ndarray, np.ndarray, np.ndarray],
+    values: tuple[np.ndarray, np.ndarray],
+    sources: np.ndarray,
+    fixed: tuple[np.ndarray, np.ndarray],
+    hierarchy: tuple[np.ndarray, np.ndarray],
+    renormalize: bool,
+    gather: np.ndarray,
+    points: np.ndarray,
+    whole: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Row by row, the world matrices that `trs` then `compose` give (the same bits), from
+    local T/R/S that are the rest values `rest` (translation [N, 3], rotation [N, 4], scale
+    [N, 3]) except where sampler values `values` (rotation [R, S, 4], other [R, W]) drive
+    them: node n's translation from columns sources[n, 0] to + 3 of `other`, its rotation
+    from slot sources[n, 1], its scale from columns sources[n, 2] to + 3 (sources [N, 3],
+    −1: the rest value); the nodes with `fixed` (matrices [N, 4, 4], flags [N] bool) take
+    that matrix; `hierarchy` = (the nodes below the roots in parent-first order [K],
+    parents [N]). Returns the top 3 × 4 rows of the `gather` nodes' matrices [R, B, 3, 4],
+    the world positions of the `points` nodes [R, J, 3], and every matrix [R, N, 4, 4]
+    when `whole` (else None)."""
+    rotation, other = values
+    rows, slots, nodes = other.shape[0], rotation.shape[1], sources.shape[0]
+    if rotation.shape != (rows, slots, 4) or other.ndim != 2 or sources.shape != (nodes, 3):
+        raise ValueError(f"pose_rows: {rotation.shape}, {other.shape}, {sources.shape}")
+    gathered = np.empty((rows, gather.size, 3, 4))
+    positions = np.empty((rows, points.size, 3))
+    world = np.empty((rows, nodes, 4, 4) if whole else 0)
+    matrices, flags = fixed
+    order, parents = hierarchy
+    _pose_rows(
+        *(_flat(r) for r in rest), _flat(rotation), _flat(other), _flat(sources, np.int64),
+        _flat(matrices), _flat(flags, np.int64), _flat(order, np.int64),
+        _flat(parents, np.int64), renormalize, _flat(gather, np.int64), gathered,
+        _flat(points, np.int64), positions, world, nodes, rows, slots, other.shape[1],
+    )
+    return gathered, positions, world if whole else None
+
+
+def squared_reach(
+    posed: np.ndarray, reference: np.ndarray, rows: np.ndarray, columns: np.ndarray
+) -> np.ndarray:
+    """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, K] of each bone, for
+    the matrix changes D = posed[r] − reference[rows[r]] (posed [R, B, 3, 4], reference
+    [T, B, 3, 4], rows [R] in [0, T)); NaN where a value is NaN."""
+    if posed.ndim != 4 or posed.shape[2:] != (3, 4) or columns.ndim != 3:
+        raise ValueError(f"squared_reach takes [R, B, 3, 4] and [B, 4, K], not {posed.shape}")
+    count, bones = posed.shape[:2]
+    if reference.ndim != 4 or reference.shape[1:] != posed.shape[1:] or rows.shape != (count,):
+        raise ValueError(f"reference {reference.shape} and rows {rows.shape} for {posed.shape}")
     if columns.shape[:2] != (bones, 4):
         raise ValueError(f"columns {columns.shape} for {bones} bones")
     width = columns.shape[2]
-    out = np.empty((bones, rows))
+    out = np.empty((bones, count))
     if out.size:
-        _squared_reach(_flat(change), _flat(columns), out, rows, bones, width)
+        _squared_reach(
+            _flat(posed), _flat(reference), _flat(rows, np.int64), _flat(columns), out,
+            count, bones, width, reference.shape[0],
+        )
     return out
 
 

@@ -59,6 +59,22 @@ def test_branch_and_bound_is_exact_where_bones_compete() -> None:
     assert np.unique(worst_bone).size > 3  # the maximum moves between bones
 
 
+@pytest.mark.parametrize("limit", [None, 2e-3])
+def test_rows_of_a_longer_reference_are_the_rows_taken_out(limit: float | None) -> None:
+    """Comparing with rows of a longer reference in place gives the bits of taking those
+    rows out first, for the exact maxima and for the answers against a limit."""
+    rng = np.random.default_rng(13)
+    count, bone_count, rows = 200, 5, 30
+    bones = rng.integers(0, bone_count, count)
+    grouped = group_points(bones, rng.normal(size=(count, 3)), rng.uniform(0.5, 1.0, count))
+    reference = rng.normal(size=(80, bone_count, 3, 4))[:, grouped.nodes]
+    at = rng.integers(0, 80, rows)
+    posed = reference[at] + rng.normal(scale=1e-3, size=(rows, *reference.shape[1:]))
+    taken = largest_errors(grouped, reference[at], posed, limit)
+    np.testing.assert_array_equal(largest_errors(grouped, reference, posed, limit, at), taken)
+    assert np.all(taken > 0)
+
+
 def test_hulls_and_distinct_points_give_the_same_bound(monkeypatch: pytest.MonkeyPatch) -> None:
     """Hulling a joint's vertices drops only points inside the hull: the largest error over
     the kept points is the same with and without hulls (and duplicates are dropped)."""

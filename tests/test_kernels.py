@@ -1,4 +1,4 @@
-"""The compiled loops (gltf_framecull/_kernels.c) against values known without them: a
+"""The compiled loops (gltf_framecull/_kernels.c, _posing.c) against values known without them: a
 rotation worked by hand, scipy's rotation matrices, NumPy's products and a brute-force
 maximum; and a bad call refused before any memory is read."""
 
@@ -57,14 +57,81 @@ def test_compose_is_the_product_down_each_chain(count: int, frames: int, data) -
 
 
 def test_squared_reach_is_the_largest_over_the_columns() -> None:
+    """The changes D = posed[r] − reference[rows[r]], rows in any order and repeated: the
+    largest |D x|² over each bone's columns, as NumPy's products give it; a NaN stays NaN
+    in its own bone and row."""
     rng = np.random.default_rng(3)
-    change, columns = rng.normal(size=(9, 4, 3, 4)), rng.normal(size=(4, 4, 8))
+    posed, columns = rng.normal(size=(9, 4, 3, 4)), rng.normal(size=(4, 4, 8))
+    reference = rng.normal(size=(6, 4, 3, 4))
+    rows = np.array([5, 0, 0, 3, 2, 1, 4, 5, 2])
+    change = posed - reference[rows]
     moved = np.einsum("rbij,bjk->brik", change, columns)  # [B, R, 3, K]
     expected = np.sum(moved**2, axis=2).max(axis=2)
-    np.testing.assert_allclose(kernels.squared_reach(change, columns), expected, rtol=1e-13)
-    change[2, 1, 0, 3] = np.nan
-    found = kernels.squared_reach(change, columns)
+    found = kernels.squared_reach(posed, reference, rows, columns)
+    np.testing.assert_allclose(found, expected, rtol=1e-13)
+    posed[2, 1, 0, 3] = np.nan
+    found = kernels.squared_reach(posed, reference, rows, columns)
     assert np.isnan(found[1, 2]) and np.isfinite(np.delete(found.ravel(), 1 * 9 + 2)).all()
+
+
+def test_pose_rows_has_the_bits_of_trs_then_compose() -> None:
+    """A forest of 7 nodes, some driven by sampler values, one with a static matrix: the
+    world matrices made row by row equal, bit for bit, those of local T/R/S assembled in
+    NumPy, `trs` and `compose`; the gathered 3 × 4 rows and the positions are theirs too."""
+    rng = np.random.default_rng(5)
+    rows, parents = 11, np.array([-1, 0, 1, 0, -1, 4, 5], np.int64)
+    rest = (rng.normal(size=(7, 3)), rng.normal(size=(7, 4)), rng.uniform(0.5, 2, (7, 3)))
+    rotation, other = rng.normal(size=(rows, 3, 4)), rng.normal(size=(rows, 9))
+    sources = np.full((7, 3), -1, np.int64)
+    sources[[1, 2, 6], 1] = [2, 0, 1]  # rotations from slots
+    sources[[0, 5], 0] = [0, 6]  # translations from columns
+    sources[2, 2] = 3  # a scale
+    matrices, flags = np.zeros((7, 4, 4)), np.zeros(7, bool)
+    matrices[3], flags[3] = rng.normal(size=(4, 4)), True
+    translation, turn, scale = (np.repeat(r[None], rows, axis=0) for r in rest)
+    for node, (t, q, s) in enumerate(sources):
+        if t >= 0:
+            translation[:, node] = other[:, t : t + 3]
+        if q >= 0:
+            turn[:, node] = rotation[:, q]
+        if s >= 0:
+            scale[:, node] = other[:, s : s + 3]
+    for renormalize in (True, False):
+        world = kernels.trs(translation, turn, scale, renormalize)
+        world[:, 3] = matrices[3]
+        order = np.array([1, 3, 5, 2, 6], np.int64)  # parents first
+        kernels.compose(world, order, parents)
+        gather, points = np.array([6, 2, 2]), np.array([0, 5])
+        found = kernels.pose_rows(
+            rest, (rotation, other), sources, (matrices, flags), (order, parents),
+            renormalize, gather, points, whole=True,
+        )
+        np.testing.assert_array_equal(found[2], world)
+        np.testing.assert_array_equal(found[0], world[:, gather, :3, :])
+        np.testing.assert_array_equal(found[1], world[:, points][..., :3, 3])
+        alone = kernels.pose_rows(
+            rest, (rotation, other), sources, (matrices, flags), (order, parents),
+            renormalize, gather, points, whole=False,
+        )
+        assert alone[2] is None
+        np.testing.assert_array_equal(alone[0], found[0])
+
+
+def test_pose_rows_refuses_sources_out_of_range() -> None:
+    """A translation column past the values, a rotation slot past the slots, a gathered
+    node past the nodes: ValueError before anything is read."""
+    rest = (np.zeros((2, 3)), np.tile([0.0, 0, 0, 1], (2, 1)), np.ones((2, 3)))
+    values = (np.zeros((4, 1, 4)), np.zeros((4, 3)))
+    fixed, hierarchy = (np.zeros((2, 4, 4)), np.zeros(2, bool)), (np.array([1]), np.array([-1, 0]))
+    for node, path, value in ((1, 0, 1), (0, 1, 1), (1, 2, 3)):
+        sources = np.full((2, 3), -1, np.int64)
+        sources[node, path] = value
+        with pytest.raises(ValueError):
+            kernels.pose_rows(rest, values, sources, fixed, hierarchy, True,
+                              np.array([0]), np.array([1]), False)
+    with pytest.raises(ValueError):
+        kernels.pose_rows(rest, values, np.full((2, 3), -1, np.int64), fixed, hierarchy, True,
+                          np.array([2]), np.array([1]), False)
 
 
 def test_bad_calls_are_refused() -> None:
@@ -86,7 +153,11 @@ def test_bad_calls_are_refused() -> None:
     with pytest.raises(ValueError):
         kernels.trs(np.zeros((2, 3)), np.zeros((3, 4)), np.ones((2, 3)))
     with pytest.raises(ValueError):
-        kernels.squared_reach(np.zeros((2, 3, 3, 4)), np.zeros((2, 4, 8)))  # 3 bones, 2 sets
+        kernels.squared_reach(np.zeros((2, 3, 3, 4)), np.zeros((2, 3, 3, 4)), np.arange(2),
+                              np.zeros((2, 4, 8)))  # 3 bones, 2 sets
+    with pytest.raises(ValueError):  # a reference row past the reference
+        kernels.squared_reach(np.zeros((2, 3, 3, 4)), np.zeros((2, 3, 3, 4)), np.array([0, 2]),
+                              np.zeros((3, 4, 8)))
     with pytest.raises(ValueError):  # a segment past the last interval
         kernels.interpolation_sums(np.zeros((3, 2)), np.array([0, 1, 2]), np.zeros(3), 3)
     with pytest.raises(ValueError):

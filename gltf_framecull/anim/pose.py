@@ -24,7 +24,7 @@ from .. import kernels
 from ..gltf.document import Asset
 from ..gltf.scene import depth_levels
 from .sample import Channel, Sampler, channels, distinct, read_samplers
-from .stack import LocalTransforms, local_transforms
+from .stack import ChannelStack, LocalTransforms, Stacked, local_transforms
 
 
 def runs(sorted_values: np.ndarray) -> list[tuple[int, int]]:
@@ -65,16 +65,61 @@ def world_matrices(
     return world
 
 
+def stacked_pose(
+    asset: Asset,
+    stack: ChannelStack,
+    values: Stacked,
+    parents: np.ndarray,
+    gather: np.ndarray,
+    points: np.ndarray,
+    whole: bool = False,
+    renormalize: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """What `world_matrices` of `stack.local(values)` gives, made row by row and kept only
+    as asked (kernels.pose_rows, the same bits): the top 3 × 4 rows of the world matrices of
+    the nodes `gather` [R, B, 3, 4], the world positions of the nodes `points` [R, J, 3],
+    and when `whole` every world matrix [R, N, 4, 4] (else None)."""
+    _, below_roots = _hierarchy(asset, parents)
+    rest = stack.rest
+    return kernels.pose_rows(
+        (rest.translation[0], rest.rotation[0], rest.scale[0]),
+        (values.rotation, values.other),
+        stack.sources,
+        _fixed_arrays(asset, parents),
+        (below_roots, parents),
+        renormalize,
+        gather,
+        points,
+        whole,
+    )
+
+
 def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
     """The static `matrix` nodes and the nodes below the roots in parent-first order [K] of
     `parents` (by depth), once per asset."""
+    cached = _hierarchy_cache(asset, parents)
+    return cached[1], cached[2]
+
+
+def _fixed_arrays(asset: Asset, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The static `matrix` nodes as arrays: matrices [N, 4, 4] and flags [N] bool."""
+    return _hierarchy_cache(asset, parents)[3]
+
+
+def _hierarchy_cache(asset: Asset, parents: np.ndarray) -> tuple:
+    """(parents, `matrix` nodes, nodes below the roots, the same nodes as arrays), once per
+    asset and parents."""
     cached = asset.decoded.get("hierarchy")
     if cached is None or not np.array_equal(cached[0], parents):
         levels = depth_levels(parents)
         below_roots = np.concatenate(levels[1:]) if len(levels) > 1 else np.empty(0, np.int64)
-        cached = (parents.copy(), node_matrices(asset.gltf), below_roots)
+        fixed = node_matrices(asset.gltf)
+        matrices, flags = np.zeros((parents.size, 4, 4)), np.zeros(parents.size, bool)
+        for index, matrix in fixed.items():
+            matrices[index], flags[index] = matrix, True
+        cached = (parents.copy(), fixed, below_roots, (matrices, flags))
         asset.decoded["hierarchy"] = cached
-    return cached[1], cached[2]
+    return cached
 
 
 def joint_positions(world: np.ndarray, joints: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -176,8 +177,25 @@ class ChannelStack:
         nodes, slots = self._turned
         if nodes.size:
             result.rotation[:, nodes] = stacked.rotation[:, slots]
-        result.weights = {node: stacked.other[:, c] for node, c in self._weighted.items()}
+        result.weights = self.weights(stacked)
         return result
+
+    def weights(self, stacked: Stacked) -> dict[int, np.ndarray]:
+        """The animated morph weights {node: [R, M]} of stacked values (views)."""
+        return {node: stacked.other[:, c] for node, c in self._weighted.items()}
+
+    @cached_property
+    def sources(self) -> np.ndarray:
+        """[N, 3] where each node's local transform comes from (as `local` places it): the
+        first column of `other` holding its translation, the slot of its rotation, the first
+        column holding its scale; −1 where it keeps its rest value (kernels.pose_rows)."""
+        found = np.full((self.rest.translation.shape[1], 3), -1, np.int64)
+        for k, path in ((0, "translation"), (2, "scale")):
+            nodes, columns = self._targets[path]
+            found[nodes, k] = columns[:, 0]
+        nodes, slots = self._turned
+        found[nodes, 1] = slots
+        return found
 
 
 def transforms_from_values(

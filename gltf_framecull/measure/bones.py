@@ -60,12 +60,6 @@ class BonePoints:
     def size(self) -> int:
         return self.nodes.size
 
-    def matrices(self, world: np.ndarray) -> np.ndarray:
-        """The bones' matrices [R, B, 3, 4] at world node matrices [R, N, 4, 4] (gathered
-        as rows of 12 floats: numpy copies those whole, 3 × 4 blocks element by element)."""
-        rows, nodes = world.shape[:2]
-        return world.reshape(rows, nodes, 16)[:, self.nodes, :12].reshape(rows, -1, 3, 4)
-
 
 def monomials(points: np.ndarray) -> np.ndarray:
     """[P, 10] the monomials (x², y², z², xy, xz, yz, x, y, z, 1) of points [P, 3]."""
@@ -142,47 +136,53 @@ def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
 
 
 def largest_errors(
-    bones: BonePoints, reference: np.ndarray, posed: np.ndarray, limit: float | None = None
+    bones: BonePoints,
+    reference: np.ndarray,
+    posed: np.ndarray,
+    limit: float | None = None,
+    rows: np.ndarray | None = None,
 ) -> np.ndarray:
     """[R] the largest S · |D_b q̃| over every point of every bone, between bone matrices
-    `reference` and `posed` [R, B, 3, 4] (scene units). With `limit`, a row whose every
-    bone's box corners are within it may report their bound instead (≤ limit)."""
-    rows = reference.shape[0]
+    `reference` and `posed` [R, B, 3, 4] (scene units); with `rows` [R], reference [T, B, 3,
+    4] holds more rows and row r of `posed` is compared with its row rows[r]. With `limit`, a
+    row whose every bone's box corners are within it may report their bound instead
+    (≤ limit)."""
+    count = posed.shape[0]
     if bones.size == 0:
-        return np.zeros(rows)
-    change = posed - reference  # [R, B, 3, 4]
+        return np.zeros(count)
+    rows = np.arange(count) if rows is None else rows
     if bones.corners is None or bones.extremes is None:
+        change = posed - reference[rows]  # [R, B, 3, 4]
         coefficients = form_coefficients(change, bones.centroids)  # [R, B, 10]
         worst = np.stack(
             [(form @ coefficients[:, b].T).max(axis=0) for b, form in enumerate(bones.forms)]
         )
         return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
-    upper = _squared_reach(change, bones.corners)  # [B, R] ≥ every point's
+    upper = kernels.squared_reach(posed, reference, rows, bones.corners)  # [B, R] ≥ every point's
     if limit is None:
-        worst = _squared_reach(change, bones.extremes)  # [B, R] reached by real points
+        worst = kernels.squared_reach(posed, reference, rows, bones.extremes)  # real points
         need = upper > worst.max(axis=0)
     else:
         worst, need = upper, upper > limit * limit
-    _exact_where(bones, change, need, worst)
+    _exact_where(bones, (posed, reference, rows), need, worst)
     return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
 
 
-def _squared_reach(change: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, k] of each bone, for
-    matrix changes D [R, B, 3, 4] (a compiled loop: `kernels.squared_reach`)."""
-    return kernels.squared_reach(change, columns)
-
-
 def _exact_where(
-    bones: BonePoints, change: np.ndarray, need: np.ndarray, worst: np.ndarray
+    bones: BonePoints,
+    poses: tuple[np.ndarray, np.ndarray, np.ndarray],
+    need: np.ndarray,
+    worst: np.ndarray,
 ) -> None:
     """Set worst[b, r] [B, R] to the exact largest squared error of bone b's points at row r
-    wherever need[b, r]: one coefficient computation for all those pairs, one product per
-    bone."""
+    wherever need[b, r], for poses (posed [R, B, 3, 4], reference [T, B, 3, 4], rows [R] of
+    reference): one coefficient computation for all those pairs, one product per bone."""
     bone_of, row_of = np.nonzero(need)  # bone-major
     if bone_of.size == 0:
         return
-    coefficients = form_coefficients(change[row_of, bone_of], bones.centroids[bone_of])
+    posed, reference, rows = poses
+    change = posed[row_of, bone_of] - reference[rows[row_of], bone_of]
+    coefficients = form_coefficients(change, bones.centroids[bone_of])
     for start, end in runs(bone_of):
         bone = int(bone_of[start])
         values = bones.forms[bone] @ coefficients[start:end].T  # [n_b, pairs]

@@ -20,7 +20,7 @@ from ..anim.sample import Sampler, evaluation_parts, subdivide
 from ..anim.select import span_rows
 from ..anim.stack import Stacked
 from ..gltf.document import Asset
-from .metrics import Posed, Poser, pose_errors, same_samplers
+from .metrics import Poser, pose_errors, same_samplers
 from .probes import Probes
 
 
@@ -98,12 +98,6 @@ class AnimationEvaluator(Poser):
         if self._target is None and self.fits_cache(self.times.size):
             self._target = self.pose_all(self.eval_values)
 
-    def original(self, rows: np.ndarray) -> Posed:
-        """The original's pose at evaluation rows [R] (without the tracked joints)."""
-        if self._target is not None:
-            return self._target.take(rows, joints=False)
-        return self.pose(self.eval_values.take(rows), joints=False)
-
     def reconstruct(self, rows: np.ndarray, before: np.ndarray, after: np.ndarray) -> Stacked:
         """Sampler values at evaluation rows [R] when each row's frame span is (before,
         after) [R]: the dense samplers interpolated between those frames (eq. 3)."""
@@ -124,7 +118,10 @@ class AnimationEvaluator(Poser):
         """[R] the largest probe error at evaluation rows [R] of sampler values there (with
         `limit`: exact above it, a bound ≤ limit at or below it)."""
         posed = self.pose(values, joints=False)
-        return pose_errors(self.bones, self.original(rows), posed, limit)
+        if self._target is not None:  # the original's poses, read at these rows
+            return pose_errors(self.bones, self._target, posed, limit, rows)
+        reference = self.pose(self.eval_values.take(rows), joints=False)
+        return pose_errors(self.bones, reference, posed, limit)
 
     def error_of(
         self, values: Stacked, stop_above: float = np.inf, limit: float | None = None

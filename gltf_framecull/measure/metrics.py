@@ -21,7 +21,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from ..anim.pose import joint_positions, tracked_nodes, world_matrices
+from ..anim.pose import stacked_pose, tracked_nodes
 from ..anim.quaternion import are_unit
 from ..anim.sample import (
     Sampler,
@@ -237,11 +237,20 @@ class Poser:
     def pose(self, values: Stacked, renormalize: bool = True, joints: bool = True) -> Posed:
         """What the probes see at sampler values [R rows] (renormalize=False: rotations as
         three.js composes them, anim/pose.trs_matrices)."""
-        local = self.stack.local(values)
-        world = world_matrices(self.asset, local, self.parents, renormalize)
-        points = position_probes(self.probes).positions(world, local.weights)
-        tracked = self.tracked if joints else self.tracked[:0]
-        return Posed(self.bones.matrices(world), points, joint_positions(world, tracked))
+        probes = position_probes(self.probes)
+        bones, tracked, world = stacked_pose(
+            self.asset,
+            self.stack,
+            values,
+            self.parents,
+            self.bones.nodes,
+            self.tracked if joints else self.tracked[:0],
+            whole=probes.count > 0,
+            renormalize=renormalize,
+        )
+        if world is None:
+            return Posed(bones, np.zeros((values.rows, 0, 3)), tracked)
+        return Posed(bones, probes.positions(world, self.stack.weights(values)), tracked)
 
 
 def _shared_empty(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
@@ -253,13 +262,19 @@ def _shared_empty(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
 
 
 def pose_errors(
-    bones: BonePoints, reference: Posed, posed: Posed, limit: float | None = None
+    bones: BonePoints,
+    reference: Posed,
+    posed: Posed,
+    limit: float | None = None,
+    rows: np.ndarray | None = None,
 ) -> np.ndarray:
     """[R] the largest probe error at each row between two poses of the same probes (with
-    `limit`: rows within it may report a bound ≤ limit, bones.largest_errors)."""
-    error = largest_errors(bones, reference.bones, posed.bones, limit)
+    `limit`: rows within it may report a bound ≤ limit, bones.largest_errors); with `rows`
+    [R], `reference` holds more rows and row r of `posed` is compared with its row rows[r]
+    (so that they are not copied out first)."""
+    error = largest_errors(bones, reference.bones, posed.bones, limit, rows)
     if posed.points.shape[1]:
-        change = posed.points - reference.points
+        change = posed.points - (reference.points if rows is None else reference.points[rows])
         moved = np.einsum("rpi,rpi->rp", change, change).max(axis=1)  # squared: one sqrt a row
         error = np.maximum(error, np.sqrt(moved))
     return error
