@@ -148,6 +148,83 @@ done:
     return result;
 }
 
+/* The smaller and the larger of a and b, NaN when a or b is NaN (as NumPy's minimum and
+ * maximum; C's fmin and fmax drop a NaN). */
+static inline double least(double a, double b) { return isnan(a) || isnan(b) ? a + b : a < b ? a : b; }
+static inline double most(double a, double b) { return isnan(a) || isnan(b) ? a + b : a > b ? a : b; }
+
+/* curve_errors(kind, times [K], evaluation [E], values [K, C], original [E, C], rows [R],
+ * a [R], b [R], out [R], K, E, C): the error at each evaluation row rows[r] of the curve
+ * rebuilt between its keys a[r] and b[r] (at u = (evaluation[row] − times[a]) / (times[b] −
+ * times[a])) against the original there, in channel units. kind 0: unit quaternions
+ * (C = 4), slerped (`arc_of`, `slerp_one`), the angle 2 acos(min(|r · o|, 1)); 1: the
+ * length of the difference of the lerped values; 2: the largest |r − o| / max(|o|, 1e-12);
+ * 3: the sum of |r − o|. */
+static PyObject *curve_errors(PyObject *self, PyObject *args)
+{
+    Py_buffer tb, eb, vb, ob, rb, ab, bb, out;
+    int kind;
+    Py_ssize_t keys, evaluations, width;
+    if (!PyArg_ParseTuple(args, "iy*y*y*y*y*y*y*w*nnn", &kind, &tb, &eb, &vb, &ob, &rb, &ab,
+                          &bb, &out, &keys, &evaluations, &width))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t count = out.len / (Py_ssize_t)sizeof(double);
+    if (kind < 0 || kind > 3 || width < 1 || (kind == 0 && width != 4)) {
+        PyErr_Format(PyExc_ValueError, "curve_errors: kind %d with %zd components", kind, width);
+        goto done;
+    }
+    if (!check(&tb, keys, sizeof(double), "times") ||
+        !check(&eb, evaluations, sizeof(double), "evaluation") ||
+        !check(&vb, keys * width, sizeof(double), "values") ||
+        !check(&ob, evaluations * width, sizeof(double), "original") ||
+        !check(&rb, count, sizeof(int64_t), "rows") || !check(&ab, count, sizeof(int64_t), "a") ||
+        !check(&bb, count, sizeof(int64_t), "b"))
+        goto done;
+    const int64_t *rows = rb.buf, *ka = ab.buf, *kb = bb.buf;
+    for (Py_ssize_t r = 0; r < count; r++)
+        if (rows[r] < 0 || rows[r] >= evaluations || ka[r] < 0 || ka[r] >= keys || kb[r] < 0 ||
+            kb[r] >= keys) {
+            PyErr_Format(PyExc_ValueError, "row %lld between keys %lld and %lld is out of range",
+                         (long long)rows[r], (long long)ka[r], (long long)kb[r]);
+            goto done;
+        }
+    const double *times = tb.buf, *evaluation = eb.buf, *values = vb.buf, *original = ob.buf;
+    double *error = out.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = 0; r < count; r++) {
+        const double *p0 = values + width * ka[r], *p1 = values + width * kb[r];
+        const double *o = original + width * rows[r];
+        double u = (evaluation[rows[r]] - times[ka[r]]) / (times[kb[r]] - times[ka[r]]);
+        if (kind == 0) {
+            double arc[3], q[4];
+            arc_of(p0, p1, arc);
+            slerp_one(p0, p1, u, arc, q);
+            double d = fabs(((q[0] * o[0] + q[1] * o[1]) + q[2] * o[2]) + q[3] * o[3]);
+            error[r] = 2.0 * acos(least(d, 1.0));
+            continue;
+        }
+        double total = 0.0;
+        for (Py_ssize_t c = 0; c < width; c++) {
+            double v = p0[c] + (p1[c] - p0[c]) * u, diff = v - o[c];
+            if (kind == 1)
+                total += diff * diff;
+            else if (kind == 2)
+                total = most(total, fabs(diff) / most(fabs(o[c]), 1e-12));
+            else
+                total += fabs(diff);
+        }
+        error[r] = kind == 1 ? sqrt(total) : total;
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    PyBuffer_Release(&tb), PyBuffer_Release(&eb), PyBuffer_Release(&vb), PyBuffer_Release(&ob);
+    PyBuffer_Release(&rb), PyBuffer_Release(&ab), PyBuffer_Release(&bb), PyBuffer_Release(&out);
+    return result;
+}
+
 /* tridiagonal(lower [K], diagonal [K], upper [K], rhs [K, C], out [K, C], K, C): the
  * Thomas algorithm (Gaussian elimination without pivoting, one forward sweep and one back
  * substitution) for every column of rhs at once; lower[0] and upper[K - 1] are not read.
@@ -263,6 +340,7 @@ static PyMethodDef methods[] = {
     {"slerp_pairs", slerp_pairs, METH_VARARGS, "Slerp of quaternion pairs (see kernels.py)."},
     {"slerp_keys", slerp_keys, METH_VARARGS, "Slerp of key sequences at rows (see kernels.py)."},
     {"squared_reach", kernels_squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
+    {"curve_errors", curve_errors, METH_VARARGS, "Errors of curves rebuilt between keys (see kernels.py)."},
     {"interpolation_sums", interpolation_sums, METH_VARARGS, "Fit sums (see kernels.py)."},
     {"tridiagonal", tridiagonal, METH_VARARGS, "Thomas solve, many columns (see kernels.py)."},
     {NULL, NULL, 0, NULL},

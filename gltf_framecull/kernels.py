@@ -10,6 +10,8 @@ clips put first.
 - `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
   of key sequences at many rows, each key normalized and each interval's arc taken once
   (anim/sample._slerp_keys): the same bits either way;
+- `curve_errors`: one channel's error where its keys are rebuilt between kept keys
+  (plan/perchannel.Curves), the interpolation and the channel's measure in one pass;
 - `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py);
 - `interpolation_sums`, `tridiagonal`: the least-squares fit of keys (anim/fit.py): the
   right-hand side of its normal equations in one pass over the frames, and a tridiagonal
@@ -25,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._kernels import compose as _compose
+from ._kernels import curve_errors as _curve_errors
 from ._kernels import interpolation_sums as _interpolation_sums
 from ._kernels import pose_rows as _pose_rows
 from ._kernels import slerp_keys as _slerp_keys
@@ -150,6 +153,36 @@ def slerp_keys(keys: np.ndarray, interval: np.ndarray, u: np.ndarray) -> np.ndar
     count, width = keys.shape[:2]
     out = np.empty((interval.size, width, 4))
     _slerp_keys(_flat(keys), _flat(interval, np.int64), _flat(u), out, count, width)
+    return out
+
+
+CURVE_KINDS = {"rotation": 0, "translation": 1, "scale": 2}  # any other path: kind 3
+
+
+def curve_errors(
+    path: str,
+    times: np.ndarray,
+    evaluation: np.ndarray,
+    values: np.ndarray,
+    original: np.ndarray,
+    rows: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+) -> np.ndarray:
+    """[R] the error at evaluation times evaluation[rows] [R] (s) of a curve with keys at
+    times [K] and values [K, C], rebuilt between keys a [R] and b [R], against the original
+    values there (original [E, C]), in channel units: for rotations (unit quaternions, C =
+    4) the angle in radians of the slerp (as `slerp_pairs`) to the original; for
+    translations the distance of the lerp; for scales the largest relative difference (to
+    |original| ≥ 1e-12); otherwise the sum of absolute differences (morph weights)."""
+    count, width = values.shape
+    out = np.empty(rows.size)
+    if rows.size:
+        _curve_errors(
+            CURVE_KINDS.get(path, 3), _flat(times), _flat(evaluation), _flat(values),
+            _flat(original), _flat(rows, np.int64), _flat(a, np.int64), _flat(b, np.int64),
+            out, count, evaluation.size, width,
+        )
     return out
 
 

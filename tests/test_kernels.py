@@ -238,3 +238,33 @@ def test_interpolation_sums_by_hand_and_against_a_loop() -> None:
         expected[segment[f]] += (1 - u[f]) * values[f]
         expected[segment[f] + 1] += u[f] * values[f]
     np.testing.assert_allclose(kernels.interpolation_sums(values, segment, u, 7), expected)
+
+
+@pytest.mark.parametrize("path", ["rotation", "translation", "scale", "weights"])
+def test_curve_errors_are_the_channel_error_of_the_rebuilt_values(path: str) -> None:
+    """Random curves and spans: the compiled errors equal, to rounding, the channel error
+    (plan/perchannel.channel_error) of the values interpolated between the span's keys
+    (anim/sample.interpolate: slerp of unit keys, lerp otherwise)."""
+    from gltf_framecull.anim.quaternion import normalize
+    from gltf_framecull.anim.sample import interpolate
+    from gltf_framecull.plan.perchannel import channel_error
+
+    rng = np.random.default_rng(17)
+    width = {"rotation": 4, "translation": 3, "scale": 3, "weights": 5}[path]
+    times = np.cumsum(rng.uniform(0.01, 0.1, 40))
+    values = rng.normal(size=(40, width))
+    values = normalize(values) if path == "rotation" else values
+    evaluation = np.sort(rng.uniform(times[0], times[-1], 90))
+    original = rng.normal(size=(90, width))
+    original = normalize(original) if path == "rotation" else original
+    rows = rng.integers(0, 90, 200)
+    a = np.searchsorted(times, evaluation[rows], side="right") - 1 - rng.integers(0, 3, 200)
+    a = np.clip(a, 0, 38)
+    b = np.minimum(a + 1 + rng.integers(0, 4, 200), 39)
+    u = (evaluation[rows] - times[a]) / (times[b] - times[a])
+    rebuilt = interpolate(path, values[a], values[b], u, unit=path == "rotation")
+    expected = channel_error(path, rebuilt, original[rows], unit=path == "rotation")
+    found = kernels.curve_errors(path, times, evaluation, values, original, rows, a, b)
+    np.testing.assert_allclose(found, expected, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError):  # a key past the curve
+        kernels.curve_errors(path, times, evaluation, values, original, rows, a, b + 1)

@@ -24,13 +24,12 @@ from typing import Any
 
 import numpy as np
 
+from .. import kernels
 from ..anim.quaternion import angle_between, normalize
 from ..anim.sample import Channel, Sampler, interpolate
 from ..anim.select import select_within_bound, span_rows
 from ..gltf.scene import chain_maxima, depth_levels
 from ..measure.probes import Probes, probe_positions
-
-SPAN_ROWS = 1 << 18  # evaluation rows rebuilt at once (bounds memory)
 
 
 def probe_anchor_pairs(probes: Probes) -> tuple[np.ndarray, np.ndarray]:
@@ -220,15 +219,11 @@ class Curves:
         limit = np.repeat(np.asarray(tolerances, dtype=float), self.sizes)
 
         def row_errors(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            """Error [R] at evaluation rows [R] rebuilt between keys a [R] and b [R]."""
-            error = np.empty(rows.size)
-            for start in range(0, rows.size, SPAN_ROWS):
-                part = slice(start, start + SPAN_ROWS)
-                rebuilt = self._rebuilt(rows[part], a[part], b[part])
-                error[part] = channel_error(
-                    self.path, rebuilt, self.original[rows[part]], self.unit
-                )
-            return error
+            """Error [R] at evaluation rows [R] rebuilt between keys a [R] and b [R]
+            (`channel_error` of `_rebuilt`, in one compiled pass: kernels.curve_errors)."""
+            return kernels.curve_errors(
+                self.path, self.times, self.evaluation, self.values, self.original, rows, a, b
+            )
 
         def key_error(frames: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
             # at the removed key first (key k is row 2k): most removals that fail, fail there
