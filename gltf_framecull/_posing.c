@@ -233,6 +233,8 @@ done:
     return result;
 }
 
+#define REACH_BLOCK 8 /* columns of squared_reach computed together */
+
 /* squared_reach(posed [R, B, 3, 4], reference [T, B, 3, 4], rows [R], columns [B, 4, K],
  * out [B, R], R, B, K, T): out[b, r] = the largest |D x|² over the K columns x of bone b,
  * D = posed[r, b] − reference[rows[r], b] (the difference rounded, then the product). */
@@ -263,19 +265,23 @@ PyObject *kernels_squared_reach(PyObject *self, PyObject *args)
             double m[12], largest = -INFINITY;
             for (int e = 0; e < 12; e++)
                 m[e] = p[e] - f[e];
-            for (Py_ssize_t c = 0; c < width; c++) {
-                double total = 0.0;
-                for (int i = 0; i < 3; i++) {
-                    double v = ((m[4 * i] * x[c] + m[4 * i + 1] * x[width + c]) +
-                                m[4 * i + 2] * x[2 * width + c]) + m[4 * i + 3] * x[3 * width + c];
-                    total += v * v;
+            for (Py_ssize_t start = 0; start < width; start += REACH_BLOCK) {
+                /* a block of columns at a time, in a loop the compiler vectorizes */
+                Py_ssize_t size = width - start < REACH_BLOCK ? width - start : REACH_BLOCK;
+                const double *x0 = x + start, *x1 = x0 + width, *x2 = x1 + width, *x3 = x2 + width;
+                double total[REACH_BLOCK];
+                for (Py_ssize_t c = 0; c < size; c++) {
+                    double v0 = ((m[0] * x0[c] + m[1] * x1[c]) + m[2] * x2[c]) + m[3] * x3[c];
+                    double v1 = ((m[4] * x0[c] + m[5] * x1[c]) + m[6] * x2[c]) + m[7] * x3[c];
+                    double v2 = ((m[8] * x0[c] + m[9] * x1[c]) + m[10] * x2[c]) + m[11] * x3[c];
+                    total[c] = ((0.0 + v0 * v0) + v1 * v1) + v2 * v2;
                 }
-                if (isnan(total)) { /* as NumPy's max: a NaN is the largest */
-                    largest = total;
-                    break;
+                for (Py_ssize_t c = 0; c < size; c++) {
+                    if (isnan(total[c]) || isnan(largest)) /* as NumPy's max: NaN is the largest */
+                        largest = NAN;
+                    else if (total[c] > largest)
+                        largest = total[c];
                 }
-                if (total > largest)
-                    largest = total;
             }
             out[b * rows + r] = largest;
         }
