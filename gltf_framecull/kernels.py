@@ -7,6 +7,7 @@ clips put first.
   one pass over the nodes in parent-first order, whatever the depth;
 - `pose_rows`: the same two, row by row, from stacked sampler values, keeping only what is
   asked of each row (anim/pose.stacked_pose): the same bits as `trs` then `compose`;
+- `slerp_threejs`: the slerp of three.js's `Quaternion.slerpFlat` (anim/quaternion.py);
 - `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
   of key sequences at many rows, each key normalized and each interval's arc taken once
   (anim/sample._slerp_keys): the same bits either way;
@@ -32,6 +33,7 @@ from ._kernels import interpolation_sums as _interpolation_sums
 from ._kernels import pose_rows as _pose_rows
 from ._kernels import slerp_keys as _slerp_keys
 from ._kernels import slerp_pairs as _slerp_pairs
+from ._kernels import slerp_threejs as _slerp_threejs
 from ._kernels import squared_reach as _squared_reach
 from ._kernels import tridiagonal as _tridiagonal
 from ._kernels import trs as _trs
@@ -140,6 +142,14 @@ def slerp_pairs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool) 
     an arc sine of 1e-6 the normalized lerp."""
     out = np.empty((q0.shape[0], 4))
     _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, normalize)
+    return out
+
+
+def slerp_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """[M, 4] quaternions q0, q1 [M, 4] at fractions u [M] as three.js's `slerpFlat` plays
+    them (anim/quaternion.slerp_as_threejs)."""
+    out = np.empty((q0.shape[0], 4))
+    _slerp_threejs(_flat(q0), _flat(q1), _flat(u), out)
     return out
 
 

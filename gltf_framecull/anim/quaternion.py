@@ -5,6 +5,8 @@ sequence (rotation matrices: `kernels.trs`). Batched over leading axes; plain nu
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from .. import kernels
@@ -42,33 +44,32 @@ def slerp(
     if not renormalize:
         return slerp_as_threejs(q0, q1, u)
     shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u))
+    flat = _flattened(shape)
+    pairs = kernels.slerp_pairs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()), not unit)
+    return pairs.reshape(*shape, 4)
+
+
+def _flattened(shape: tuple[int, ...]) -> Callable[[np.ndarray, tuple[int, ...]], np.ndarray]:
+    """A function that broadcasts values to `shape` + their own trailing `width` and
+    flattens the leading axes: [prod(shape), *width]."""
 
     def flat(values: np.ndarray, width: tuple[int, ...]) -> np.ndarray:
         if np.shape(values) != (*shape, *width):
             values = np.broadcast_to(values, (*shape, *width))
         return np.reshape(values, (-1, *width))
 
-    pairs = kernels.slerp_pairs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()), not unit)
-    return pairs.reshape(*shape, 4)
+    return flat
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     """three.js's `Quaternion.slerpFlat` [..., 4]: the keys as stored, not normalized; the
     angle from their raw dot product; below 0.9995 a slerp that keeps their length, above
-    it a normalized lerp; equal keys are returned as they are."""
-    d = np.einsum("...i,...i->...", q0, q1)
-    q1 = np.where((d < 0)[..., None], -q1, q1)
-    d = np.abs(d)
-    u = np.broadcast_to(u, d.shape)
-    wide = d < 0.9995
-    angle = np.arccos(np.where(wide, d, 0.5))
-    w0 = np.where(wide, np.sin((1.0 - u) * angle) / np.sin(angle), 1.0 - u)
-    w1 = np.where(wide, np.sin(u * angle) / np.sin(angle), u)
-    mixed = w0[..., None] * q0 + w1[..., None] * q1
-    lerped = mixed / np.sqrt(np.einsum("...i,...i->...", mixed, mixed))[..., None]
-    result = np.where(wide[..., None], mixed, lerped)
-    same = np.all(q0 == q1, axis=-1)  # three.js compares the original q1, before the flip
-    return np.where(same[..., None], q0, result)
+    it a normalized lerp; equal keys are returned as they are (a compiled loop:
+    `kernels.slerp_threejs`)."""
+    shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u))
+    flat = _flattened(shape)
+    pairs = kernels.slerp_threejs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()))
+    return pairs.reshape(*shape, 4)
 
 
 def angle_between(a: np.ndarray, b: np.ndarray, unit: bool = False) -> np.ndarray:
