@@ -3,6 +3,7 @@
  * the bone error are in _posing.c. See _kernels.h for the conventions.
  */
 #include "_kernels.h"
+#include <string.h>
 
 int kernels_check(Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item_size, const char *name)
 {
@@ -142,6 +143,99 @@ static PyObject *slerp_threejs(PyObject *self, PyObject *args)
     Py_INCREF(result);
 done:
     PyBuffer_Release(&a), PyBuffer_Release(&b), PyBuffer_Release(&ub), PyBuffer_Release(&o);
+    return result;
+}
+
+/* The buffers of rebuild_rows, in its argument order. */
+enum {
+    BASE_ROTATION, BASE_OTHER, KEY_ROTATION, KEY_OTHER, SLOTS, COLUMNS, ROWS, BEFORE, AFTER,
+    FRACTION, OUT_ROTATION, OUT_OTHER, REBUILD_BUFFERS
+};
+
+/* rebuild_rows(base_rotation [T, S, 4], base_other [T, W], key_rotation [F, D, 4],
+ * key_other [F, V], slots [D], columns [V], rows [R], before [R], after [R], u [R],
+ * out_rotation [R, S, 4], out_other [R, W], T, S, W, F, D, V): row r is base row rows[r]
+ * with rotation slots[d] the slerp of unit keys key_rotation[before[r], d] and
+ * [after[r], d] at u[r] (`arc_of`, `slerp_one`: the bits of slerp_pairs without
+ * normalize; rows of the same span in a row take its arcs once) and column columns[v] the
+ * lerp a + (b − a) u of key_other's. */
+static PyObject *rebuild_rows(PyObject *self, PyObject *args)
+{
+    Py_buffer b[REBUILD_BUFFERS];
+    Py_ssize_t times, slots, width, frames, dense, columns;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*w*w*nnnnnn", &b[BASE_ROTATION],
+                          &b[BASE_OTHER], &b[KEY_ROTATION], &b[KEY_OTHER], &b[SLOTS],
+                          &b[COLUMNS], &b[ROWS], &b[BEFORE], &b[AFTER], &b[FRACTION],
+                          &b[OUT_ROTATION], &b[OUT_OTHER], &times, &slots, &width, &frames,
+                          &dense, &columns))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t count = b[FRACTION].len / (Py_ssize_t)sizeof(double);
+    double *arcs = NULL;
+    if (times < 0 || slots < 0 || width < 0 || frames < 0 || dense < 0 || columns < 0 ||
+        !check(&b[BASE_ROTATION], times * slots, 4 * sizeof(double), "base rotation") ||
+        !check(&b[BASE_OTHER], times * width, sizeof(double), "base other") ||
+        !check(&b[KEY_ROTATION], frames * dense, 4 * sizeof(double), "key rotation") ||
+        !check(&b[KEY_OTHER], frames * columns, sizeof(double), "key other") ||
+        !check(&b[SLOTS], dense, sizeof(int64_t), "slots") ||
+        !check(&b[COLUMNS], columns, sizeof(int64_t), "columns") ||
+        !check(&b[ROWS], count, sizeof(int64_t), "rows") ||
+        !check(&b[BEFORE], count, sizeof(int64_t), "before") ||
+        !check(&b[AFTER], count, sizeof(int64_t), "after") ||
+        !check(&b[OUT_ROTATION], count * slots, 4 * sizeof(double), "out rotation") ||
+        !check(&b[OUT_OTHER], count * width, sizeof(double), "out other"))
+        goto done;
+    const int64_t *slot = b[SLOTS].buf, *column = b[COLUMNS].buf, *rows = b[ROWS].buf;
+    const int64_t *before = b[BEFORE].buf, *after = b[AFTER].buf;
+    for (Py_ssize_t d = 0; d < dense; d++)
+        if (slot[d] < 0 || slot[d] >= slots) {
+            PyErr_Format(PyExc_ValueError, "slot %lld of %zd", (long long)slot[d], slots);
+            goto done;
+        }
+    for (Py_ssize_t v = 0; v < columns; v++)
+        if (column[v] < 0 || column[v] >= width) {
+            PyErr_Format(PyExc_ValueError, "column %lld of %zd", (long long)column[v], width);
+            goto done;
+        }
+    for (Py_ssize_t r = 0; r < count; r++)
+        if (rows[r] < 0 || rows[r] >= times || before[r] < 0 || before[r] >= frames ||
+            after[r] < 0 || after[r] >= frames) {
+            PyErr_Format(PyExc_ValueError, "row %lld between frames %lld and %lld",
+                         (long long)rows[r], (long long)before[r], (long long)after[r]);
+            goto done;
+        }
+    if ((arcs = PyMem_Malloc((size_t)(3 * dense) * sizeof(double) + 1)) == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *base_rotation = b[BASE_ROTATION].buf, *base_other = b[BASE_OTHER].buf;
+    const double *key_rotation = b[KEY_ROTATION].buf, *key_other = b[KEY_OTHER].buf;
+    const double *u = b[FRACTION].buf;
+    double *out_rotation = b[OUT_ROTATION].buf, *out_other = b[OUT_OTHER].buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = 0; r < count; r++) {
+        double *rotation = out_rotation + 4 * slots * r, *other = out_other + width * r;
+        memcpy(rotation, base_rotation + 4 * slots * rows[r], (size_t)(4 * slots) * sizeof(double));
+        memcpy(other, base_other + width * rows[r], (size_t)width * sizeof(double));
+        int same_span = r > 0 && before[r] == before[r - 1] && after[r] == after[r - 1];
+        for (Py_ssize_t d = 0; d < dense; d++) {
+            const double *p0 = key_rotation + 4 * (dense * before[r] + d);
+            const double *p1 = key_rotation + 4 * (dense * after[r] + d);
+            if (!same_span) /* the rows of one span share their arcs */
+                arc_of(p0, p1, arcs + 3 * d);
+            slerp_one(p0, p1, u[r], arcs + 3 * d, rotation + 4 * slot[d]);
+        }
+        const double *a = key_other + columns * before[r], *z = key_other + columns * after[r];
+        for (Py_ssize_t v = 0; v < columns; v++)
+            other[column[v]] = a[v] + (z[v] - a[v]) * u[r];
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    PyMem_Free(arcs);
+    for (int k = 0; k < REBUILD_BUFFERS; k++)
+        PyBuffer_Release(&b[k]);
     return result;
 }
 
@@ -392,6 +486,7 @@ static PyMethodDef methods[] = {
     {"pose_rows", kernels_pose_rows, METH_VARARGS, "Posed rows from sampler values (see kernels.py)."},
     {"slerp_pairs", slerp_pairs, METH_VARARGS, "Slerp of quaternion pairs (see kernels.py)."},
     {"slerp_threejs", slerp_threejs, METH_VARARGS, "Slerp as three.js plays it (see kernels.py)."},
+    {"rebuild_rows", rebuild_rows, METH_VARARGS, "Rows rebuilt between kept frames (see kernels.py)."},
     {"slerp_keys", slerp_keys, METH_VARARGS, "Slerp of key sequences at rows (see kernels.py)."},
     {"squared_reach", kernels_squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},
     {"curve_errors", curve_errors, METH_VARARGS, "Errors of curves rebuilt between keys (see kernels.py)."},

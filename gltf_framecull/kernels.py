@@ -7,6 +7,8 @@ clips put first.
   one pass over the nodes in parent-first order, whatever the depth;
 - `pose_rows`: the same two, row by row, from stacked sampler values, keeping only what is
   asked of each row (anim/pose.stacked_pose): the same bits as `trs` then `compose`;
+- `rebuild_rows`: sampler values at evaluation rows rebuilt from kept frames, slerp and
+  lerp (measure/evaluator.AnimationEvaluator.reconstruct: eq. 3 of the paper);
 - `slerp_threejs`: the slerp of three.js's `Quaternion.slerpFlat` (anim/quaternion.py);
 - `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
   of key sequences at many rows, each key normalized and each interval's arc taken once
@@ -31,6 +33,7 @@ from ._kernels import compose as _compose
 from ._kernels import curve_errors as _curve_errors
 from ._kernels import interpolation_sums as _interpolation_sums
 from ._kernels import pose_rows as _pose_rows
+from ._kernels import rebuild_rows as _rebuild_rows
 from ._kernels import slerp_keys as _slerp_keys
 from ._kernels import slerp_pairs as _slerp_pairs
 from ._kernels import slerp_threejs as _slerp_threejs
@@ -142,6 +145,34 @@ def slerp_pairs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool) 
     an arc sine of 1e-6 the normalized lerp."""
     out = np.empty((q0.shape[0], 4))
     _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, normalize)
+    return out
+
+
+def rebuild_rows(
+    base: tuple[np.ndarray, np.ndarray],
+    keys: tuple[np.ndarray, np.ndarray],
+    slots: np.ndarray,
+    columns: np.ndarray,
+    rows: np.ndarray,
+    spans: tuple[np.ndarray, np.ndarray],
+    u: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation [R, S, 4], other [R, W]): the rows `rows` [R] of the base values (rotation
+    [T, S, 4], other [T, W]) with rotation slots[d] [D] the slerp (as `slerp_pairs` of unit
+    quaternions) at u [R] between the unit keys (rotation [F, D, 4], other [F, V]) of frames
+    spans = (before [R], after [R]), and columns[v] [V] of other their lerp."""
+    rotation, other = base
+    key_rotation, key_other = keys
+    before, after = spans
+    count = rows.size
+    out = (np.empty((count, *rotation.shape[1:])), np.empty((count, other.shape[1])))
+    _rebuild_rows(
+        _flat(rotation), _flat(other), _flat(key_rotation), _flat(key_other),
+        _flat(slots, np.int64), _flat(columns, np.int64), _flat(rows, np.int64),
+        _flat(before, np.int64), _flat(after, np.int64), _flat(u), *out,
+        rotation.shape[0], rotation.shape[1], other.shape[1], key_rotation.shape[0],
+        slots.size, columns.size,
+    )
     return out
 
 

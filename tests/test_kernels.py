@@ -268,3 +268,31 @@ def test_curve_errors_are_the_channel_error_of_the_rebuilt_values(path: str) -> 
     np.testing.assert_allclose(found, expected, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError):  # a key past the curve
         kernels.curve_errors(path, times, evaluation, values, original, rows, a, b + 1)
+
+
+def test_rebuild_rows_are_the_slerp_and_lerp_between_kept_frames() -> None:
+    """Base rows with some slots and columns rebuilt between two frames' keys, rows of one
+    span next to each other (their arcs taken once) and spans in any order: the bits of
+    slerp_pairs of the unit keys and of a + (b − a) u, the other slots and columns the
+    base's."""
+    from gltf_framecull.anim.quaternion import normalize
+
+    rng = np.random.default_rng(23)
+    base = (normalize(rng.normal(size=(30, 5, 4))), rng.normal(size=(30, 7)))
+    keys = (normalize(rng.normal(size=(12, 3, 4))), rng.normal(size=(12, 4)))
+    slots, columns = np.array([4, 0, 2]), np.array([6, 1, 2, 3])
+    before = np.repeat(rng.integers(0, 9, 8), 3)
+    after = before + rng.integers(1, 3, before.size)
+    rows, u = rng.integers(0, 30, before.size), rng.random(before.size)
+    rotation, other = kernels.rebuild_rows(base, keys, slots, columns, rows, (before, after), u)
+    expected_rotation, expected_other = base[0][rows], base[1][rows]
+    for d, slot in enumerate(slots):
+        expected_rotation[:, slot] = kernels.slerp_pairs(
+            keys[0][before, d], keys[0][after, d], u, normalize=False
+        )
+    a, b = keys[1][before], keys[1][after]
+    expected_other[:, columns] = a + (b - a) * u[:, None]
+    np.testing.assert_array_equal(rotation, expected_rotation)
+    np.testing.assert_array_equal(other, expected_other)
+    with pytest.raises(ValueError):  # a frame past the keys
+        kernels.rebuild_rows(base, keys, slots, columns, rows, (before, after + 12), u)

@@ -13,9 +13,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from .. import kernels
 from ..anim.quantize import quantized as quantized_values
 from ..anim.quantize import stored_values, stored_values_of
-from ..anim.quaternion import normalize, slerp
+from ..anim.quaternion import normalize
 from ..anim.sample import Sampler, evaluation_parts, subdivide
 from ..anim.select import span_rows
 from ..anim.stack import Stacked
@@ -84,8 +85,8 @@ class AnimationEvaluator(Poser):
         if rounded:
             self._frame_rotation[:, rounded] = quantized_values(self._frame_rotation[:, rounded])
         # normalized once here (slerp would normalize both keys of every row): the same bits
-        self._frame_rotation = normalize(self._frame_rotation)
-        self._frame_other = at_frames.other[:, self._columns]
+        self._frame_rotation = np.ascontiguousarray(normalize(self._frame_rotation))
+        self._frame_other = np.ascontiguousarray(at_frames.other[:, self._columns])
         start = 0
         for index in sorted(dense):
             if index in stack.columns:
@@ -103,14 +104,17 @@ class AnimationEvaluator(Poser):
         after) [R]: the dense samplers interpolated between those frames (eq. 3)."""
         t0, t1 = self.frames[before], self.frames[after]
         u = (self.times[rows] - t0) / (t1 - t0)
-        values = self.base_values.take(rows)
-        if self._slots.size:
-            a, b = self._frame_rotation[before], self._frame_rotation[after]
-            values.rotation[:, self._slots] = slerp(a, b, u[:, None], unit=True)
-        if self._columns.size:
-            a, b = self._frame_other[before], self._frame_other[after]
-            values.other[:, self._columns] = a + (b - a) * u[:, None]
-        return values
+        base = self.base_values
+        rotation, other = kernels.rebuild_rows(
+            (base.rotation, base.other),
+            (self._frame_rotation, self._frame_other),
+            self._slots,
+            self._columns,
+            rows,
+            (before, after),
+            u,
+        )
+        return Stacked(rotation, other)
 
     def error_at(
         self, rows: np.ndarray, values: Stacked, limit: float | None = None
