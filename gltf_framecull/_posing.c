@@ -234,17 +234,23 @@ done:
 }
 
 #define REACH_BLOCK 8 /* columns of squared_reach computed together */
+#define SPHERE_SLACK 1e-12 /* the sphere bound's margin over its rounding */
 
 /* squared_reach(posed [R, B, 3, 4], reference [T, B, 3, 4], rows [R], columns [B, 4, K],
- * out [B, R], R, B, K, T): out[b, r] = the largest |D x|² over the K columns x of bone b,
- * D = posed[r, b] − reference[rows[r], b] (the difference rounded, then the product). */
+ * spheres [B, 5] or empty, limit, out [B, R], R, B, K, T): out[b, r] = the largest |D x|²
+ * over the K columns x of bone b, D = posed[r, b] − reference[rows[r], b] (the difference
+ * rounded, then the product). With spheres (centre c, radius ρ, scale S of each bone's
+ * points), a pair whose sphere bound S (|D c̃| + ‖D₃‖_F ρ) (1 + SPHERE_SLACK) is within
+ * `limit` reports its square instead, the columns not evaluated. */
 PyObject *kernels_squared_reach(PyObject *self, PyObject *args)
 {
-    Py_buffer pb, fb, rb, cb, o;
+    Py_buffer pb, fb, rb, cb, sb, o;
     Py_ssize_t rows, bones, width, times;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*w*nnnn", &pb, &fb, &rb, &cb, &o, &rows, &bones, &width,
-                          &times))
+    double limit;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*dw*nnnn", &pb, &fb, &rb, &cb, &sb, &limit, &o, &rows,
+                          &bones, &width, &times))
         return NULL;
+    int bounded = sb.len > 0;
     PyObject *result = NULL;
     if (rows < 0 || bones < 0 || width < 1 || times < 0 ||
         !check(&pb, rows * bones, 12 * sizeof(double), "posed") ||
@@ -252,9 +258,10 @@ PyObject *kernels_squared_reach(PyObject *self, PyObject *args)
         !check(&rb, rows, sizeof(int64_t), "rows") ||
         !check(&cb, bones * width, 4 * sizeof(double), "columns") ||
         !check(&o, bones * rows, sizeof(double), "out") ||
+        (bounded && !check(&sb, bones, 5 * sizeof(double), "spheres")) ||
         !check_range(rb.buf, rows, 0, times - 1, "reference row"))
         goto done;
-    const double *posed = pb.buf, *reference = fb.buf, *columns = cb.buf;
+    const double *posed = pb.buf, *reference = fb.buf, *columns = cb.buf, *spheres = sb.buf;
     const int64_t *at = rb.buf;
     double *out = o.buf;
     Py_BEGIN_ALLOW_THREADS
@@ -265,6 +272,23 @@ PyObject *kernels_squared_reach(PyObject *self, PyObject *args)
             double m[12], largest = -INFINITY;
             for (int e = 0; e < 12; e++)
                 m[e] = p[e] - f[e];
+            if (bounded) {
+                const double *sphere = spheres + 5 * b;
+                double shift = 0.0, stretch = 0.0;
+                for (int i = 0; i < 3; i++) {
+                    const double *row = m + 4 * i;
+                    double v = ((row[0] * sphere[0] + row[1] * sphere[1]) + row[2] * sphere[2]);
+                    v += row[3];
+                    shift += v * v;
+                    stretch += (row[0] * row[0] + row[1] * row[1]) + row[2] * row[2];
+                }
+                double bound = sphere[4] * (sqrt(shift) + sqrt(stretch) * sphere[3]);
+                bound *= 1.0 + SPHERE_SLACK;
+                if (bound <= limit) {
+                    out[b * rows + r] = bound * bound;
+                    continue;
+                }
+            }
             for (Py_ssize_t start = 0; start < width; start += REACH_BLOCK) {
                 /* a block of columns at a time, in a loop the compiler vectorizes */
                 Py_ssize_t size = width - start < REACH_BLOCK ? width - start : REACH_BLOCK;
@@ -291,6 +315,6 @@ PyObject *kernels_squared_reach(PyObject *self, PyObject *args)
     Py_INCREF(result);
 done:
     PyBuffer_Release(&pb), PyBuffer_Release(&fb), PyBuffer_Release(&rb);
-    PyBuffer_Release(&cb), PyBuffer_Release(&o);
+    PyBuffer_Release(&cb), PyBuffer_Release(&sb), PyBuffer_Release(&o);
     return result;
 }

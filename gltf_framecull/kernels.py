@@ -117,11 +117,19 @@ def pose_rows(
 
 
 def squared_reach(
-    posed: np.ndarray, reference: np.ndarray, rows: np.ndarray, columns: np.ndarray
+    posed: np.ndarray,
+    reference: np.ndarray,
+    rows: np.ndarray,
+    columns: np.ndarray,
+    spheres: np.ndarray | None = None,
+    limit: float = np.inf,
 ) -> np.ndarray:
     """[B, R] the largest |D_b x|² over the homogeneous columns x [B, 4, K] of each bone, for
     the matrix changes D = posed[r] − reference[rows[r]] (posed [R, B, 3, 4], reference
-    [T, B, 3, 4], rows [R] in [0, T)); NaN where a value is NaN."""
+    [T, B, 3, 4], rows [R] in [0, T)); NaN where a value is NaN. With `spheres` [B, 5]
+    (each bone's centre c, radius ρ and scale S: every point it stands for within ρ of c,
+    times at most S), a pair whose bound S (|D c̃| + ‖D‖_F ρ), inflated by 1e-12 for its
+    rounding, is within `limit` reports that bound's square instead of its columns'."""
     if posed.ndim != 4 or posed.shape[2:] != (3, 4) or columns.ndim != 3:
         raise ValueError(f"squared_reach takes [R, B, 3, 4] and [B, 4, K], not {posed.shape}")
     count, bones = posed.shape[:2]
@@ -129,11 +137,14 @@ def squared_reach(
         raise ValueError(f"reference {reference.shape} and rows {rows.shape} for {posed.shape}")
     if columns.shape[:2] != (bones, 4):
         raise ValueError(f"columns {columns.shape} for {bones} bones")
+    if spheres is not None and spheres.shape != (bones, 5):
+        raise ValueError(f"spheres {spheres.shape} for {bones} bones")
     width = columns.shape[2]
     out = np.empty((bones, count))
     if out.size:
         _squared_reach(
-            _flat(posed), _flat(reference), _flat(rows, np.int64), _flat(columns), out,
+            _flat(posed), _flat(reference), _flat(rows, np.int64), _flat(columns),
+            np.empty(0) if spheres is None else _flat(spheres), float(limit), out,
             count, bones, width, reference.shape[0],
         )
     return out

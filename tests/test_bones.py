@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gltf_framecull import kernels
 from gltf_framecull.measure import cover
 from gltf_framecull.measure.bones import BonePoints, group_points, largest_errors
 
@@ -117,3 +118,35 @@ def test_with_a_limit_the_pass_or_fail_answer_is_exact() -> None:
     np.testing.assert_allclose(got[above], exact[above], rtol=1e-7)
     assert np.all(got[~above] <= limit) and np.all(got[~above] >= exact[~above] * (1 - 1e-9))
     assert np.any(got[~above] > exact[~above] * 1.01)  # the corners' bound was used
+    # pass or fail only: the bounding spheres where they are within the limit, looser still
+    loose = largest_errors(grouped, a[:, distinct], b[:, distinct], limit, pass_fail=True)
+    np.testing.assert_array_equal(loose[above], got[above])
+    assert np.all(loose[~above] <= limit) and np.all(loose[~above] >= got[~above] * (1 - 1e-9))
+    assert np.any(loose[~above] > got[~above] * 1.01)  # the spheres' bound was used
+
+
+def test_sphere_bounds_hold_every_point() -> None:
+    """A bone's sphere bound S (|D c̃| + ‖D‖_F ρ) is at least every point's S · |D q̃|, for
+    random bones and changes; where it is within the limit the kernel reports its square,
+    elsewhere the corners'."""
+    rng = np.random.default_rng(29)
+    count, bone_count, rows = 300, 4, 40
+    bones = rng.integers(0, bone_count, count)
+    points = rng.normal(size=(count, 3)) * [2.0, 0.5, 0.1] + 3.0
+    scales = rng.uniform(0.3, 1.0, count)
+    grouped = group_points(bones, points, scales)
+    a = rng.normal(size=(rows, bone_count, 3, 4))
+    b = a + rng.normal(scale=1e-3, size=a.shape) * rng.uniform(0, 1, (rows, 1, 1, 1))
+    at = np.arange(rows)
+    spheres = kernels.squared_reach(b, a, at, grouped.corners, grouped.spheres, np.inf)
+    corners = kernels.squared_reach(b, a, at, grouped.corners)
+    for k, bone in enumerate(grouped.nodes):
+        mine = bones == bone
+        direct = _direct(bones[mine], points[mine], scales[mine], a, b) ** 2
+        assert np.all(spheres[k] >= direct) and np.all(corners[k] >= direct * (1 - 1e-9))
+    limit = float(np.median(np.sqrt(spheres)))
+    mixed = kernels.squared_reach(b, a, at, grouped.corners, grouped.spheres, limit)
+    within = spheres <= limit * limit
+    assert within.any() and (~within).any()
+    np.testing.assert_array_equal(mixed[within], spheres[within])
+    np.testing.assert_array_equal(mixed[~within], corners[~within])

@@ -47,7 +47,8 @@ class BonePoints:
     [n_b, 10] the monomials of its points (centred) times S²; count: the points in all;
     corners: [B, 4, 8] each bone's box corners (homogeneous, columns) times its largest S;
     extremes: [B, 4, 6] each bone's extreme points (`oriented_box`; homogeneous, columns)
-    times their S."""
+    times their S; spheres: [B, 5] each bone's centroid, the largest distance of its points
+    from it and its largest S (`largest_errors` with pass_fail)."""
 
     nodes: np.ndarray
     centroids: np.ndarray
@@ -55,6 +56,7 @@ class BonePoints:
     count: int
     corners: np.ndarray | None = None
     extremes: np.ndarray | None = None
+    spheres: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -105,15 +107,18 @@ def group_points(bones: np.ndarray, points: np.ndarray, scales: np.ndarray) -> B
         monomials(points[a:b] - centroids[k]) * (scales[a:b, None] ** 2)
         for k, (a, b) in enumerate(zip(starts, ends, strict=True))
     ]
-    corners, extremes = [], []
-    for a, b in zip(starts, ends, strict=True):
+    corners, extremes, spheres = [], [], []
+    for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
         box, extreme = oriented_box(points[a:b])
         corners.append(np.c_[box, np.ones(8)].T * scales[a:b].max())
         picked = a + extreme
         extremes.append(np.c_[points[picked], np.ones(6)].T * scales[picked])
+        radius = np.linalg.norm(points[a:b] - centroids[k], axis=1).max()
+        spheres.append([*centroids[k], radius, scales[a:b].max()])
     corners = np.array(corners).reshape(-1, 4, 8)
     extremes = np.array(extremes).reshape(-1, 4, 6)
-    return BonePoints(distinct, centroids, forms, points.shape[0], corners, extremes)
+    spheres = np.array(spheres).reshape(-1, 5)
+    return BonePoints(distinct, centroids, forms, points.shape[0], corners, extremes, spheres)
 
 
 def form_coefficients(change: np.ndarray, centroids: np.ndarray) -> np.ndarray:
@@ -141,12 +146,15 @@ def largest_errors(
     posed: np.ndarray,
     limit: float | None = None,
     rows: np.ndarray | None = None,
+    pass_fail: bool = False,
 ) -> np.ndarray:
     """[R] the largest S · |D_b q̃| over every point of every bone, between bone matrices
     `reference` and `posed` [R, B, 3, 4] (scene units); with `rows` [R], reference [T, B, 3,
     4] holds more rows and row r of `posed` is compared with its row rows[r]. With `limit`, a
     row whose every bone's box corners are within it may report their bound instead
-    (≤ limit)."""
+    (≤ limit); with `pass_fail` too, a bone whose bounding sphere is within it may report
+    that bound (≤ limit, cheaper and looser: for callers that only ask whether each row is
+    within the limit)."""
     count = posed.shape[0]
     if bones.size == 0:
         return np.zeros(count)
@@ -158,12 +166,14 @@ def largest_errors(
             [(form @ coefficients[:, b].T).max(axis=0) for b, form in enumerate(bones.forms)]
         )
         return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
-    upper = kernels.squared_reach(posed, reference, rows, bones.corners)  # [B, R] ≥ every point's
     if limit is None:
+        upper = kernels.squared_reach(posed, reference, rows, bones.corners)  # ≥ every point's
         worst = kernels.squared_reach(posed, reference, rows, bones.extremes)  # real points
         need = upper > worst.max(axis=0)
     else:
-        worst, need = upper, upper > limit * limit
+        spheres = bones.spheres if pass_fail else None
+        worst = kernels.squared_reach(posed, reference, rows, bones.corners, spheres, limit)
+        need = worst > limit * limit
     _exact_where(bones, (posed, reference, rows), need, worst)
     return np.sqrt(np.maximum(worst.max(axis=0), 0.0))
 

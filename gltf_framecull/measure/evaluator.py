@@ -117,15 +117,21 @@ class AnimationEvaluator(Poser):
         return Stacked(rotation, other)
 
     def error_at(
-        self, rows: np.ndarray, values: Stacked, limit: float | None = None
+        self,
+        rows: np.ndarray,
+        values: Stacked,
+        limit: float | None = None,
+        pass_fail: bool = False,
     ) -> np.ndarray:
         """[R] the largest probe error at evaluation rows [R] of sampler values there (with
-        `limit`: exact above it, a bound ≤ limit at or below it)."""
+        `limit`: exact above it, a bound ≤ limit at or below it: the box corners' bound, or
+        with `pass_fail`, for callers that only compare the errors with the limit, the
+        cheaper one of bounding spheres where it is within the limit)."""
         posed = self.pose(values, joints=False)
         if self._target is not None:  # the original's poses, read at these rows
-            return pose_errors(self.bones, self._target, posed, limit, rows)
+            return pose_errors(self.bones, self._target, posed, limit, rows, pass_fail)
         reference = self.pose(self.eval_values.take(rows), joints=False)
-        return pose_errors(self.bones, reference, posed, limit)
+        return pose_errors(self.bones, reference, posed, limit, pass_fail=pass_fail)
 
     def error_of(
         self, values: Stacked, stop_above: float = np.inf, limit: float | None = None
@@ -157,7 +163,7 @@ class AnimationEvaluator(Poser):
         def errors(part: slice) -> np.ndarray:
             picked = rows[part]
             values = self.stack.sample_groups(groups, self.times[picked])
-            return self.error_at(picked, values, limit)
+            return self.error_at(picked, values, limit, pass_fail=True)
 
         found = [e for _, e in self.per_slice(rows.size, errors)]
         return np.concatenate(found) if found else np.zeros(0)
@@ -226,7 +232,7 @@ class AnimationEvaluator(Poser):
 
         def errors(part: slice) -> np.ndarray:
             values = self.reconstruct(rows[part], before[part], after[part])
-            return self.error_at(rows[part], values, limit)
+            return self.error_at(rows[part], values, limit, pass_fail=True)
 
         distance = np.empty(rows.size)
         for part, error in self.per_slice(rows.size, errors):

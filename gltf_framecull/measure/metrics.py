@@ -267,12 +267,13 @@ def pose_errors(
     posed: Posed,
     limit: float | None = None,
     rows: np.ndarray | None = None,
+    pass_fail: bool = False,
 ) -> np.ndarray:
     """[R] the largest probe error at each row between two poses of the same probes (with
-    `limit`: rows within it may report a bound ≤ limit, bones.largest_errors); with `rows`
-    [R], `reference` holds more rows and row r of `posed` is compared with its row rows[r]
-    (so that they are not copied out first)."""
-    error = largest_errors(bones, reference.bones, posed.bones, limit, rows)
+    `limit`: rows within it may report a bound ≤ limit, a looser one with `pass_fail`,
+    bones.largest_errors); with `rows` [R], `reference` holds more rows and row r of `posed`
+    is compared with its row rows[r] (so that they are not copied out first)."""
+    error = largest_errors(bones, reference.bones, posed.bones, limit, rows, pass_fail)
     if posed.points.shape[1]:
         change = posed.points - (reference.points if rows is None else reference.points[rows])
         moved = np.einsum("rpi,rpi->rp", change, change).max(axis=1)  # squared: one sqrt a row
