@@ -87,6 +87,7 @@ def pose_rows(
     gather: np.ndarray,
     points: np.ndarray,
     whole: bool,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Row by row, the world matrices that `trs` then `compose` give (the same bits), from
     local T/R/S that are the rest values `rest` (translation [N, 3], rotation [N, 4], scale
@@ -97,13 +98,20 @@ def pose_rows(
     that matrix; `hierarchy` = (the nodes below the roots in parent-first order [K],
     parents [N]). Returns the top 3 × 4 rows of the `gather` nodes' matrices [R, B, 3, 4],
     the world positions of the `points` nodes [R, J, 3], and every matrix [R, N, 4, 4]
-    when `whole` (else None)."""
+    when `whole` (else None); `out`: C-contiguous float64 arrays of the first two shapes to
+    write them into (e.g. rows of larger arrays), instead of new ones."""
     rotation, other = values
     rows, slots, nodes = other.shape[0], rotation.shape[1], sources.shape[0]
     if rotation.shape != (rows, slots, 4) or other.ndim != 2 or sources.shape != (nodes, 3):
         raise ValueError(f"pose_rows: {rotation.shape}, {other.shape}, {sources.shape}")
-    gathered = np.empty((rows, gather.size, 3, 4))
-    positions = np.empty((rows, points.size, 3))
+    shapes = ((rows, gather.size, 3, 4), (rows, points.size, 3))
+    if out is None:
+        gathered, positions = (np.empty(shape) for shape in shapes)
+    else:
+        gathered, positions = out
+        for array, shape in zip(out, shapes, strict=True):
+            if array.shape != shape or array.dtype != np.float64 or not array.flags.c_contiguous:
+                raise ValueError(f"pose_rows writes into C-contiguous float64 {shape}")
     world = np.empty((rows, nodes, 4, 4) if whole else 0)
     matrices, flags = fixed
     order, parents = hierarchy

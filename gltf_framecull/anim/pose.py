@@ -74,11 +74,13 @@ def stacked_pose(
     points: np.ndarray,
     whole: bool = False,
     renormalize: bool = True,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """What `world_matrices` of `stack.local(values)` gives, made row by row and kept only
     as asked (kernels.pose_rows, the same bits): the top 3 × 4 rows of the world matrices of
-    the nodes `gather` [R, B, 3, 4], the world positions of the nodes `points` [R, J, 3],
-    and when `whole` every world matrix [R, N, 4, 4] (else None)."""
+    the nodes `gather` [R, B, 3, 4], the world positions of the nodes `points` [R, J, 3]
+    (written into `out` when given), and when `whole` every world matrix [R, N, 4, 4] (else
+    None)."""
     _, below_roots = _hierarchy(asset, parents)
     rest = stack.rest
     return kernels.pose_rows(
@@ -91,6 +93,7 @@ def stacked_pose(
         gather,
         points,
         whole,
+        out,
     )
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -157,11 +158,15 @@ class ChannelStack:
         """Put the values [R, Σ C] of samplers `members` (all rotations, or none), side by
         side in that order, into their slots or columns of `stacked`, in one assignment."""
         if members[0] in self.slot:
-            slots = [self.slot[i] for i in members]
-            stacked.rotation[:, slots] = values.reshape(stacked.rows, len(members), 4)
+            into = stacked.rotation
+            places = [self.slot[i] for i in members]
+            values = values.reshape(stacked.rows, len(members), 4)
         else:
+            into = stacked.other
             spans = [self.columns[i] for i in members]
-            stacked.other[:, np.concatenate([np.arange(c.start, c.stop) for c in spans])] = values
+            places = np.concatenate([np.arange(c.start, c.stop) for c in spans]).tolist()
+        for start, end, first in _consecutive(places):  # rows of memory, not element by element
+            into[:, first : first + end - start] = values[:, start:end]
 
     def local(self, stacked: Stacked) -> LocalTransforms:
         """Local T/R/S of every node [R, N, ·] and the animated morph weights {node: [R, M]}."""
@@ -196,6 +201,14 @@ class ChannelStack:
         nodes, slots = self._turned
         found[nodes, 1] = slots
         return found
+
+
+def _consecutive(places: list[int]) -> list[tuple[int, int, int]]:
+    """(start, end, first place) of each run of `places` [n] that rises by one at a time:
+    places[start:end] = first, first + 1, …"""
+    breaks = [k for k in range(1, len(places)) if places[k] != places[k - 1] + 1]
+    bounds = [0, *breaks, len(places)]
+    return [(a, b, places[a]) for a, b in pairwise(bounds) if b > a]
 
 
 def transforms_from_values(

@@ -223,10 +223,13 @@ class Poser:
         }
 
         def fill(index: int, posed: Posed | None = None) -> None:
+            part = parts[index]
             if posed is None:
-                posed = self.pose(values.take(parts[index]), renormalize)
-            for k, into in whole.items():
-                into[parts[index]] = getattr(posed, k)
+                into = Posed(**{k: array[part] for k, array in whole.items()})
+                self.pose(values.take(part), renormalize, into=into)
+                return
+            for k, array in whole.items():
+                array[part] = getattr(posed, k)
 
         fill(0, first)
         with spread(fill, range(1, len(parts)), forks) as filled:
@@ -234,9 +237,16 @@ class Poser:
                 filled(index)
         return Posed(**whole)
 
-    def pose(self, values: Stacked, renormalize: bool = True, joints: bool = True) -> Posed:
+    def pose(
+        self,
+        values: Stacked,
+        renormalize: bool = True,
+        joints: bool = True,
+        into: Posed | None = None,
+    ) -> Posed:
         """What the probes see at sampler values [R rows] (renormalize=False: rotations as
-        three.js composes them, anim/pose.trs_matrices)."""
+        three.js composes them, anim/pose.trs_matrices); written into `into` (C-contiguous
+        arrays of the same shapes, with the joints) when given."""
         probes = position_probes(self.probes)
         bones, tracked, world = stacked_pose(
             self.asset,
@@ -247,10 +257,15 @@ class Poser:
             self.tracked if joints else self.tracked[:0],
             whole=probes.count > 0,
             renormalize=renormalize,
+            out=None if into is None else (into.bones, into.joints),
         )
-        if world is None:
-            return Posed(bones, np.zeros((values.rows, 0, 3)), tracked)
-        return Posed(bones, probes.positions(world, self.stack.weights(values)), tracked)
+        points = np.zeros((values.rows, 0, 3))
+        if world is not None:
+            points = probes.positions(world, self.stack.weights(values))
+        if into is None:
+            return Posed(bones, points, tracked)
+        into.points[...] = points
+        return into
 
 
 def _shared_empty(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
