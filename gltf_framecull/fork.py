@@ -1,9 +1,9 @@
-"""Independent tasks spread over the machine's cores with forked copies of this process:
-the animations of a file (each one's plan, each one's final measure) and the slices of
-evaluation rows of one long animation (its measures at every row) with `spread`; work
-that this process will want later begun in a copy now with `ahead` (a long animation's
-per-channel search, while its shared frames are selected). How this process's memory and
-BLAS are set for forking is gltf_framecull/machine.py.
+"""Independent tasks spread over the machine's cores: the animations of a file (each one's
+plan, each one's final measure) with forked copies of this process (`spread`); the slices
+of evaluation rows of one long animation (its measures at every row) on threads
+(`on_threads`); work that this process will want later begun in a copy now with `ahead`
+(a long animation's per-channel search, while its shared frames are selected). How this
+process's memory and BLAS are set for forking is gltf_framecull/machine.py.
 
 `spread` shares the items as they are done, not by a plan made beforehand: this process
 works through them in order from the first; each forked copy from the last item of its run
@@ -19,6 +19,14 @@ raised, and when, is what the one-by-one loop raises (bad input names the same p
 bug keeps its traceback). The items are the caller's own units (an animation, a slice of
 rows as the caller slices them anyway), so the results are the same bits whether they
 were found here or there, on two cores or on sixteen.
+
+Work that spends its time in compiled code which releases the GIL (the kernels, NumPy's
+loops, BLAS: the slices of rows of one animation's measures) goes on threads instead
+(`on_threads`): a forked copy faults on every page either process writes while it lives,
+which on the slices of a long clip cost more than the second core gave (measured inside
+a run, best of 5: salsa's final measure, 4,207 rows, 50 ms on one thread, 64 ms forked,
+43 ms on two threads; the 100 × 10,000 clip's, 554, 347 and 296 ms). The threads end
+before it returns, so the process is again one thread, which may fork.
 
 Copies are forked only where the caller says it pays and where it is safe: on Linux, in a
 process of one thread that is not itself a pool's worker (a batch's), with two cores or
@@ -40,6 +48,7 @@ from bisect import bisect_left
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
 from itertools import accumulate
+from itertools import count as count_from
 from typing import Any, BinaryIO, TypeVar
 
 Result = TypeVar("Result")
@@ -193,6 +202,45 @@ def spread(
         _lent -= workers - 1
         for copy in copies:
             copy.close()
+
+
+def on_threads(task: Callable[[int], Result], count: int, pays: bool) -> list[Result]:
+    """[task(0), …, task(count − 1)], where the caller says it pays also on one more thread
+    per free core (`_free_cores`; where `ahead` copies hold them, they are asked to yield
+    them, as `spreads` does): for tasks that spend their time in code that releases the GIL
+    (module docstring). Each thread takes the next item not begun. A task that raises on
+    any thread is run again here, in order, after the others: what is raised is what the
+    loop raises. The threads have ended when this returns."""
+    workers = min(_free_cores(), count) if pays else 1
+    if pays and workers < 2 and min(cores(), count) >= 2:
+        for copy in _ahead:
+            copy.yield_core()
+    if workers < 2:
+        return [task(k) for k in range(count)]
+    results: list[Any] = [None] * count
+    failed: list[int] = []
+    begun = count_from(0)  # next() is one step under the GIL: each item to one thread
+
+    def work() -> None:
+        for k in begun:
+            if k >= count:
+                return
+            try:
+                results[k] = task(k)
+            except Exception:  # run again in order below, where it raises as in the loop
+                failed.append(k)
+
+    threads = [threading.Thread(target=work, daemon=True) for _ in range(workers - 1)]
+    for thread in threads:
+        thread.start()
+    try:
+        work()
+    finally:
+        for thread in threads:
+            thread.join()
+    for k in sorted(failed):
+        results[k] = task(k)
+    return results
 
 
 class Ahead:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from strict_cases import run
-from test_fork import _base_is_shared_memory, _pid_or_raise
+from test_fork import _pid_or_raise, _threads_started
 
 from gltf_framecull import fork, read_asset
 from gltf_framecull.anim.pose import world_matrices
@@ -24,25 +24,24 @@ from gltf_framecull.pipeline import steps
 def test_poses_made_while_an_ahead_copy_holds_a_core_are_right(
     monkeypatch, synthetic: Path
 ) -> None:
-    """`pose_all` decides once whether it forks, and so whether its arrays are shared: while
-    an ahead copy that has sent a value holds the second core, it poses here (and the copy
-    is asked for the core), and after that in copies, into shared memory; the same bits."""
+    """While an ahead copy that has sent a value holds the second core, `pose_all` poses on
+    this thread alone (and asks the copy for the core); after that, on two threads; the
+    same bits as posed at once."""
     asset = read_asset(synthetic / "chain.glb")
     parents = node_parents(asset)
     rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
     probes = build_probes(asset, rest, model_size(asset, rest))
     monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
-    monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2)
     poser = metrics.Poser(asset, 0, parents, probes)
     values = poser.sample(metrics.evaluation_times(asset, 0))
     expected = poser.pose(values)
-    monkeypatch.setattr(fork, "cores", lambda: 2)
-    with fork.ahead(_emit_slowly, True) as made:
-        assert made.get(0) is not None
+    started = _threads_started(monkeypatch, True)
+    with fork.ahead(_emit_slowly, True) as made_ahead:
+        assert made_ahead.get(0) is not None
         first = poser.pose_all(values)
-        assert not _base_is_shared_memory(first.bones)
+        assert not started  # the copy held the core: one thread
         second = poser.pose_all(values)
-        assert _base_is_shared_memory(second.bones)
+        assert len(started) == 1  # the copy gave it back
     for posed in (first, second):
         assert posed.bones.tobytes() == expected.bones.tobytes()
         assert posed.points.tobytes() == expected.points.tobytes()

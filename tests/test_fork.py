@@ -3,7 +3,6 @@ bytes, the same refusals, as one by one."""
 
 from __future__ import annotations
 
-import mmap
 import os
 import threading
 import time
@@ -154,71 +153,95 @@ def test_forked_animations_refuse_as_one_by_one(
         assert expected in lines[0], lines
 
 
+def _threads_started(monkeypatch, threads: bool) -> list[threading.Thread]:
+    """Slices of rows on two threads (threads) or on one; the threads `on_threads` starts."""
+    assert threading.active_count() == 1, f"threads left by other tests: {threading.enumerate()}"
+    monkeypatch.setattr(fork, "cores", lambda: 2 if threads else 1)
+    started: list[threading.Thread] = []
+
+    class Counted(threading.Thread):
+        def start(self) -> None:
+            started.append(self)
+            super().start()
+
+    monkeypatch.setattr(fork.threading, "Thread", Counted)
+    return started
+
+
 @pytest.mark.parametrize("flags", [(), ("--compress", "meshopt")])
-def test_row_slices_in_copies_write_the_same_bytes(
+def test_row_slices_on_threads_write_the_same_bytes(
     capsys, monkeypatch, synthetic: Path, tmp_path: Path, flags
 ) -> None:
-    """One animation, its rows cut into many small slices: measured here, or in copies."""
+    """One animation, its rows cut into many small slices: measured on one thread, or on
+    two; the same bytes, and no thread left afterwards."""
     monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
     outputs = []
-    for forking in (False, True):
-        copies = _forced(monkeypatch, forking)
-        monkeypatch.setattr(steps, "FORK_MIN_KEYS", 10**12)  # no animation in a copy
-        monkeypatch.setattr(steps, "FORK_MIN_MOVED_WORK", 10**12)
-        monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2 if forking else 10**9)
-        out = tmp_path / f"out_{forking}.glb"
+    for threads in (False, True):
+        started = _threads_started(monkeypatch, threads)
+        out = tmp_path / f"out_{threads}.glb"
         code, lines = run(capsys, synthetic / "chain.glb", out, *flags)
         assert code == 0, lines
-        assert bool(copies) == forking  # some slices were measured in copies
+        assert bool(started) == threads  # slices were shared with another thread
+        assert threading.active_count() == 1
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
 
 
-def _base_is_shared_memory(array: np.ndarray) -> bool:
-    """The array's memory is a mapping (mmap.mmap), through views and buffers."""
-    base = array
-    while not isinstance(base, mmap.mmap) and base is not None:
-        base = base.obj if isinstance(base, memoryview) else base.base
-    return base is not None
+def test_on_threads_gives_the_loops_results_and_raises_what_it_raises(monkeypatch) -> None:
+    """Results in item order whichever thread made them; the first item that fails, in
+    order, raises here as in the loop, though later items ran; no thread is left."""
+    started = _threads_started(monkeypatch, True)
+    seen: set[int] = set()
+
+    def square(k: int) -> int:
+        seen.add(threading.get_ident())
+        time.sleep(0.002)  # lets the other thread take items too
+        return k * k
+
+    assert fork.on_threads(square, 12, True) == [k * k for k in range(12)]
+    assert len(started) == 1 and len(seen) == 2 and threading.active_count() == 1
+    assert fork.on_threads(square, 12, False) == [k * k for k in range(12)]
+    ran: list[int] = []
+
+    def failing(k: int) -> int:
+        ran.append(k)
+        if k in (3, 7):
+            raise ValueError(f"item {k}")
+        return k
+
+    with pytest.raises(ValueError, match="item 3"):
+        fork.on_threads(failing, 10, True)
+    assert set(ran) >= set(range(10)) and threading.active_count() == 1
 
 
-def test_poses_made_in_copies_are_written_into_shared_memory(
-    monkeypatch, synthetic: Path
-) -> None:
-    """`Poser.pose_all` in slices over copies: every copy writes its slices into arrays
-    this process sees (an anonymous shared mapping), the same bits as posed here; a slice
-    whose copy fails is posed here."""
+def test_poses_made_on_threads_are_those_made_at_once(monkeypatch, synthetic: Path) -> None:
+    """`Poser.pose_all` in slices on two threads: the same bits as one `pose` of every row;
+    a slice whose pose fails on the other thread is posed again here."""
     asset = read_asset(synthetic / "chain.glb")
     parents = node_parents(asset)
     rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
     probes = build_probes(asset, rest, model_size(asset, rest))
     monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
     poser = metrics.Poser(asset, 0, parents, probes)
-    times = metrics.evaluation_times(asset, 0)
-    values = poser.sample(times)
+    values = poser.sample(metrics.evaluation_times(asset, 0))
     assert len(poser.slices(values.rows)) >= 4
-    poses = []
-    for forking in (False, True):
-        copies = _forced(monkeypatch, forking)
-        monkeypatch.setattr(metrics, "FORK_MIN_STEPS", 2 if forking else 10**9)
-        poses.append(poser.pose_all(values))
-        assert bool(copies) == forking
-        assert _base_is_shared_memory(poses[-1].bones) == forking
-    for field in ("bones", "points", "joints"):
-        here, there = getattr(poses[0], field), getattr(poses[1], field)
-        assert here.shape == there.shape and here.tobytes() == there.tobytes()
     whole = poser.pose(values)
-    assert np.array_equal(whole.bones, poses[1].bones)
-    pid, made = os.getpid(), poser.pose
+    started = _threads_started(monkeypatch, True)
+    sliced = poser.pose_all(values)
+    assert len(started) == 1
+    for field in ("bones", "points", "joints"):
+        here, there = getattr(whole, field), getattr(sliced, field)
+        assert here.shape == there.shape and here.tobytes() == there.tobytes()
+    main, made = threading.get_ident(), metrics.Poser.pose
 
-    def failing_in_copies(*args, **kwargs):
-        if os.getpid() != pid:
-            raise RuntimeError("a copy fails")
-        return made(*args, **kwargs)
+    def failing_elsewhere(self, *args, **kwargs):
+        if threading.get_ident() != main:
+            raise RuntimeError("the other thread fails")
+        return made(self, *args, **kwargs)
 
-    monkeypatch.setattr(poser, "pose", failing_in_copies)
+    monkeypatch.setattr(metrics.Poser, "pose", failing_elsewhere)
     again = poser.pose_all(values)
-    assert again.bones.tobytes() == poses[0].bones.tobytes()
+    assert again.bones.tobytes() == whole.bones.tobytes()
 
 
 def test_poses_carried_back_are_those_of_the_same_probes(synthetic: Path) -> None:

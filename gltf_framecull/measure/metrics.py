@@ -13,7 +13,6 @@ this frame cost?", is answered on the same poses by measure/evaluator.py.
 
 from __future__ import annotations
 
-import mmap
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import pairwise
@@ -32,7 +31,7 @@ from ..anim.sample import (
     subdivide,
 )
 from ..anim.stack import ChannelStack, Stacked
-from ..fork import spread, spreads
+from ..fork import on_threads
 from ..gltf.document import Asset
 from ..gltf.scene import node_parents
 from .bones import BonePoints, largest_errors
@@ -42,7 +41,6 @@ from .probes import Probes
 ROW_FLOATS = 1 << 22  # floats of pose data evaluated at once (bounds memory)
 CACHE_BYTES = 1 << 29  # cache the original's poses up to this size
 SLICE_GROUPS = 4  # more than one slice of rows: a multiple of this many
-FORK_MIN_STEPS = 2  # rows, in `Poser.step`s, below which forked copies do not pay
 # Asset.decoded[POSES_KEY]: {(animation, renormalize): (times, probes, Posed, Stacked values)}
 POSES_KEY = "poses"
 Result = TypeVar("Result")
@@ -131,8 +129,8 @@ class Poser:
 
     def slices(self, rows: int) -> list[slice]:
         """Slices of `rows` evaluation rows small enough to pose at once: one, or a multiple
-        of SLICE_GROUPS of about equal size (so that they share evenly between 2 or 4 cores,
-        `per_slice`; the number does not depend on the machine)."""
+        of SLICE_GROUPS of about equal size (so that they share evenly between 2 or 4
+        threads, `per_slice`; the number does not depend on the machine)."""
         if rows <= self.step:
             return [slice(0, rows)] if rows else []
         count = -(-rows // self.step)
@@ -141,12 +139,12 @@ class Poser:
         return [slice(a, b) for a, b in pairwise(bounds) if b > a]
 
     def per_slice(self, rows: int, task: Callable[[slice], Result]) -> list[tuple[slice, Result]]:
-        """(slice, task(slice)) for each of `slices(rows)`, in order: on the other cores too
-        (forked copies, gltf_framecull/fork.py) from FORK_MIN_STEPS full steps of rows."""
+        """(slice, task(slice)) for each of `slices(rows)`, in order: on two threads where
+        there are several slices (`fork.on_threads`: the tasks pose and measure in compiled
+        code that releases the GIL)."""
         parts = self.slices(rows)
-        pays = rows >= FORK_MIN_STEPS * self.step
-        with spread(lambda k: task(parts[k]), range(len(parts)), pays) as result:
-            return [(part, result(k)) for k, part in enumerate(parts)]
+        found = on_threads(lambda k: task(parts[k]), len(parts), pays=len(parts) > 1)
+        return list(zip(parts, found, strict=True))
 
     def fits_cache(self, rows: int) -> bool:
         """The poses of `rows` evaluation rows fit CACHE_BYTES."""
@@ -203,39 +201,27 @@ class Poser:
         return None if posed is None else posed.joints[::parts]
 
     def pose_all(self, values: Stacked, renormalize: bool = True) -> Posed:
-        """`pose` of every row of `values`, a slice of rows at a time (`slices`): from
-        FORK_MIN_STEPS steps of rows on the other cores too, each forked copy writing its
-        slices straight into the arrays (memory shared with the copies, `_shared_empty`),
-        so that nothing is sent back (pickled, the poses cost more to send than to make).
-        Measured (best of 3, the original's poses at every evaluation time): jumps 79 →
-        51 ms, salsa 90 → 55 ms, the 100 × 10,000 clip 795 → 373 ms."""
+        """`pose` of every row of `values`, a slice of rows at a time (`slices`), the slices
+        on two threads where there are several (`fork.on_threads`), each written straight
+        into the whole arrays. Measured inside a run (best of 10, the original's poses at
+        every evaluation time): jumps 32 ms forked, 19 ms on one thread, 12 ms on two."""
         parts = self.slices(values.rows)
-        if not parts:
+        if len(parts) < 2:
             return self.pose(values, renormalize)
-        fields = Posed.__dataclass_fields__
-        first = self.pose(values.take(parts[0]), renormalize)
-        pays = values.rows >= FORK_MIN_STEPS * self.step
-        forks = spreads(len(parts) - 1, pays, take_back=True)
-        room = _shared_empty if forks else np.empty  # no fork below unless shared
-        whole = {
-            k: room((values.rows, *getattr(first, k).shape[1:]), getattr(first, k).dtype)
-            for k in fields
-        }
+        rows, points = values.rows, position_probes(self.probes).count
+        whole = Posed(
+            np.empty((rows, self.bones.size, 3, 4)),
+            np.empty((rows, points, 3)),
+            np.empty((rows, self.tracked.size, 3)),
+        )
 
-        def fill(index: int, posed: Posed | None = None) -> None:
+        def fill(index: int) -> None:
             part = parts[index]
-            if posed is None:
-                into = Posed(**{k: array[part] for k, array in whole.items()})
-                self.pose(values.take(part), renormalize, into=into)
-                return
-            for k, array in whole.items():
-                array[part] = getattr(posed, k)
+            into = Posed(whole.bones[part], whole.points[part], whole.joints[part])
+            self.pose(values.take(part), renormalize, into=into)
 
-        fill(0, first)
-        with spread(fill, range(1, len(parts)), forks) as filled:
-            for index in range(1, len(parts)):
-                filled(index)
-        return Posed(**whole)
+        on_threads(fill, len(parts), pays=True)
+        return whole
 
     def pose(
         self,
@@ -266,14 +252,6 @@ class Poser:
             return Posed(bones, points, tracked)
         into.points[...] = points
         return into
-
-
-def _shared_empty(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
-    """An uninitialized array in memory shared with the copies this process forks (an
-    anonymous shared mapping): what a copy writes there, this process sees."""
-    count = int(np.prod(shape))
-    buffer = mmap.mmap(-1, max(np.dtype(dtype).itemsize * count, 1))
-    return np.frombuffer(buffer, dtype, count=count).reshape(shape)
 
 
 def pose_errors(
