@@ -55,17 +55,55 @@ static inline void slerp_one(const double *p0, const double *p1, double u, const
         unit_of(r, r);
 }
 
-/* slerp_pairs(q0 [M, 4], q1 [M, 4], u [M], out [M, 4], normalize): each pair at the fraction
- * u along the shorter arc (`arc_of`, `slerp_one`); with normalize the quaternions are divided
- * by their length first (`unit_of`). */
+/* r = p, q [4] at u as three.js's slerpFlat plays quaternion keys: as stored, not
+ * normalized; d = p · q and q flipped where d < 0; where |d| < 0.9995 the weights
+ * sin((1 − u) θ) / sin θ and sin(u θ) / sin θ of θ = acos |d| (which keep the keys'
+ * length), else 1 − u and u and the result normalized; equal keys give p as it is. */
+static inline void threejs_one(const double *p, const double *q, double u, double *r)
+{
+    if (p[0] == q[0] && p[1] == q[1] && p[2] == q[2] && p[3] == q[3]) {
+        for (int i = 0; i < 4; i++)
+            r[i] = p[i];
+        return;
+    }
+    double d = ((p[0] * q[0] + p[1] * q[1]) + p[2] * q[2]) + p[3] * q[3];
+    double sign = d < 0.0 ? -1.0 : 1.0, w0, w1;
+    d = fabs(d);
+    int wide = d < 0.9995;
+    if (wide) {
+        double angle = acos(d), sine = sin(angle);
+        w0 = sin((1.0 - u) * angle) / sine, w1 = sin(u * angle) / sine;
+    } else {
+        w0 = 1.0 - u, w1 = u;
+    }
+    for (int i = 0; i < 4; i++)
+        r[i] = w0 * p[i] + w1 * (sign * q[i]);
+    if (!wide) {
+        double norm = sqrt(((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]) + r[3] * r[3]);
+        for (int i = 0; i < 4; i++)
+            r[i] /= norm;
+    }
+}
+
+/* How slerp_pairs reads its pairs. */
+enum { PAIRS_AS_GIVEN, PAIRS_NORMALIZED, PAIRS_AS_THREEJS };
+
+/* slerp_pairs(q0 [M, 4], q1 [M, 4], u [M], out [M, 4], mode): each pair at the fraction u
+ * along the shorter arc (`arc_of`, `slerp_one`), the quaternions as given or (mode
+ * PAIRS_NORMALIZED) divided by their length first (`unit_of`); or (PAIRS_AS_THREEJS) as
+ * three.js plays them (`threejs_one`). */
 static PyObject *slerp_pairs(PyObject *self, PyObject *args)
 {
     Py_buffer a, b, ub, o;
-    int normalize;
-    if (!PyArg_ParseTuple(args, "y*y*y*w*p", &a, &b, &ub, &o, &normalize))
+    int mode;
+    if (!PyArg_ParseTuple(args, "y*y*y*w*i", &a, &b, &ub, &o, &mode))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t count = o.len / (4 * (Py_ssize_t)sizeof(double));
+    if (mode < PAIRS_AS_GIVEN || mode > PAIRS_AS_THREEJS) {
+        PyErr_Format(PyExc_ValueError, "slerp_pairs: no mode %d", mode);
+        goto done;
+    }
     if (!check(&o, count, 4 * sizeof(double), "out") ||
         !check(&a, count, 4 * sizeof(double), "q0") ||
         !check(&b, count, 4 * sizeof(double), "q1") || !check(&ub, count, sizeof(double), "u"))
@@ -74,8 +112,12 @@ static PyObject *slerp_pairs(PyObject *self, PyObject *args)
     double *out = o.buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t m = 0; m < count; m++) {
+        if (mode == PAIRS_AS_THREEJS) {
+            threejs_one(q0 + 4 * m, q1 + 4 * m, u[m], out + 4 * m);
+            continue;
+        }
         double p0[4], p1[4];
-        if (normalize) {
+        if (mode == PAIRS_NORMALIZED) {
             unit_of(q0 + 4 * m, p0), unit_of(q1 + 4 * m, p1);
         } else {
             for (int i = 0; i < 4; i++)
@@ -84,59 +126,6 @@ static PyObject *slerp_pairs(PyObject *self, PyObject *args)
         double arc[3];
         arc_of(p0, p1, arc);
         slerp_one(p0, p1, u[m], arc, out + 4 * m);
-    }
-    Py_END_ALLOW_THREADS
-    result = Py_None;
-    Py_INCREF(result);
-done:
-    PyBuffer_Release(&a), PyBuffer_Release(&b), PyBuffer_Release(&ub), PyBuffer_Release(&o);
-    return result;
-}
-
-/* slerp_threejs(q0 [M, 4], q1 [M, 4], u [M], out [M, 4]): as three.js's slerpFlat plays
- * quaternion keys: as stored, not normalized; d = q0 · q1 and q1 flipped where d < 0;
- * where |d| < 0.9995 the weights sin((1 − u) θ) / sin θ and sin(u θ) / sin θ of θ = acos |d|
- * (which keep the keys' length), else 1 − u and u and the result normalized; equal keys
- * give q0 as it is. */
-static PyObject *slerp_threejs(PyObject *self, PyObject *args)
-{
-    Py_buffer a, b, ub, o;
-    if (!PyArg_ParseTuple(args, "y*y*y*w*", &a, &b, &ub, &o))
-        return NULL;
-    PyObject *result = NULL;
-    Py_ssize_t count = o.len / (4 * (Py_ssize_t)sizeof(double));
-    if (!check(&o, count, 4 * sizeof(double), "out") ||
-        !check(&a, count, 4 * sizeof(double), "q0") ||
-        !check(&b, count, 4 * sizeof(double), "q1") || !check(&ub, count, sizeof(double), "u"))
-        goto done;
-    const double *q0 = a.buf, *q1 = b.buf, *u = ub.buf;
-    double *out = o.buf;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t m = 0; m < count; m++) {
-        const double *p = q0 + 4 * m, *q = q1 + 4 * m;
-        double *r = out + 4 * m;
-        if (p[0] == q[0] && p[1] == q[1] && p[2] == q[2] && p[3] == q[3]) {
-            for (int i = 0; i < 4; i++)
-                r[i] = p[i];
-            continue;
-        }
-        double d = ((p[0] * q[0] + p[1] * q[1]) + p[2] * q[2]) + p[3] * q[3];
-        double sign = d < 0.0 ? -1.0 : 1.0, w0, w1;
-        d = fabs(d);
-        int wide = d < 0.9995;
-        if (wide) {
-            double angle = acos(d), sine = sin(angle);
-            w0 = sin((1.0 - u[m]) * angle) / sine, w1 = sin(u[m] * angle) / sine;
-        } else {
-            w0 = 1.0 - u[m], w1 = u[m];
-        }
-        for (int i = 0; i < 4; i++)
-            r[i] = w0 * p[i] + w1 * (sign * q[i]);
-        if (!wide) {
-            double norm = sqrt(((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]) + r[3] * r[3]);
-            for (int i = 0; i < 4; i++)
-                r[i] /= norm;
-        }
     }
     Py_END_ALLOW_THREADS
     result = Py_None;
@@ -485,7 +474,6 @@ static PyMethodDef methods[] = {
     {"compose", kernels_compose, METH_VARARGS, "Parent · child products in place (see kernels.py)."},
     {"pose_rows", kernels_pose_rows, METH_VARARGS, "Posed rows from sampler values (see kernels.py)."},
     {"slerp_pairs", slerp_pairs, METH_VARARGS, "Slerp of quaternion pairs (see kernels.py)."},
-    {"slerp_threejs", slerp_threejs, METH_VARARGS, "Slerp as three.js plays it (see kernels.py)."},
     {"rebuild_rows", rebuild_rows, METH_VARARGS, "Rows rebuilt between kept frames (see kernels.py)."},
     {"slerp_keys", slerp_keys, METH_VARARGS, "Slerp of key sequences at rows (see kernels.py)."},
     {"squared_reach", kernels_squared_reach, METH_VARARGS, "Largest |D x|² per bone (see kernels.py)."},

@@ -36,7 +36,6 @@ from ._kernels import pose_rows as _pose_rows
 from ._kernels import rebuild_rows as _rebuild_rows
 from ._kernels import slerp_keys as _slerp_keys
 from ._kernels import slerp_pairs as _slerp_pairs
-from ._kernels import slerp_threejs as _slerp_threejs
 from ._kernels import squared_reach as _squared_reach
 from ._kernels import tridiagonal as _tridiagonal
 from ._kernels import trs as _trs
@@ -158,12 +157,16 @@ def squared_reach(
     return out
 
 
+PAIRS_AS_GIVEN, PAIRS_NORMALIZED, PAIRS_AS_THREEJS = 0, 1, 2  # slerp_pairs' modes (_kernels.c)
+
+
 def slerp_pairs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool) -> np.ndarray:
     """[M, 4] slerp of quaternions q0, q1 [M, 4] at fractions u [M] along the shorter arc,
     each quaternion divided by its length first when `normalize` (zero stays zero); below
     an arc sine of 1e-6 the normalized lerp."""
     out = np.empty((q0.shape[0], 4))
-    _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, normalize)
+    mode = PAIRS_NORMALIZED if normalize else PAIRS_AS_GIVEN
+    _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, mode)
     return out
 
 
@@ -199,7 +202,7 @@ def slerp_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     """[M, 4] quaternions q0, q1 [M, 4] at fractions u [M] as three.js's `slerpFlat` plays
     them (anim/quaternion.slerp_as_threejs)."""
     out = np.empty((q0.shape[0], 4))
-    _slerp_threejs(_flat(q0), _flat(q1), _flat(u), out)
+    _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, PAIRS_AS_THREEJS)
     return out
 
 

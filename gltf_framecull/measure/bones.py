@@ -20,7 +20,9 @@ model's offset from its origin: the product is exact to float64 rounding of the 
 Each bone is first bounded on the 8 corners of its points' oriented box (`oriented_box`),
 moved by D_b directly: the box holds every point and |D q̃| is convex, so the largest corner
 value bounds every point's. When only "is the error within a limit?" is asked (the
-selection), a bone whose corners are within the limit needs no more. When the largest error
+selection), a bone whose corners are within the limit needs no more; with `pass_fail`, a
+bone whose bounding sphere is (S (|D_b c̃_b| + ‖D_b‖_F ρ_b), ρ_b its points' largest
+distance from their centroid c_b) is not evaluated at its corners either. When the largest error
 itself is asked (the final measure), the same bound is a branch and bound: the 6 points of a
 bone that lie furthest along its box axes (`oriented_box` too, real points of the set) give
 each row a value that some point reaches, and only the bones whose corners exceed that
