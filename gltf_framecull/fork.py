@@ -208,9 +208,12 @@ def on_threads(task: Callable[[int], Result], count: int, pays: bool) -> list[Re
     """[task(0), …, task(count − 1)], where the caller says it pays also on one more thread
     per free core (`_free_cores`; where `ahead` copies hold them, they are asked to yield
     them, as `spreads` does): for tasks that spend their time in code that releases the GIL
-    (module docstring). Each thread takes the next item not begun. A task that raises on
-    any thread is run again here, in order, after the others: what is raised is what the
-    loop raises. The threads have ended when this returns."""
+    (module docstring). Only where this process could fork (`_forkable`: not in a copy, a
+    pool's worker or a process with threads of its own, which each keep to one core). Each
+    thread takes the next item not begun. A task that raises on any thread is run again
+    here, in order, after the others: what is raised is what the loop raises. The threads
+    have ended when this returns."""
+    pays = pays and _forkable()
     workers = min(_free_cores(), count) if pays else 1
     if pays and workers < 2 and min(cores(), count) >= 2:
         for copy in _ahead:

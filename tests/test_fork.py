@@ -301,3 +301,22 @@ def test_the_plans_check_up_front_only_where_they_do_not_fork(
     assert bool(copies) == forking
     at_once = [a for a in checked if isinstance(a, list) and len(a) > 1]
     assert bool(at_once) != forking
+
+
+def test_on_threads_keeps_to_one_thread_where_it_would_not_fork(monkeypatch) -> None:
+    """In a forked copy, or beside threads of the caller's own (a batch's thread pool, a Dask
+    worker), the items run here, one by one."""
+    started = _threads_started(monkeypatch, True)
+    monkeypatch.setattr(fork, "_in_copy", True)
+    assert fork.on_threads(lambda k: k, 4, True) == [0, 1, 2, 3] and not started
+    monkeypatch.setattr(fork, "_in_copy", False)
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert fork.on_threads(lambda k: k, 4, True) == [0, 1, 2, 3]
+    finally:
+        release.set()
+        other.join()
+    assert started == [other]  # only the caller's own thread was started
+    assert fork.on_threads(lambda k: k, 4, True) == [0, 1, 2, 3] and len(started) == 2
