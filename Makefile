@@ -9,7 +9,7 @@ DEMO_OUT := build/demo
 
 .PHONY: demo test lint fixtures bench bench-decimate clean chromium
 
-$(STAMP): pyproject.toml setup.py gltf_framecull/_kernels.c gltf_framecull/_posing.c \
+$(STAMP): pyproject.toml setup.py gltf_framecull/_kernels.c gltf_framecull/_posing.c gltf_framecull/_fitting.c \
 		gltf_framecull/_kernels.h
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip

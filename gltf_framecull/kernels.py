@@ -1,6 +1,6 @@
-"""The compiled inner loops (`_kernels.c`, `_posing.c`, built at install): loops that NumPy
-ran as many small batched products, temporaries or small calls, and that a profile of long
-clips put first.
+"""The compiled inner loops (`_kernels.c`, `_posing.c`, `_fitting.c`, built at install):
+loops that NumPy ran as many small batched products, temporaries or small calls, and that a
+profile of long clips put first.
 
 - `trs`: local matrices T · R(q) · S [F, N, 4, 4] (anim/pose.trs_matrices);
 - `compose`: parent · child products down a hierarchy, in place (anim/pose.world_matrices),
