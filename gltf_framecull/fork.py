@@ -150,8 +150,9 @@ def _claiming(
 def spreads(count: int, pays: bool, take_back: bool = False) -> bool:
     """`spread` of `count` items, where the caller says it pays, forks copies here and now
     (for a caller that prepares differently when it will, and then passes this answer to
-    `spread` as `pays`: a core may come free in between). `take_back`: where it would fork
-    but for the cores lent to `ahead` copies, those are asked to yield them once they have
+    `spread` as `pays`: a core may come free in between); `on_threads` adds threads under
+    the same conditions. `take_back`: where it would fork but for the cores lent to `ahead`
+    copies, those are asked to yield them once they have
     emitted a value (`Ahead.yield_core`), for the spreads that follow: the first value is
     what their callers wait for, later ones are guesses, and this process's work is not."""
     forks = pays and min(_free_cores(), count) >= 2 and _forkable()
@@ -213,13 +214,9 @@ def on_threads(task: Callable[[int], Result], count: int, pays: bool) -> list[Re
     thread takes the next item not begun. A task that raises on any thread is run again
     here, in order, after the others: what is raised is what the loop raises. The threads
     have ended when this returns."""
-    pays = pays and _forkable()
-    workers = min(_free_cores(), count) if pays else 1
-    if pays and workers < 2 and min(cores(), count) >= 2:
-        for copy in _ahead:
-            copy.yield_core()
-    if workers < 2:
+    if not spreads(count, pays, take_back=True):
         return [task(k) for k in range(count)]
+    workers = min(_free_cores(), count)
     results: list[Any] = [None] * count
     failed: list[int] = []
     begun = count_from(0)  # next() is one step under the GIL: each item to one thread

@@ -10,14 +10,9 @@ from pathlib import Path
 
 import pytest
 from strict_cases import run
-from test_fork import _pid_or_raise, _threads_started
+from test_fork import _pid_or_raise, _threads_started, sliced_poser
 
-from gltf_framecull import fork, read_asset
-from gltf_framecull.anim.pose import world_matrices
-from gltf_framecull.anim.stack import rest_transforms
-from gltf_framecull.gltf.scene import node_parents
-from gltf_framecull.measure import metrics
-from gltf_framecull.measure.probes import build_probes, model_size
+from gltf_framecull import fork
 from gltf_framecull.pipeline import steps
 
 
@@ -27,13 +22,7 @@ def test_poses_made_while_an_ahead_copy_holds_a_core_are_right(
     """While an ahead copy that has sent a value holds the second core, `pose_all` poses on
     this thread alone (and asks the copy for the core); after that, on two threads; the
     same bits as posed at once."""
-    asset = read_asset(synthetic / "chain.glb")
-    parents = node_parents(asset)
-    rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
-    probes = build_probes(asset, rest, model_size(asset, rest))
-    monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
-    poser = metrics.Poser(asset, 0, parents, probes)
-    values = poser.sample(metrics.evaluation_times(asset, 0))
+    poser, values = sliced_poser(monkeypatch, synthetic)
     expected = poser.pose(values)
     started = _threads_started(monkeypatch, True)
     with fork.ahead(_emit_slowly, True) as made_ahead:

@@ -214,16 +214,22 @@ def test_on_threads_gives_the_loops_results_and_raises_what_it_raises(monkeypatc
     assert set(ran) >= set(range(10)) and threading.active_count() == 1
 
 
-def test_poses_made_on_threads_are_those_made_at_once(monkeypatch, synthetic: Path) -> None:
-    """`Poser.pose_all` in slices on two threads: the same bits as one `pose` of every row;
-    a slice whose pose fails on the other thread is posed again here."""
+def sliced_poser(monkeypatch, synthetic: Path) -> tuple[metrics.Poser, Stacked]:
+    """The generated chain's first animation, its `Poser` cutting rows into small slices
+    (at least 4 of them) and its sampler values at every evaluation time."""
     asset = read_asset(synthetic / "chain.glb")
     parents = node_parents(asset)
     rest = world_matrices(asset, rest_transforms(asset.gltf), parents)[0]
     probes = build_probes(asset, rest, model_size(asset, rest))
     monkeypatch.setattr(metrics, "ROW_FLOATS", 2_000)
     poser = metrics.Poser(asset, 0, parents, probes)
-    values = poser.sample(metrics.evaluation_times(asset, 0))
+    return poser, poser.sample(metrics.evaluation_times(asset, 0))
+
+
+def test_poses_made_on_threads_are_those_made_at_once(monkeypatch, synthetic: Path) -> None:
+    """`Poser.pose_all` in slices on two threads: the same bits as one `pose` of every row;
+    a slice whose pose fails on the other thread is posed again here."""
+    poser, values = sliced_poser(monkeypatch, synthetic)
     assert len(poser.slices(values.rows)) >= 4
     whole = poser.pose(values)
     started = _threads_started(monkeypatch, True)

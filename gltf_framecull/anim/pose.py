@@ -57,10 +57,9 @@ def world_matrices(
 ) -> np.ndarray:
     """World matrices [F, N, 4, 4] of every node: parent world · local, root first
     (renormalize: see `trs_matrices`)."""
-    fixed, below_roots = _hierarchy(asset, parents)
+    below_roots, (matrices, fixed) = _hierarchy(asset, parents)
     world = trs_matrices(local, renormalize)
-    for index, matrix in fixed.items():
-        world[:, index] = matrix
+    world[:, fixed] = matrices[fixed]
     kernels.compose(world, below_roots, parents)
     return world
 
@@ -81,13 +80,13 @@ def stacked_pose(
     the nodes `gather` [R, B, 3, 4], the world positions of the nodes `points` [R, J, 3]
     (written into `out` when given), and when `whole` every world matrix [R, N, 4, 4] (else
     None)."""
-    _, below_roots = _hierarchy(asset, parents)
+    below_roots, fixed = _hierarchy(asset, parents)
     rest = stack.rest
     return kernels.pose_rows(
         (rest.translation[0], rest.rotation[0], rest.scale[0]),
         (values.rotation, values.other),
         stack.sources,
-        _fixed_arrays(asset, parents),
+        fixed,
         (below_roots, parents),
         renormalize,
         gather,
@@ -97,32 +96,22 @@ def stacked_pose(
     )
 
 
-def _hierarchy(asset: Asset, parents: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
-    """The static `matrix` nodes and the nodes below the roots in parent-first order [K] of
-    `parents` (by depth), once per asset."""
-    cached = _hierarchy_cache(asset, parents)
-    return cached[1], cached[2]
-
-
-def _fixed_arrays(asset: Asset, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The static `matrix` nodes as arrays: matrices [N, 4, 4] and flags [N] bool."""
-    return _hierarchy_cache(asset, parents)[3]
-
-
-def _hierarchy_cache(asset: Asset, parents: np.ndarray) -> tuple:
-    """(parents, `matrix` nodes, nodes below the roots, the same nodes as arrays), once per
-    asset and parents."""
+def _hierarchy(
+    asset: Asset, parents: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The nodes below the roots in parent-first order [K] of `parents` (by depth), and the
+    static `matrix` nodes: (their matrices [N, 4, 4], zero elsewhere; flags [N] bool), once
+    per asset and parents."""
     cached = asset.decoded.get("hierarchy")
     if cached is None or not np.array_equal(cached[0], parents):
         levels = depth_levels(parents)
         below_roots = np.concatenate(levels[1:]) if len(levels) > 1 else np.empty(0, np.int64)
-        fixed = node_matrices(asset.gltf)
         matrices, flags = np.zeros((parents.size, 4, 4)), np.zeros(parents.size, bool)
-        for index, matrix in fixed.items():
+        for index, matrix in node_matrices(asset.gltf).items():
             matrices[index], flags[index] = matrix, True
-        cached = (parents.copy(), fixed, below_roots, (matrices, flags))
+        cached = (parents.copy(), below_roots, (matrices, flags))
         asset.decoded["hierarchy"] = cached
-    return cached
+    return cached[1], cached[2]
 
 
 def joint_positions(world: np.ndarray, joints: np.ndarray) -> np.ndarray:

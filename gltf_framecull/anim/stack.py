@@ -156,7 +156,8 @@ class ChannelStack:
 
     def _place(self, stacked: Stacked, members: list[int], values: np.ndarray) -> None:
         """Put the values [R, Σ C] of samplers `members` (all rotations, or none), side by
-        side in that order, into their slots or columns of `stacked`, in one assignment."""
+        side in that order, into their slots or columns of `stacked`: one assignment per run
+        of consecutive slots or columns."""
         if members[0] in self.slot:
             into = stacked.rotation
             places = [self.slot[i] for i in members]

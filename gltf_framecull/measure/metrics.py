@@ -204,7 +204,8 @@ class Poser:
         """`pose` of every row of `values`, a slice of rows at a time (`slices`), the slices
         on two threads where there are several (`fork.on_threads`), each written straight
         into the whole arrays. Measured inside a run (best of 10, the original's poses at
-        every evaluation time): jumps 32 ms forked, 19 ms on one thread, 12 ms on two."""
+        every evaluation time): jumps 7.0-8.2 ms on one thread, 5.7-6.6 ms on two; forked
+        into shared memory, before the slices were written in place, it took 32 ms."""
         parts = self.slices(values.rows)
         if len(parts) < 2:
             return self.pose(values, renormalize)
