@@ -154,3 +154,11 @@ def decimated(tmp_path_factory: pytest.TempPathFactory, synthetic: Path):
         return cache[path]
 
     return run
+
+
+@pytest.fixture(scope="session")
+def dancer(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The demo dancer: 25 joints, 481 frames at 120 fps with jitter (fixtures/demo.py)."""
+    path = tmp_path_factory.mktemp("dancer") / "dancer.glb"
+    subprocess.run([sys.executable, str(ROOT / "fixtures" / "demo.py"), str(path)], check=True)
+    return path

@@ -6,6 +6,7 @@ stored. The lossless compression itself: test_compress.py."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 from compressed_inputs import EXT, compressed_views, document
 from conftest import assert_valid_output, real_asset, three_posed
 from reference import Reference, vertex_error
+from strict_cases import glb_parts
 
 from gltf_framecull import cull
 
@@ -216,3 +218,101 @@ def test_exponent_bits_are_lowered_on_their_own(
     worst = max(report.animations, key=lambda a: a.max_vertex_error)
     assert_three_within_bound(source, out, report, worst.index, 3)
     assert_valid_output(source, out)
+
+
+def quaternion_bits(path: Path) -> dict[int, int]:
+    """Rotation output accessor → the K its QUATERNION-filtered elements hold, read from the
+    filter input (the extension's Appendix B: input[3] | 3 is (1 << (K − 1)) − 1); every
+    element of one accessor holds the same K."""
+    import meshopt
+
+    doc, binary = glb_parts(path)
+    found = {}
+    for index, accessor in enumerate(doc["accessors"]):
+        ext = doc["bufferViews"][accessor["bufferView"]].get("extensions", {}).get(EXT, {})
+        if ext.get("filter") != "QUATERNION":
+            continue
+        start = ext.get("byteOffset", 0)
+        raw = np.frombuffer(binary[start : start + ext["byteLength"]], np.uint8)
+        rows = meshopt.decode_vertex_buffer(raw, ext["count"], 8)  # no filter: its input
+        first = accessor.get("byteOffset", 0) // 8
+        ones = np.frombuffer(rows.tobytes(), "<i2").reshape(-1, 4)[first:, 3][: accessor["count"]]
+        bits = {int(one | 3).bit_length() + 1 for one in ones}
+        assert len(bits) == 1
+        found[index] = bits.pop()
+    return found
+
+
+def test_rotation_bits_follow_the_lever_arm() -> None:
+    """K = ⌊level + log2(arm / top)⌋ within 4..16, by hand: the longest arm gets the level's
+    whole bits, half the arm one bit fewer, a third 12 − 1.585 → 10; a half level moves the
+    rounding (12.5 and a third: 10.9 → 10, 12.5 and two thirds: 11.9 → 11); no arm: 4."""
+    from gltf_framecull.gltf.filters import rotation_bits
+
+    assert rotation_bits(12, 2.0, 2.0) == 12
+    assert rotation_bits(12, 1.0, 2.0) == 11
+    assert rotation_bits(12, 1.0, 3.0) == 10
+    assert rotation_bits(12.5, 1.0, 3.0) == 10
+    assert rotation_bits(12.5, 2.0, 3.0) == 11
+    assert rotation_bits(8, 1e-6, 3.0) == rotation_bits(8, 0.0, 3.0) == 4
+    assert rotation_bits(16.5, 3.0, 3.0) == 16 and rotation_bits(9.75, 0.0, 0.0) == 9
+
+
+def test_each_rotation_gets_the_bits_of_its_lever_arm(
+    synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rotation outputs of different lever arms share one QUATERNION view, each with its own
+    K: per animation, the ⌊level + log2(arm / top)⌋ of one level of the ladder, the arms
+    those the run measured (plan/perchannel.lever_arms). The file holds the bound by the
+    reference's every-vertex measure and as three.js (its own MeshoptDecoder) poses it."""
+    from gltf_framecull.pipeline import filters, steps
+    from gltf_framecull.plan import perchannel
+
+    arms: list[np.ndarray] = []
+    measured = perchannel.lever_arms
+    monkeypatch.setattr(perchannel, "lever_arms", lambda *a: arms.append(measured(*a)) or arms[-1])
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
+    source, out = synthetic / "multi.glb", tmp_path / "arms.glb"
+    report = cull(source, out, compress="meshopt", keys="shared")
+    bits, doc = quaternion_bits(out), document(out)
+    assert filtered_views(doc)["QUATERNION"] == 1 and len(set(bits.values())) > 1
+    for animation in doc["animations"]:
+        reach = {}
+        for channel in animation["channels"]:
+            output = animation["samplers"][channel["sampler"]]["output"]
+            if output in bits:
+                reach[output] = max(reach.get(output, 0.0), arms[-1][channel["target"]["node"]])
+        top = max(reach.values())
+        expected = [
+            {o: min(max(math.floor(level + math.log2(r / top)), 4), 16) for o, r in reach.items()}
+            for level, _ in filters.LEVELS
+        ]
+        assert {o: bits[o] for o in reach} in expected
+    for animation in report.animations:
+        assert vertex_error(source, out, animation.index, per_interval=8) <= report.error_bound
+    worst = max(report.animations, key=lambda a: a.max_vertex_error)
+    assert_three_within_bound(source, out, report, worst.index, 3)
+    assert_valid_output(source, out)
+
+
+def test_bits_by_lever_arm_write_fewer_bytes_than_one_k(
+    dancer: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On the demo dancer (25 joints, from the hips to the fingers), the same frames with
+    each rotation's bits set by its lever arm take fewer animation bytes than with every
+    rotation at its level's whole bits (filters.rotation_bits replaced by ⌊level⌋), and
+    both hold the bound by the reference's every-vertex measure."""
+    from gltf_framecull.gltf import filters as gltf_filters
+    from gltf_framecull.pipeline import steps
+
+    monkeypatch.setattr(steps, "FRAME_SHARES", (1.0,))
+    out, flat = tmp_path / "arms.glb", tmp_path / "one_k.glb"
+    report = cull(dancer, out, compress="meshopt", keys="shared")
+    with monkeypatch.context() as patch:
+        patch.setattr(gltf_filters, "rotation_bits", lambda level, arm, top: math.floor(level))
+        uniform = cull(dancer, flat, compress="meshopt", keys="shared")
+    assert len(set(quaternion_bits(flat).values())) == 1 < len(set(quaternion_bits(out).values()))
+    assert [a.keys_after for a in uniform.animations] == [a.keys_after for a in report.animations]
+    assert report.animation_bytes_after < uniform.animation_bytes_after
+    for path in (out, flat):
+        assert vertex_error(dancer, path, 0, per_interval=8) <= report.error_bound

@@ -5,8 +5,6 @@ rule, and the pipeline's output against the independent reference measure."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +17,6 @@ from gltf_framecull.anim.quaternion import normalize
 from gltf_framecull.measure.evaluator import AnimationEvaluator
 from gltf_framecull.plan import planner
 from gltf_framecull.plan.state import AnimationPlan, repair_fit
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def design(frames: np.ndarray, kept: np.ndarray) -> np.ndarray:
@@ -134,14 +130,6 @@ def test_repair_pins_two_kept_neighbours_and_then_has_nothing_left() -> None:
     assert not repair_fit(plan, per_time, 1.0)
 
 
-@pytest.fixture(scope="module")
-def dancer(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The demo dancer: 25 joints, 481 frames at 120 fps with jitter (fixtures/demo.py)."""
-    path = tmp_path_factory.mktemp("fit") / "dancer.glb"
-    subprocess.run([sys.executable, str(ROOT / "fixtures" / "demo.py"), str(path)], check=True)
-    return path
-
-
 def rotation_keys(path: Path) -> int:
     """Rotation keys of a GLB: the input counts of its rotation samplers."""
     data = path.read_bytes()
@@ -222,6 +210,7 @@ def test_the_final_measure_repairs_fitted_keys_the_planner_did_not(
     keeps the frames chosen against 1.6 × the limit), the written file's final measure
     still repairs them (steps.measure_and_repair, repair_fit): the independent reference
     finds the output within the bound, and no warning says otherwise."""
+
     def blind(self, samplers, limit=None, rows=None):
         return np.zeros(self.times.size if rows is None else rows.size)
 

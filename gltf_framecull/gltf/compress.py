@@ -17,8 +17,8 @@ uncompressed. `encode_view` chooses a view's mode from what uses it:
 Animation keys are first regrouped (`regroup_animation`): every accessor of animation
 samplers whose element size is a multiple of 4 moves to one packed bufferView per element
 size, so that each is compressed with its own stride; the outputs that `Compression.filters`
-names go through a meshopt filter (filters.py), one view per element size, filter and bits,
-compressed right there.
+names go through a meshopt filter (filters.py), one view per element size and filter (each
+element carries its bits), compressed right there.
 
 `prune.repack` lays the result out: the compressed bytes in the one buffer, and the decoded
 layout either in a fallback buffer without data (`fallback: true`, the extension required,
@@ -54,12 +54,15 @@ class Compression:
     """How to compress an output: `name` the extension of newly compressed views;
     `animation_only`: compress only views that animation samplers alone use; `fallback`:
     keep every compressed view's uncompressed data (the extension not required); `filters`:
-    animation index → (QUATERNION bits, EXPONENTIAL bits) of its outputs (filters.py)."""
+    animation index → (QUATERNION level, EXPONENTIAL bits) of its outputs, and `arms` the
+    per-node lever arms [N] that set each rotation output's bits from its level
+    (filters.filter_plan)."""
 
     name: str
     animation_only: bool
     fallback: bool
-    filters: dict[int, tuple[int, int]] = field(default_factory=dict)  # filters.filter_plan
+    filters: dict[int, tuple[float, int]] = field(default_factory=dict)
+    arms: np.ndarray | None = field(default=None, compare=False)
 
 
 def animation_accessors(doc: dict[str, Any]) -> set[int]:
@@ -158,7 +161,8 @@ def regroup_animation(doc: dict[str, Any], buffers: list[bytes], compression: Co
         start = view.get("byteOffset", 0) + accessor.get("byteOffset", 0)
         data = buffers[view["buffer"]][start : start + size * accessor["count"]]
         entries.append([accessor, size if size % 4 == 0 and size <= 256 else 0, data])
-    inputs = _filter_groups(entries, filter_plan(doc, compression.filters), compression.name)
+    plan = filter_plan(doc, compression.filters, compression.arms)
+    inputs = _filter_groups(entries, plan, compression.name)
     groups: dict[Any, bytearray] = {}
     placed: dict[Any, list[dict[str, Any]]] = defaultdict(list)
     for accessor, key, data in entries:
@@ -175,7 +179,7 @@ def regroup_animation(doc: dict[str, Any], buffers: list[bytes], compression: Co
 
 def _filter_groups(entries: list[list[Any]], plan: dict[int, Any], name: str) -> dict:
     """Filter the `entries` that `plan` names (filters.filter_plan): their key becomes
-    (size, filter, bits) and their bytes the decoded ones, for every such group that
+    (size, filter) and their bytes the decoded ones, for every such group that
     compresses to fewer bytes than it holds (JSON counted). Returns each filtered group's
     filter input."""
     inputs: dict[Any, bytearray] = defaultdict(bytearray)
@@ -183,8 +187,9 @@ def _filter_groups(entries: list[list[Any]], plan: dict[int, Any], name: str) ->
     for entry in entries:
         accessor, size, data = entry
         if size and id(accessor) in plan:
-            key = (size, *plan[id(accessor)])
-            raw, values = filtered(data, accessor, *plan[id(accessor)])
+            kind, bits = plan[id(accessor)]
+            key = (size, kind)  # one view per filter: each element holds its own bits
+            raw, values = filtered(data, accessor, kind, bits)
             inputs[key] += raw
             decoded[key].append((entry, values))
     for key, members in decoded.items():

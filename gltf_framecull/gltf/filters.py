@@ -3,9 +3,14 @@ pipeline chooses their bits by measuring the written file (pipeline/filters.py).
 
 - QUATERNION for rotation outputs stored as normalized SHORT VEC4 (the filter decodes to
   16-bit normalized integers): the three smallest components in K bits (4 ≤ K ≤ 16) and
-  the largest rebuilt, so the decoded quaternions are unit;
+  the largest rebuilt, so the decoded quaternions are unit. K is stored with every element,
+  so each output gets its own (`rotation_bits`): fewer where the rotation moves less
+  geometry;
 - EXPONENTIAL for float translation, scale and weight outputs: a mantissa of K bits
   (1 ≤ K ≤ 24) with one exponent per vector (meshoptimizer's SharedVector mode).
+
+Outputs of one filter share a bufferView whatever their bits: the decoding does not depend
+on them (the extension's Appendix B leaves each element's parameters to the encoder).
 
 CUBICSPLINE rotation outputs (their tangents are not unit quaternions), sparse accessors and
 accessors with min/max are not filtered. `filtered` gives both sides of a filtered accessor:
@@ -15,6 +20,7 @@ accessor then holds (also as fallback data), exactly as a decoder gives them bac
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -68,12 +74,54 @@ def filtered(stored: bytes, accessor: dict[str, Any], kind: str, bits: int) -> t
     return rows.tobytes(), decoded.tobytes()
 
 
-def filter_plan(doc: dict[str, Any], bits: dict[int, tuple[int, int]]) -> dict[int, Any]:
+def rotation_bits(level: float, arm: float, top: float) -> int:
+    """QUATERNION bits K of a rotation output whose node has lever arm `arm` (scene units,
+    plan/perchannel.lever_arms: how far the rotation can move a vertex per radian) in an
+    animation whose largest rotation arm is `top`: K = ⌊level + log2(arm / top)⌋ within the
+    filter's 4 ≤ K ≤ 16. A K-bit component errs by up to 2^−K of its range, and an angle
+    error δ at the node moves a vertex by at most arm · δ; so every rotation output's
+    rounding moves the vertices by about the same distance, 2^−level · top (the allocation
+    that minimizes the bits for a sum of such errors), instead of the short arms' rotations
+    being stored as finely as the longest's. The final measure of the written file judges
+    the result, as for every other bit."""
+    if top <= 0.0 or arm >= top:
+        return int(min(max(math.floor(level), 4), 16))
+    if arm <= 0.0:
+        return 4
+    return int(min(max(math.floor(level + math.log2(arm / top)), 4), 16))
+
+
+def filter_plan(
+    doc: dict[str, Any], bits: dict[int, tuple[float, int]], arms: np.ndarray | None = None
+) -> dict[int, Any]:
     """id(accessor) → (filter, bits) for the outputs of the animations that `bits` gives
-    (animation index → (QUATERNION bits, EXPONENTIAL bits); 0: no filter)."""
-    accessors, plan = doc.get("accessors", []), {}
-    for index, (animation, kind) in filter_kinds(doc).items():
+    (animation index → (QUATERNION level, EXPONENTIAL bits); 0: no filter). With per-node
+    lever `arms` [N], each rotation output gets `rotation_bits` of its nodes' largest arm;
+    without, the level's whole bits."""
+    accessors, kinds, plan = doc.get("accessors", []), filter_kinds(doc), {}
+    reach = _output_arms(doc, arms) if arms is not None else {}
+    top: dict[int, float] = {}
+    for index, (animation, kind) in kinds.items():
+        if kind == QUATERNION and index in reach:
+            top[animation] = max(top.get(animation, 0.0), reach[index])
+    for index, (animation, kind) in kinds.items():
         chosen = bits.get(animation, (0, 0))[0 if kind == QUATERNION else 1]
-        if chosen:
-            plan[id(accessors[index])] = (kind, chosen)
+        if chosen and kind == QUATERNION:
+            arm = reach.get(index, top.get(animation, 0.0))
+            plan[id(accessors[index])] = (kind, rotation_bits(chosen, arm, top.get(animation, 0.0)))
+        elif chosen:
+            plan[id(accessors[index])] = (kind, int(chosen))
     return plan
+
+
+def _output_arms(doc: dict[str, Any], arms: np.ndarray) -> dict[int, float]:
+    """Output accessor → the largest lever arm of the nodes its rotation channels turn."""
+    reach: dict[int, float] = {}
+    for animation in doc.get("animations", []):
+        samplers = animation.get("samplers", [])
+        for channel in animation.get("channels", []):
+            target = channel["target"]
+            if target.get("path") == "rotation" and isinstance(target.get("node"), int):
+                output = samplers[channel["sampler"]]["output"]
+                reach[output] = max(reach.get(output, 0.0), float(arms[target["node"]]))
+    return reach

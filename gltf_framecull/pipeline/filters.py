@@ -2,14 +2,17 @@
 the written file: the final measure of the pipeline decides, as it does for every output.
 
 After the frames are chosen and the lossless output measured, each animation's filter bits
-are searched on LEVELS, a ladder of (QUATERNION bits, EXPONENTIAL bits) from coarse to
-fine: every trial builds and measures the file with each animation still searched at the
-middle of its remaining levels, and an animation whose error stays within the bound moves
-down the ladder, one that exceeds it up. Animations are measured on their own, so they are
-searched together, in about log2(len(LEVELS)) trials. Each keeps the coarsest level that
-held (fewer bits: fewer bytes, the frames being the same), or no filter when none held;
-no frame is put back for a filter. The file is then built and measured once more, and kept
-if it is smaller than the file without filters.
+are searched on LEVELS, a ladder of (QUATERNION level, EXPONENTIAL bits) from coarse to
+fine, in quarter bits: the level is the bits of the rotation with the longest lever arm, and
+each other rotation output gets fewer by the log2 of how much shorter its arm is
+(gltf/filters.rotation_bits, the arms of plan/perchannel.lever_arms), so that their roundings
+move the vertices about equally. Every trial builds and measures the file with each
+animation still searched at the middle of its remaining levels, and an animation whose
+error stays within the bound moves down the ladder, one that exceeds it up. Animations are
+measured on their own, so they are searched together, in about log2(len(LEVELS)) trials.
+Each keeps the coarsest level that held (fewer bits: fewer bytes, the frames being the
+same), or no filter when none held; no frame is put back for a filter. The file is then
+built and measured once more, and kept if it is smaller than the file without filters.
 
 The ladder ties the two kinds' bits together, and translations often need far fewer
 mantissa bits than its pairing gives them. So once the pipeline has chosen its output
@@ -28,8 +31,10 @@ from typing import Any
 from ..gltf.compress import compression_for
 from ..gltf.filters import filter_kinds
 
-# (QUATERNION bits, EXPONENTIAL mantissa bits), coarse to fine
-LEVELS = ((8, 8), (9, 10), (10, 12), (11, 14), (12, 16), (13, 18), (14, 20), (16, 23))
+# (QUATERNION level, EXPONENTIAL mantissa bits), coarse to fine: the level in quarter bits up
+# to 16, then on to where every rotation whose arm is at least 1/256 of the longest has 16
+QUARTERS = tuple((8 + step / 4, min(8 + step // 2, 23)) for step in range(33))
+LEVELS = (*QUARTERS, (18.0, 23), (20.0, 23), (24.0, 23))
 
 
 def searches_filters(run: Any) -> bool:
@@ -45,6 +50,7 @@ def choose_filters(run: Any, build_and_measure: Callable[[Any], None]) -> None:
     base = run.compression
     if base is None or not searches_filters(run):
         return
+    run.compression = base = replace(base, arms=run.geometry.arms)
     animations = {animation for animation, _ in filter_kinds(run.built.asset.gltf).values()}
     ranges = {a: (0, len(LEVELS) - 1) for a in animations if _holds(run, a)}
     lossless = _snapshot(run)
