@@ -262,8 +262,9 @@ def test_each_rotation_gets_the_bits_of_its_lever_arm(
     synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Rotation outputs of different lever arms share one QUATERNION view, each with its own
-    K: per animation, the ⌊level + log2(arm / top)⌋ of one level of the ladder, the arms
-    those the run measured (plan/perchannel.lever_arms). The file holds the bound by the
+    K: per animation, the ⌊level + log2(arm / top)⌋ of one level, a quarter bit of the
+    ladder's span (the ladder's whole levels, refined by quarter bits), the arms those the
+    run measured (plan/perchannel.lever_arms). The file holds the bound by the
     reference's every-vertex measure and as three.js (its own MeshoptDecoder) poses it."""
     from gltf_framecull.pipeline import filters, steps
     from gltf_framecull.plan import perchannel
@@ -285,7 +286,7 @@ def test_each_rotation_gets_the_bits_of_its_lever_arm(
         top = max(reach.values())
         expected = [
             {o: min(max(math.floor(level + math.log2(r / top)), 4), 16) for o, r in reach.items()}
-            for level, _ in filters.LEVELS
+            for level in np.arange(8.0, filters.LEVELS[-1][0] + 0.125, 0.25)  # and refined
         ]
         assert {o: bits[o] for o in reach} in expected
     for animation in report.animations:
@@ -316,3 +317,69 @@ def test_bits_by_lever_arm_write_fewer_bytes_than_one_k(
     assert report.animation_bytes_after < uniform.animation_bytes_after
     for path in (out, flat):
         assert vertex_error(dancer, path, 0, per_interval=8) <= report.error_bound
+
+
+def test_levels_below_the_bisection_are_probed() -> None:
+    """The error is not monotone in the filter bits, so each animation of the chosen run
+    then tries the PROBES quarter levels below its own (not below 8) and keeps the coarsest
+    that holds, by hand: animation 0 at 12, the bound held at 11.5 and 10.75 (not at 11.75,
+    11.25, 11 and 10.5), ends at 10.75; animation 1 at 8.5, over at 8.25 and 8, stays at 8.5;
+    one build per step down (6), each animation at its next level down while it has one,
+    else at its best; the EXPONENTIAL bits kept."""
+    from types import SimpleNamespace
+
+    from gltf_framecull.gltf.compress import Compression
+    from gltf_framecull.pipeline import filters
+
+    assert filters.PROBES == 6
+    holding = {0: {11.5, 10.75}, 1: set()}
+    builds: list[dict] = []
+
+    def build_and_measure(run: SimpleNamespace, trial: bool = False) -> None:
+        assert trial
+        builds.append({a: level for a, (level, _) in run.compression.filters.items()})
+        run.errors = {
+            a: SimpleNamespace(maximum=0.5 if level in holding[a] else 2.0)
+            for a, (level, _) in run.compression.filters.items()
+        }
+
+    run = SimpleNamespace(compression=Compression("EXT", False, False), errors={}, bound=1.0)
+    found = filters._probe_below(run, {0: (12.0, 16), 1: (8.5, 9)}, build_and_measure)
+    assert found == {0: (10.75, 16), 1: (8.5, 9)}
+    assert builds == [
+        {0: 11.75, 1: 8.25},
+        {0: 11.5, 1: 8.0},
+        {0: 11.25, 1: 8.5},
+        {0: 11.0, 1: 8.5},
+        {0: 10.75, 1: 8.5},
+        {0: 10.5, 1: 8.5},
+    ]
+
+
+@pytest.mark.parametrize("fraction", [0.3, 0.9, 0.999, 1.001, 2.0])
+def test_a_trial_measure_answers_as_the_exact_one(
+    fraction: float, synthetic: Path, tmp_path: Path
+) -> None:
+    """The filter trials' measure (metrics.vertex_error with a limit): at every time, within
+    the limit exactly where the exact measure is, and the exact error wherever that is over
+    it, on a filtered file (its keys posed both renormalized and as three.js does)."""
+    from gltf_framecull import read_asset
+    from gltf_framecull.anim.pose import world_matrices
+    from gltf_framecull.anim.stack import rest_transforms
+    from gltf_framecull.gltf.scene import node_parents
+    from gltf_framecull.measure.metrics import vertex_error as measured
+    from gltf_framecull.measure.probes import build_probes, model_size
+
+    source, out = synthetic / "multi.glb", tmp_path / "filtered.glb"
+    cull(source, out, compress="meshopt")
+    original, result = read_asset(source), read_asset(out)
+    rest = world_matrices(original, rest_transforms(original.gltf), node_parents(original))[0]
+    probes = build_probes(original, rest, model_size(original, rest))
+    for animation in range(len(original.gltf["animations"])):
+        exact = measured(original, result, animation, probes)
+        limit = fraction * exact.maximum
+        trial = measured(original, result, animation, probes, limit)
+        np.testing.assert_array_equal(trial.per_time <= limit, exact.per_time <= limit)
+        over = exact.per_time > limit
+        np.testing.assert_allclose(trial.per_time[over], exact.per_time[over], rtol=1e-12)
+        assert (trial.maximum <= limit) == (exact.maximum <= limit)

@@ -276,7 +276,11 @@ def pose_errors(
 
 
 def vertex_error(
-    original: Asset, result: Asset, animation_index: int, probes: Probes
+    original: Asset,
+    result: Asset,
+    animation_index: int,
+    probes: Probes,
+    limit: float | None = None,
 ) -> PointError:
     """Largest probe error (every vertex through its hull points, virtual points) between
     the two files, at every frame of the original and the times between frames, and the
@@ -287,7 +291,9 @@ def vertex_error(
     Both sides pose the same `probes`, built from the original (its vertices, skin
     influences, inverse bind matrices and morph offsets); the result gives only its nodes
     and its animation. This is the animation's error alone: a result whose meshes were
-    decimated is measured on the original's geometry, as the selection was."""
+    decimated is measured on the original's geometry, as the selection was. With `limit`
+    (scene units), a time within it may report a looser bound ≤ limit (pose_errors'
+    pass_fail): for callers that only ask whether the animation is within the limit."""
     times = evaluation_times(original, animation_index)
     per_time = np.zeros(times.size)
     sides = [
@@ -311,7 +317,8 @@ def vertex_error(
             elif reference is None or differ[0]:
                 reference = _pose_at(sides[0], t, renormalize)
             posed = _pose_at(sides[1], t, renormalize)
-            worst = np.maximum(worst, pose_errors(sides[0].bones, reference, posed))
+            error = pose_errors(sides[0].bones, reference, posed, limit, None, limit is not None)
+            worst = np.maximum(worst, error)
             if reference.joints.shape[1]:
                 moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
                 joint = max(joint, float(moved.max()))

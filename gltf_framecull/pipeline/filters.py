@@ -26,15 +26,22 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import Any, Protocol
 
 from ..gltf.compress import compression_for
 from ..gltf.filters import filter_kinds
 
-# (QUATERNION level, EXPONENTIAL mantissa bits), coarse to fine: the level in quarter bits up
-# to 16, then on to where every rotation whose arm is at least 1/256 of the longest has 16
-QUARTERS = tuple((8 + step / 4, min(8 + step // 2, 23)) for step in range(33))
-LEVELS = (*QUARTERS, (18.0, 23), (20.0, 23), (24.0, 23))
+# (QUATERNION level, EXPONENTIAL mantissa bits), coarse to fine: whole levels to 16, then on
+# to where every rotation whose arm is at least 1/256 of the longest has 16 bits
+LEVELS = tuple((float(q), min(2 * q - 8, 23)) for q in (*range(8, 17), 18, 20, 24))
+PROBES = 6  # quarter levels tried below the chosen run's (refine_levels)
+
+
+class BuildAndMeasure(Protocol):
+    """steps._build_and_measure: build `run` and measure it; a `trial` only as far as
+    whether each animation holds the bound."""
+
+    def __call__(self, run: Any, trial: bool = False) -> None: ...
 
 
 def searches_filters(run: Any) -> bool:
@@ -44,7 +51,7 @@ def searches_filters(run: Any) -> bool:
     return compressed and run.bound is not None and not run.options.no_quantize
 
 
-def choose_filters(run: Any, build_and_measure: Callable[[Any], None]) -> None:
+def choose_filters(run: Any, build_and_measure: BuildAndMeasure) -> None:
     """Search the filter bits of `run` (a steps.Run, built and measured without filters)
     and leave it built and measured with the bits chosen (only where `searches_filters`)."""
     base = run.compression
@@ -58,7 +65,42 @@ def choose_filters(run: Any, build_and_measure: Callable[[Any], None]) -> None:
     _finish(run, base, chosen, lossless, build_and_measure)
 
 
-def refine_exponents(run: Any, build_and_measure: Callable[[Any], None]) -> None:
+def refine_levels(run: Any, build_and_measure: BuildAndMeasure) -> None:
+    """Lower each filtered animation's QUATERNION level of `run` (built and measured with
+    the levels `choose_filters` chose) by quarter bits (`_probe_below`), its EXPONENTIAL
+    bits kept; the result kept when every animation holds the bound and the file is
+    smaller, else `run` is left as it was."""
+    if run.compression is None or not run.compression.filters or not searches_filters(run):
+        return
+    start, before = dict(run.compression.filters), _snapshot(run)
+    _keep_if_smaller(run, start, _probe_below(run, start, build_and_measure), before,
+                     build_and_measure)  # fmt: skip
+
+
+def _probe_below(
+    run: Any, start: dict[int, tuple[float, int]], build_and_measure: BuildAndMeasure
+) -> dict[int, tuple[float, int]]:
+    """Each animation's level of `start` replaced by the coarsest of the PROBES quarter
+    levels below it (not below LEVELS' first) that holds the bound: the error is not
+    monotone in the bits (the roundings of the filtered keys add to or cancel the
+    interpolation's error), so a level between the bisection's whole levels, or below
+    one that failed, may hold. One trial per step down, every animation probed at once."""
+    best = dict(start)
+    for step in range(1, PROBES + 1):
+        trial = {
+            a: (level - step / 4, exponent)
+            for a, (level, exponent) in start.items()
+            if level - step / 4 >= LEVELS[0][0]
+        }
+        if not trial:
+            break
+        run.compression = replace(run.compression, filters={**best, **trial})
+        build_and_measure(run, trial=True)
+        best.update({a: bits for a, bits in trial.items() if _holds(run, a)})
+    return best
+
+
+def refine_exponents(run: Any, build_and_measure: BuildAndMeasure) -> None:
     """Lower each filtered animation's EXPONENTIAL bits of `run` (built and measured with
     the bits `choose_filters` chose) on their own, its QUATERNION bits kept; the result kept
     when every refined animation holds the bound and the file is smaller, else `run` is
@@ -68,8 +110,16 @@ def refine_exponents(run: Any, build_and_measure: Callable[[Any], None]) -> None
     start, before = dict(run.compression.filters), _snapshot(run)
     ranges = {a: (1, bits[1] - 1) for a, bits in start.items() if bits[1] > 1}
     lowered = _bisect(run, ranges, lambda a, bits: (start[a][0], bits), start, build_and_measure)
-    refined = {**start, **lowered}
-    if lowered:
+    _keep_if_smaller(run, start, {**start, **lowered}, before, build_and_measure)
+
+
+def _keep_if_smaller(
+    run: Any, start: dict, refined: dict, before: dict, build_and_measure: BuildAndMeasure
+) -> None:
+    """Leave `run` built and measured with the `refined` filters when they differ from
+    `start`, every animation holds the bound and the file is smaller than `before` (a
+    `_snapshot`); else as it was, with `start`."""
+    if refined != start:
         run.compression = replace(run.compression, filters=refined)
         build_and_measure(run)
         if all(_holds(run, a) for a in refined) and len(run.glb) < len(before["glb"]):
@@ -82,9 +132,9 @@ def refine_exponents(run: Any, build_and_measure: Callable[[Any], None]) -> None
 def _bisect(
     run: Any,
     ranges: dict[int, tuple[int, int]],
-    bits: Callable[[int, int], tuple[int, int]],
+    bits: Callable[[int, int], tuple[float, int]],
     fixed: dict[int, tuple[int, int]],
-    build_and_measure: Callable[[Any], None],
+    build_and_measure: BuildAndMeasure,
 ) -> dict[int, tuple[int, int]]:
     """{animation: bits(animation, k)} for the smallest k of each animation's (low, high)
     range whose filter bits hold the bound (none: left out), every animation searched at the
@@ -95,7 +145,7 @@ def _bisect(
     while ranges:
         trial = {a: bits(a, (low + high) // 2) for a, (low, high) in ranges.items()}
         run.compression = replace(run.compression, filters={**fixed, **held, **trial})
-        build_and_measure(run)
+        build_and_measure(run, trial=True)
         for animation, (low, high) in list(ranges.items()):
             middle = (low + high) // 2
             if _holds(run, animation):
@@ -108,7 +158,9 @@ def _bisect(
     return held
 
 
-def _finish(run: Any, base: Any, chosen: dict, lossless: dict, build_and_measure: Any) -> None:
+def _finish(
+    run: Any, base: Any, chosen: dict, lossless: dict, build_and_measure: BuildAndMeasure
+) -> None:
     """Build and measure with the `chosen` bits; an animation over the bound after all (not
     expected: each is measured on its own) loses its filters. No bits, or a file no smaller
     than without filters (keys too few to pay for their views): the lossless run."""

@@ -42,7 +42,7 @@ from ..plan.state import (
 )
 from ..results import AnimationReport, AnimationStatus, Report
 from .build import Built, build
-from .filters import choose_filters, refine_exponents, searches_filters
+from .filters import choose_filters, refine_exponents, refine_levels, searches_filters
 from .magnitude import check_measurable
 from .passthrough import input_bytes
 
@@ -196,7 +196,8 @@ def plan_and_measure(run: Run) -> Run:
     keys (by their uncompressed bytes), once more with those on shared frames, which often
     compress smaller (one input and one filtered view per path). The run of the smallest
     GLB is returned (each measured within the bound by its own final measure), its
-    EXPONENTIAL filter bits lowered on their own where that holds (`refine_exponents`)."""
+    QUATERNION levels lowered by quarter bits (`refine_levels`), then its EXPONENTIAL
+    filter bits on their own (`refine_exponents`), where that holds and writes less."""
     best: Run | None = None
     filtered = searches_filters(run)
     for share in FRAME_SHARES if filtered else (1.0,):
@@ -211,6 +212,7 @@ def plan_and_measure(run: Run) -> Run:
             if best is None or len(each.glb) < len(best.glb):
                 best = each
     if filtered:
+        refine_levels(best, _build_and_measure)
         refine_exponents(best, _build_and_measure)
     return best
 
@@ -254,9 +256,11 @@ def decimate(run: Run) -> None:
     )
 
 
-def _build_and_measure(run: Run) -> None:
+def _build_and_measure(run: Run, trial: bool = False) -> None:
     """Build the output, stamp its record, serialize it once as GLB and measure what a
-    reader of those bytes sees against the original."""
+    reader of those bytes sees against the original; for a `trial` (of filter bits), each
+    animation's error only as far as whether it is within the bound (vertex_error's
+    `limit`): a trial's errors are never reported."""
     run.built = build(run.original, run.plans, run.options.bounded, run.decimation, run.compression)
     with decoded_once(run.built.asset):  # samplers share their key times: each read once
         run.stamp_warning = stamp(run.built.asset, run.settings)
@@ -271,7 +275,8 @@ def _build_and_measure(run: Run) -> None:
     with decoded_once(run.readback):
 
         def measured(index: int) -> PointError:
-            return vertex_error(run.original, run.readback, index, probes)
+            limit = run.bound if trial else None
+            return vertex_error(run.original, run.readback, index, probes, limit)
 
         indices = [p.index for p in run.plans]
         keys = [sum(input_counts(run.original.gltf, i)) for i in indices]
