@@ -335,12 +335,12 @@ def test_levels_below_the_bisection_are_probed() -> None:
     holding = {0: {11.5, 10.75}, 1: set()}
     builds: list[dict] = []
 
-    def build_and_measure(run: SimpleNamespace, trial: bool = False) -> None:
-        assert trial
+    def build_and_measure(run: SimpleNamespace, trial: set[int]) -> None:
         builds.append({a: level for a, (level, _) in run.compression.filters.items()})
         run.errors = {
             a: SimpleNamespace(maximum=0.5 if level in holding[a] else 2.0)
             for a, (level, _) in run.compression.filters.items()
+            if a in trial  # a trial measures only the animations it names
         }
 
     run = SimpleNamespace(compression=Compression("EXT", False, False), errors={}, bound=1.0)

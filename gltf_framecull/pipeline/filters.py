@@ -24,7 +24,7 @@ smaller.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import replace
 from typing import Any, Protocol
 
@@ -38,10 +38,10 @@ PROBES = 6  # quarter levels tried below the chosen run's (refine_levels)
 
 
 class BuildAndMeasure(Protocol):
-    """steps._build_and_measure: build `run` and measure it; a `trial` only as far as
-    whether each animation holds the bound."""
+    """steps._build_and_measure: build `run` and measure it; for a `trial`, only the
+    animations it names, and only as far as whether each holds the bound."""
 
-    def __call__(self, run: Any, trial: bool = False) -> None: ...
+    def __call__(self, run: Any, trial: Collection[int] = ()) -> None: ...
 
 
 def searches_filters(run: Any) -> bool:
@@ -95,7 +95,7 @@ def _probe_below(
         if not trial:
             break
         run.compression = replace(run.compression, filters={**best, **trial})
-        build_and_measure(run, trial=True)
+        build_and_measure(run, trial=set(trial))
         best.update({a: bits for a, bits in trial.items() if _holds(run, a)})
     return best
 
@@ -145,7 +145,7 @@ def _bisect(
     while ranges:
         trial = {a: bits(a, (low + high) // 2) for a, (low, high) in ranges.items()}
         run.compression = replace(run.compression, filters={**fixed, **held, **trial})
-        build_and_measure(run, trial=True)
+        build_and_measure(run, trial=set(trial))
         for animation, (low, high) in list(ranges.items()):
             middle = (low + high) // 2
             if _holds(run, animation):

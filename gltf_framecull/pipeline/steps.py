@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from contextlib import suppress
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
@@ -256,11 +256,11 @@ def decimate(run: Run) -> None:
     )
 
 
-def _build_and_measure(run: Run, trial: bool = False) -> None:
+def _build_and_measure(run: Run, trial: Collection[int] = ()) -> None:
     """Build the output, stamp its record, serialize it once as GLB and measure what a
-    reader of those bytes sees against the original; for a `trial` (of filter bits), each
-    animation's error only as far as whether it is within the bound (vertex_error's
-    `limit`): a trial's errors are never reported."""
+    reader of those bytes sees against the original; for a `trial` of filter bits, only the
+    animations it names, each only as far as whether it is within the bound
+    (vertex_error's `limit`): a trial's errors are never reported."""
     run.built = build(run.original, run.plans, run.options.bounded, run.decimation, run.compression)
     with decoded_once(run.built.asset):  # samplers share their key times: each read once
         run.stamp_warning = stamp(run.built.asset, run.settings)
@@ -278,7 +278,7 @@ def _build_and_measure(run: Run, trial: bool = False) -> None:
             limit = run.bound if trial else None
             return vertex_error(run.original, run.readback, index, probes, limit)
 
-        indices = [p.index for p in run.plans]
+        indices = [p.index for p in run.plans if not trial or p.index in trial]
         keys = [sum(input_counts(run.original.gltf, i)) for i in indices]
         with spread(measured, indices, sum(keys) >= FORK_MIN_KEYS, keys) as result:
             run.errors = {i: result(i) for i in indices}
