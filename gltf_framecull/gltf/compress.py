@@ -182,16 +182,25 @@ def _filter_groups(entries: list[list[Any]], plan: dict[int, Any], name: str) ->
     (size, filter) and their bytes the decoded ones, for every such group that
     compresses to fewer bytes than it holds (JSON counted). Returns each filtered group's
     filter input."""
+    batches: dict[tuple[int, str, int], list[list[Any]]] = defaultdict(list)
+    for entry in entries:
+        accessor, size, _ = entry
+        if size and id(accessor) in plan:
+            batches[(size, *plan[id(accessor)])].append(entry)
+    sides: dict[int, tuple[bytes, bytes]] = {}  # id(entry) → (filter input, decoded bytes)
+    for (size, kind, bits), members in batches.items():  # one filter call per batch
+        raw, values = filtered(b"".join(e[2] for e in members), size, kind, bits)
+        start = 0
+        for entry in members:
+            end = start + len(entry[2])
+            sides[id(entry)] = raw[start:end], values[start:end]
+            start = end
     inputs: dict[Any, bytearray] = defaultdict(bytearray)
     decoded: dict[Any, list[tuple[list[Any], bytes]]] = defaultdict(list)
-    for entry in entries:
-        accessor, size, data = entry
-        if size and id(accessor) in plan:
-            kind, bits = plan[id(accessor)]
-            key = (size, kind)  # one view per filter: each element holds its own bits
-            raw, values = filtered(data, accessor, kind, bits)
-            inputs[key] += raw
-            decoded[key].append((entry, values))
+    for entry in (e for e in entries if id(e) in sides):  # in the order they are placed
+        key = (entry[1], plan[id(entry[0])][0])  # one view per filter: each element its bits
+        inputs[key] += sides[id(entry)][0]
+        decoded[key].append((entry, sides[id(entry)][1]))
     for key, members in decoded.items():
         payload = _attributes(bytes(inputs[key]), key[0], name)
         if len(payload) + VIEW_COST + 2 * _cost(name, {}) >= len(inputs[key]):

@@ -56,12 +56,14 @@ def _kind(accessor: dict[str, Any], path: str | None, sampler: dict[str, Any]) -
     return None
 
 
-def filtered(stored: bytes, accessor: dict[str, Any], kind: str, bits: int) -> tuple[bytes, bytes]:
-    """(filter input, decoded bytes) of an accessor's packed `stored` bytes under filter
-    `kind` with `bits`: the decoded bytes are meshoptimizer's own decoding of the input."""
+def filtered(stored: bytes, size: int, kind: str, bits: int) -> tuple[bytes, bytes]:
+    """(filter input, decoded bytes) of packed `stored` elements of `size` bytes under
+    filter `kind` with `bits`: the decoded bytes are meshoptimizer's own decoding of the
+    input. Each element is filtered on its own, so the elements of many accessors can be
+    filtered in one call and cut apart after."""
     import meshopt as codec  # meshoptimizer's own filters and codec, loaded only to compress
 
-    count = accessor["count"]
+    count = len(stored) // size
     if kind == QUATERNION:
         values = np.frombuffer(stored, "<i2").reshape(count, 4) / 32767.0
         values /= np.maximum(np.linalg.norm(values, axis=1, keepdims=True), 1e-12)
