@@ -262,9 +262,9 @@ def test_each_rotation_gets_the_bits_of_its_lever_arm(
     synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Rotation outputs of different lever arms share one QUATERNION view, each with its own
-    K: per animation, the ⌊level + log2(arm / top)⌋ of one level, a quarter bit of the
-    ladder's span (the ladder's whole levels, refined by quarter bits), the arms those the
-    run measured (plan/perchannel.lever_arms). The file holds the bound by the
+    K: per animation, the ⌊level + log2(arm / top)⌋ of one level, a multiple of a quarter
+    bit (the ladder's whole levels, refined by quarter bits), the arms those the run
+    measured (plan/perchannel.lever_arms). The file holds the bound by the
     reference's every-vertex measure and as three.js (its own MeshoptDecoder) poses it."""
     from gltf_framecull.pipeline import filters, steps
     from gltf_framecull.plan import perchannel

@@ -3,16 +3,21 @@ the written file: the final measure of the pipeline decides, as it does for ever
 
 After the frames are chosen and the lossless output measured, each animation's filter bits
 are searched on LEVELS, a ladder of (QUATERNION level, EXPONENTIAL bits) from coarse to
-fine, in quarter bits: the level is the bits of the rotation with the longest lever arm, and
-each other rotation output gets fewer by the log2 of how much shorter its arm is
+fine: the level is the bits of the rotation with the longest lever arm, and each other
+rotation output gets fewer by the log2 of how much shorter its arm is
 (gltf/filters.rotation_bits, the arms of plan/perchannel.lever_arms), so that their roundings
-move the vertices about equally. Every trial builds and measures the file with each
-animation still searched at the middle of its remaining levels, and an animation whose
-error stays within the bound moves down the ladder, one that exceeds it up. Animations are
-measured on their own, so they are searched together, in about log2(len(LEVELS)) trials.
-Each keeps the coarsest level that held (fewer bits: fewer bytes, the frames being the
-same), or no filter when none held; no frame is put back for a filter. The file is then
-built and measured once more, and kept if it is smaller than the file without filters.
+move the vertices about equally. Every trial builds the file with each animation still
+searched at the middle of its remaining levels and measures those animations, only as far
+as whether each is within the bound; one whose error stays within it moves down the
+ladder, one that exceeds it up. Animations are measured on their own, so they are searched
+together, in about log2(len(LEVELS)) trials. Each keeps the coarsest level that held
+(fewer bits: fewer bytes, the frames being the same), or no filter when none held; no
+frame is put back for a filter. The file is then built and measured once more, in full,
+and kept if it is smaller than the file without filters.
+
+The error is not monotone in the bits, so once the pipeline has chosen its output
+(`refine_levels`, on that run only), each animation also tries the PROBES quarter levels
+below its own, and keeps the coarsest that held.
 
 The ladder ties the two kinds' bits together, and translations often need far fewer
 mantissa bits than its pairing gives them. So once the pipeline has chosen its output
@@ -73,8 +78,8 @@ def refine_levels(run: Any, build_and_measure: BuildAndMeasure) -> None:
     if run.compression is None or not run.compression.filters or not searches_filters(run):
         return
     start, before = dict(run.compression.filters), _snapshot(run)
-    _keep_if_smaller(run, start, _probe_below(run, start, build_and_measure), before,
-                     build_and_measure)  # fmt: skip
+    lowered = _probe_below(run, start, build_and_measure)
+    _keep_if_smaller(run, start, lowered, before, build_and_measure)
 
 
 def _probe_below(
@@ -133,14 +138,14 @@ def _bisect(
     run: Any,
     ranges: dict[int, tuple[int, int]],
     bits: Callable[[int, int], tuple[float, int]],
-    fixed: dict[int, tuple[int, int]],
+    fixed: dict[int, tuple[float, int]],
     build_and_measure: BuildAndMeasure,
-) -> dict[int, tuple[int, int]]:
+) -> dict[int, tuple[float, int]]:
     """{animation: bits(animation, k)} for the smallest k of each animation's (low, high)
     range whose filter bits hold the bound (none: left out), every animation searched at the
     middle of its range in the same trial (they are measured on their own); the animations
     not searched keep `fixed`. Leaves `run` built and measured at the last trial."""
-    held: dict[int, tuple[int, int]] = {}
+    held: dict[int, tuple[float, int]] = {}
     ranges = dict(ranges)
     while ranges:
         trial = {a: bits(a, (low + high) // 2) for a, (low, high) in ranges.items()}
