@@ -246,7 +246,8 @@ def quaternion_bits(path: Path) -> dict[int, int]:
 def test_rotation_bits_follow_the_lever_arm() -> None:
     """K = ⌊level + log2(arm / top)⌋ within 4..16, by hand: the longest arm gets the level's
     whole bits, half the arm one bit fewer, a third 12 − 1.585 → 10; a half level moves the
-    rounding (12.5 and a third: 10.9 → 10, 12.5 and two thirds: 11.9 → 11); no arm: 4."""
+    rounding (12.5 and a third: 10.9 → 10, 12.5 and two thirds: 11.9 → 11); no arm: 4;
+    an arm or a longest arm that is not a number: the whole level."""
     from gltf_framecull.gltf.filters import rotation_bits
 
     assert rotation_bits(12, 2.0, 2.0) == 12
@@ -256,6 +257,8 @@ def test_rotation_bits_follow_the_lever_arm() -> None:
     assert rotation_bits(12.5, 2.0, 3.0) == 11
     assert rotation_bits(8, 1e-6, 3.0) == rotation_bits(8, 0.0, 3.0) == 4
     assert rotation_bits(16.5, 3.0, 3.0) == 16 and rotation_bits(9.75, 0.0, 0.0) == 9
+    assert rotation_bits(12, math.nan, 3.0) == rotation_bits(12, 1.0, math.nan) == 12
+    assert rotation_bits(12, 1.0, math.inf) == 4  # (the measure judges; no math error)
 
 
 def test_each_rotation_gets_the_bits_of_its_lever_arm(

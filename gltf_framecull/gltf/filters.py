@@ -86,11 +86,12 @@ def rotation_bits(level: float, arm: float, top: float) -> int:
     that minimizes the bits for a sum of such errors), instead of the short arms' rotations
     being stored as finely as the longest's. The final measure of the written file judges
     the result, as for every other bit."""
-    if top <= 0.0 or arm >= top:
+    if not (top > 0.0 and arm < top):  # the longest arm, or no arm to compare (NaN too)
         return int(min(max(math.floor(level), 4), 16))
-    if arm <= 0.0:
+    ratio = arm / top
+    if not ratio > 0.0:  # no arm, or none next to an unbounded one
         return 4
-    return int(min(max(math.floor(level + math.log2(arm / top)), 4), 16))
+    return int(min(max(math.floor(level + math.log2(ratio)), 4), 16))
 
 
 def filter_plan(
