@@ -152,9 +152,9 @@ def spreads(count: int, pays: bool, take_back: bool = False) -> bool:
     (for a caller that prepares differently when it will, and then passes this answer to
     `spread` as `pays`: a core may come free in between); `on_threads` adds threads under
     the same conditions. `take_back`: where it would fork but for the cores lent to `ahead`
-    copies, those are asked to yield them once they have
-    emitted a value (`Ahead.yield_core`), for the spreads that follow: the first value is
-    what their callers wait for, later ones are guesses, and this process's work is not."""
+    copies, those are asked to yield them once they have emitted a value
+    (`Ahead.yield_core`), for the spreads that follow: the first value is what their
+    callers wait for, later ones are guesses, and this process's work is not."""
     forks = pays and min(_free_cores(), count) >= 2 and _forkable()
     if take_back and not forks and pays and min(cores(), count) >= 2 and _forkable():
         for copy in _ahead:

@@ -9,10 +9,10 @@ profile of long clips put first.
   asked of each row (anim/pose.stacked_pose): the same bits as `trs` then `compose`;
 - `rebuild_rows`: sampler values at evaluation rows rebuilt from kept frames, slerp and
   lerp (measure/evaluator.AnimationEvaluator.reconstruct: eq. 3 of the paper);
-- `slerp_threejs`: the slerp of three.js's `Quaternion.slerpFlat` (anim/quaternion.py);
-- `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp), and
-  of key sequences at many rows, each key normalized and each interval's arc taken once
-  (anim/sample._slerp_keys): the same bits either way;
+- `slerp_pairs`, `slerp_keys`: slerp of pairs of quaternions (anim/quaternion.slerp; also
+  as three.js's `Quaternion.slerpFlat` plays them), and of key sequences at many rows, each
+  key normalized and each interval's arc taken once (anim/sample._slerp_keys): the same
+  bits either way;
 - `curve_errors`: one channel's error where its keys are rebuilt between kept keys
   (plan/perchannel.Curves), the interpolation and the channel's measure in one pass;
 - `squared_reach`: the largest |D x|² of each bone over a few columns x (measure/bones.py);
@@ -160,12 +160,15 @@ def squared_reach(
 PAIRS_AS_GIVEN, PAIRS_NORMALIZED, PAIRS_AS_THREEJS = 0, 1, 2  # slerp_pairs' modes (_kernels.c)
 
 
-def slerp_pairs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool) -> np.ndarray:
+def slerp_pairs(
+    q0: np.ndarray, q1: np.ndarray, u: np.ndarray, normalize: bool, threejs: bool = False
+) -> np.ndarray:
     """[M, 4] slerp of quaternions q0, q1 [M, 4] at fractions u [M] along the shorter arc,
     each quaternion divided by its length first when `normalize` (zero stays zero); below
-    an arc sine of 1e-6 the normalized lerp."""
+    an arc sine of 1e-6 the normalized lerp. `threejs`: as three.js's `slerpFlat` plays
+    them instead (anim/quaternion.slerp_as_threejs; `normalize` is then not read)."""
     out = np.empty((q0.shape[0], 4))
-    mode = PAIRS_NORMALIZED if normalize else PAIRS_AS_GIVEN
+    mode = PAIRS_AS_THREEJS if threejs else PAIRS_NORMALIZED if normalize else PAIRS_AS_GIVEN
     _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, mode)
     return out
 
@@ -195,14 +198,6 @@ def rebuild_rows(
         rotation.shape[0], rotation.shape[1], other.shape[1], key_rotation.shape[0],
         slots.size, columns.size,
     )
-    return out
-
-
-def slerp_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """[M, 4] quaternions q0, q1 [M, 4] at fractions u [M] as three.js's `slerpFlat` plays
-    them (anim/quaternion.slerp_as_threejs)."""
-    out = np.empty((q0.shape[0], 4))
-    _slerp_pairs(_flat(q0), _flat(q1), _flat(u), out, PAIRS_AS_THREEJS)
     return out
 
 

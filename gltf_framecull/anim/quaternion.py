@@ -5,8 +5,6 @@ sequence (rotation matrices: `kernels.trs`). Batched over leading axes; plain nu
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from .. import kernels
@@ -41,35 +39,18 @@ def slerp(
     into linear interpolation (then normalized). renormalize=False: as three.js plays them
     (`slerp_as_threejs`). A compiled loop: `kernels.slerp_pairs`.
     """
-    if not renormalize:
-        return slerp_as_threejs(q0, q1, u)
     shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u))
-    flat = _flattened(shape)
-    pairs = kernels.slerp_pairs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()), not unit)
+    q0, q1 = (np.broadcast_to(q, (*shape, 4)).reshape(-1, 4) for q in (q0, q1))
+    u = np.broadcast_to(u, shape).reshape(-1)
+    pairs = kernels.slerp_pairs(q0, q1, u, normalize=not unit, threejs=not renormalize)
     return pairs.reshape(*shape, 4)
-
-
-def _flattened(shape: tuple[int, ...]) -> Callable[[np.ndarray, tuple[int, ...]], np.ndarray]:
-    """A function that broadcasts values to `shape` + their own trailing `width` and
-    flattens the leading axes: [prod(shape), *width]."""
-
-    def flat(values: np.ndarray, width: tuple[int, ...]) -> np.ndarray:
-        if np.shape(values) != (*shape, *width):
-            values = np.broadcast_to(values, (*shape, *width))
-        return np.reshape(values, (-1, *width))
-
-    return flat
 
 
 def slerp_as_threejs(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     """three.js's `Quaternion.slerpFlat` [..., 4]: the keys as stored, not normalized; the
     angle from their raw dot product; below 0.9995 a slerp that keeps their length, above
-    it a normalized lerp; equal keys are returned as they are (a compiled loop:
-    `kernels.slerp_threejs`)."""
-    shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], np.shape(u))
-    flat = _flattened(shape)
-    pairs = kernels.slerp_threejs(flat(q0, (4,)), flat(q1, (4,)), flat(u, ()))
-    return pairs.reshape(*shape, 4)
+    it a normalized lerp; equal keys are returned as they are."""
+    return slerp(q0, q1, u, renormalize=False)
 
 
 def angle_between(a: np.ndarray, b: np.ndarray, unit: bool = False) -> np.ndarray:

@@ -70,10 +70,9 @@ class Posed:
     points: np.ndarray
     joints: np.ndarray
 
-    def take(self, rows: np.ndarray | slice, joints: bool = True) -> Posed:
-        """The poses at some rows (joints=False: without the tracked joints)."""
-        tracked = self.joints[rows] if joints else self.joints[:0]
-        return Posed(self.bones[rows], self.points[rows], tracked)
+    def take(self, rows: np.ndarray | slice) -> Posed:
+        """The poses at some rows."""
+        return Posed(self.bones[rows], self.points[rows], self.joints[rows])
 
 
 def evaluation_times(asset: Asset, animation_index: int) -> np.ndarray:
@@ -218,7 +217,7 @@ class Poser:
 
         def fill(index: int) -> None:
             part = parts[index]
-            into = Posed(whole.bones[part], whole.points[part], whole.joints[part])
+            into = whole.take(part)
             self.pose(values.take(part), renormalize, into=into)
 
         on_threads(fill, len(parts), pays=True)
