@@ -366,7 +366,8 @@ def vertex_positions(
                 result.append(homogeneous @ world[index][:, :3, :].transpose(0, 2, 1))
                 continue
             skin = gltf.skins[node.skin]
-            ibm = ref.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+            columns = ref.accessor(skin.inverseBindMatrices)[: len(skin.joints)]  # may hold more
+            ibm = columns.reshape(-1, 4, 4).transpose(0, 2, 1)
             joint_matrices = np.stack([world[j] for j in skin.joints], axis=1) @ ibm  # [T, J]
             # Σ_k w_k J_k v = (Σ_k w_k J_k) v: each vertex's summed weight of each joint [V, J]
             influence = np.zeros((base.shape[0], len(skin.joints)))

@@ -9,6 +9,8 @@ bound, and written with no validator error the input did not have.
 - `normalized: true` on a FLOAT animation output, which the spec forbids and runtimes
   ignore: read as the floats it holds, and not written back;
 - a CUBICSPLINE rotation that passes through the zero quaternion: the identity there;
+- a skin whose inverseBindMatrices accessor holds more matrices than the skin has joints
+  (the spec asks for at least as many): the extra ones are no joint's;
 - hierarchies thousands of nodes deep and skins of tens of thousands of joints: composed
   and skinned in bounded time and memory, the same numbers.
 """
@@ -22,7 +24,7 @@ import numpy as np
 import pytest
 from conftest import assert_valid_output
 from reference import vertex_error
-from strict_cases import edited, edited_floats, glb_parts
+from strict_cases import edited, edited_floats, glb_parts, write_glb
 
 from gltf_framecull import cull
 from gltf_framecull.anim.sample import Sampler, sample
@@ -74,6 +76,30 @@ def test_normalized_flag_on_float_keys(synthetic: Path, tmp_path: Path) -> None:
     written, _ = glb_parts(out)
     flagged = [a for a in written["accessors"] if a.get("normalized")]
     assert all(a["componentType"] in (5120, 5121, 5122, 5123) for a in flagged), flagged
+
+
+def test_more_inverse_bind_matrices_than_joints(synthetic: Path, tmp_path: Path) -> None:
+    """The skin's 5 matrices followed by a sixth, all zero (singular, not finite once
+    inverted): the same file as with exactly 5, measured with the same errors."""
+    doc, binary = glb_parts(synthetic / "chain.glb")
+    (skin,) = doc["skins"]
+    matrices = doc["accessors"][skin["inverseBindMatrices"]]
+    assert matrices["count"] == len(skin["joints"]) == 5
+    view = doc["bufferViews"][matrices["bufferView"]]
+    start = view.get("byteOffset", 0) + matrices.get("byteOffset", 0)
+    padded = binary + b"\0" * (-len(binary) % 4)
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(padded), "byteLength": 6 * 64})
+    doc["buffers"][0]["byteLength"] = len(padded) + 6 * 64
+    matrices.update(bufferView=len(doc["bufferViews"]) - 1, count=6, byteOffset=0)
+    extended = padded + binary[start : start + 5 * 64] + bytes(64)
+    source = write_glb(tmp_path / "in.glb", doc, extended)
+    _processed(source, tmp_path / "out.glb")
+    plain = cull(synthetic / "chain.glb", tmp_path / "plain.glb")
+    extra = cull(source, tmp_path / "again.glb")
+    assert [a.max_vertex_error for a in extra.animations] == [
+        a.max_vertex_error for a in plain.animations
+    ]
+    assert extra.model_size == plain.model_size
 
 
 def test_spline_rotation_through_zero_plays_the_identity() -> None:

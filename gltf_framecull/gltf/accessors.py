@@ -5,6 +5,7 @@ The one accessor decoder of the project: every stage reads accessor data through
 matrix column padding, sparse accessors, accessors without a bufferView (zeros), and
 compressed data: meshopt bufferViews (meshopt.py) and Draco primitives (draco.py) are read
 decoded.
+`read_inverse_binds` is the one reader of a skin's matrices.
 The one accessor writer is `AccessorWriter` (new animation samplers and new mesh geometry).
 """
 
@@ -113,6 +114,17 @@ def read_accessor(asset: Asset, index: int, *, raw: bool = False) -> np.ndarray:
         cache[key] = _decode(asset, index, raw)
         cache[key].setflags(write=False)
     return cache[key]
+
+
+def read_inverse_binds(asset: Asset, skin: dict[str, Any]) -> np.ndarray:
+    """The inverse bind matrices of `skin`, one per joint: [J, 4, 4] float64, row-major
+    (identity when the skin has none). The accessor may hold more matrices than the skin
+    has joints (glTF 2.0 §5.28: at least as many); the extra ones are not the skin's."""
+    count = len(skin["joints"])
+    if "inverseBindMatrices" not in skin:
+        return np.tile(np.eye(4), (count, 1, 1))
+    columns = read_accessor(asset, skin["inverseBindMatrices"])[:count].reshape(count, 4, 4)
+    return np.transpose(columns, (0, 2, 1))  # column-major → rows
 
 
 def _decode(asset: Asset, index: int, raw: bool) -> np.ndarray:

@@ -148,11 +148,10 @@ def _check_inverse_binds(asset: Any, skin: dict[str, Any], where: str) -> None:
     """The inverse bind matrix of every joint affine (last row 0, 0, 0, 1 within
     LAST_ROW_TOLERANCE) and invertible: its 3×3 part's smallest singular value at least
     SINGULAR_REL × its largest (a condition number, so any uniform scale is fine)."""
-    from .accessors import read_accessor
+    from .accessors import read_inverse_binds
 
     count = len(skin["joints"])
-    columns = read_accessor(asset, skin["inverseBindMatrices"])[:count].reshape(count, 4, 4)
-    rows = np.transpose(columns, (0, 2, 1))  # column-major → rows
+    rows = read_inverse_binds(asset, skin)
     off = np.abs(rows[:, 3] - (0.0, 0.0, 0.0, 1.0)).max(axis=1) > LAST_ROW_TOLERANCE
     if off.any():
         k = int(np.argmax(off))

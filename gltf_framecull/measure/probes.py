@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..anim.pose import skin_stacked, skin_vertices, transform_points
-from ..gltf.accessors import read_accessor
+from ..gltf.accessors import read_accessor, read_inverse_binds
 from ..gltf.document import Asset
 from ..gltf.primitives import read_influences
 from ..gltf.scene import animated_nodes, node_parents, subtree
@@ -141,11 +141,7 @@ def skin_data(asset: Asset) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray
     inverse_binds, joints = {}, {}
     for index, skin in enumerate(asset.gltf.get("skins", [])):
         joints[index] = np.array(skin["joints"], dtype=np.int64)
-        if "inverseBindMatrices" in skin:
-            matrices = read_accessor(asset, skin["inverseBindMatrices"]).reshape(-1, 4, 4)
-            inverse_binds[index] = np.transpose(matrices, (0, 2, 1))  # column-major → rows
-        else:
-            inverse_binds[index] = np.tile(np.eye(4), (len(skin["joints"]), 1, 1))
+        inverse_binds[index] = read_inverse_binds(asset, skin)
     return inverse_binds, joints
 
 

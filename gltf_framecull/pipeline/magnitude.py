@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..anim.sample import Sampler, channels, read_samplers
-from ..gltf.accessors import read_accessor
+from ..gltf.accessors import read_accessor, read_inverse_binds
 from ..gltf.document import Asset, AssetError
 from ..gltf.scene import depth_levels
 from ..measure.probes import Probes
@@ -161,12 +161,8 @@ def _skins(asset: Asset) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     found = []
     for skin in asset.gltf.get("skins", []):
         joints = np.array(skin["joints"], dtype=np.int64)
-        if "inverseBindMatrices" in skin:
-            columns = read_accessor(asset, skin["inverseBindMatrices"])[: joints.size]
-            ibm = columns.reshape(-1, 4, 4)  # rows: the columns of each matrix
-            found.append((joints, _lengths(ibm[:, :3, :3].reshape(-1, 9)), _lengths(ibm[:, 3, :3])))
-        else:
-            found.append((joints, np.full(joints.size, np.sqrt(3.0)), np.zeros(joints.size)))
+        rows = read_inverse_binds(asset, skin)  # [J, 4, 4]
+        found.append((joints, _lengths(rows[:, :3, :3].reshape(-1, 9)), _lengths(rows[:, :3, 3])))
     return found
 
 
