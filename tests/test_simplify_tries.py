@@ -1,7 +1,7 @@
 """The mesh simplifier's own tries (gltf_framecull/mesh/collapse.py, simplify.py), on meshes
 built here with known answers: sliver triangles, free borders sliding along themselves, a
-skinned tube that keeps its bend, moved vertices taking the attributes of their place, and a
-texture seam cut into its chart."""
+skinned tube that keeps its bend, moved vertices taking the attributes of their place, a
+texture seam cut into its chart, and a flat-shaded sphere simplified to a few triangles."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from gltf_framecull.mesh.collapse import (
 )
 from gltf_framecull.mesh.primitive_io import Stored, new_primitive
 from gltf_framecull.mesh.simplify import simplify_primitive
-from gltf_framecull.mesh.weld import weld
+from gltf_framecull.mesh.weld import group_firsts, weld
 
 
 def strip(columns: int, rows: int, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
@@ -273,3 +273,32 @@ def test_a_candidate_with_non_finite_positions_is_never_chosen(monkeypatch) -> N
     found = simplify_primitive(positions, triangles, *keys, 0.5, 0.01)
     assert found is not None and np.isfinite(found.result.positions).all()
     assert found.result.triangles.shape[0] < triangles.shape[0]
+
+
+def test_group_firsts() -> None:
+    groups = np.array([9, 5, 7, 5, 9, 9])
+    order = np.array([1, 3, 2, 0, 4, 5])  # sorted by group: 5 5 7 9 9 9
+    assert group_firsts(order, groups).tolist() == [1, 2, 0]
+    assert group_firsts(np.array([], dtype=np.int64), groups).size == 0
+
+
+@pytest.mark.parametrize("subdivisions", [2, 3])
+def test_a_flat_shaded_sphere_to_a_few_triangles(subdivisions: int) -> None:
+    """Every triangle its own vertices and normal (one wedge per face): at 1% of the
+    triangles no surviving corner keeps an own wedge on its chart, so each takes the nearest
+    one. The result is a mesh of a few triangles, each new vertex's attributes those of an
+    original vertex."""
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    faces = np.asarray(sphere.faces)
+    positions = np.asarray(sphere.vertices)[faces.ravel()]
+    normals = np.repeat(np.asarray(sphere.face_normals), 3, axis=0)
+    triangles = np.arange(positions.shape[0]).reshape(-1, 3)
+    weld_key = faces.reshape(-1, 1)
+    wedge_key = np.round(normals * 1000).astype(np.int64)
+    found = simplify_primitive(positions, triangles, weld_key, wedge_key, normals, 0.01, None)
+    assert found is not None
+    result = found.result
+    assert 1 <= result.triangles.shape[0] <= 0.02 * faces.shape[0]
+    assert result.triangles.max() < result.positions.shape[0]
+    assert np.isfinite(result.positions).all()
+    assert (result.source >= 0).all() and (result.source < positions.shape[0]).all()

@@ -34,9 +34,12 @@ def first_of(ids: np.ndarray, count: int) -> np.ndarray:
 
 
 def group_firsts(order: np.ndarray, groups: np.ndarray) -> np.ndarray:
-    """The first element of `order` (indices, sorted by group) in every run of equal group."""
+    """The first element of `order` (indices, sorted by group) in every run of equal group
+    (none of no `order`)."""
     sorted_groups = groups[order]
-    return order[np.r_[True, sorted_groups[1:] != sorted_groups[:-1]]]
+    starts = np.ones(order.size, dtype=bool)
+    starts[1:] = sorted_groups[1:] != sorted_groups[:-1]
+    return order[starts]
 
 
 @dataclass(frozen=True, eq=False)
