@@ -23,7 +23,7 @@ from typing import Any
 
 DEFAULT_MAX_ERROR_REL = 0.001  # the default mode: 0.1% of the model's size
 KEY_MODES = ("auto", "shared", "per-channel")
-COMPRESS_MODES = ("none", "meshopt")
+COMPRESS_MODES = ("none", "meshopt", "meshopt-khr")
 # OUTPUT options the file's record leaves out at their default (added after files were
 # recorded without them; a missing option had its default), so default outputs keep their bytes
 UNRECORDED_DEFAULTS = ("compress",)
@@ -157,7 +157,9 @@ class Options:
         choices=COMPRESS_MODES,
         help="meshopt: write the bufferViews with EXT_meshopt_compression (the extension "
         "required; runtimes need a meshopt decoder): mesh data losslessly, animation keys "
-        "with the meshopt filters within the bound. none (the default) compresses "
+        "with the meshopt filters within the bound. meshopt-khr: the same with "
+        "KHR_meshopt_compression and its newer vertex codec (about 10%% smaller; fewer "
+        "runtimes read it). none (the default) compresses "
         "nothing the input did not: compressed mesh data stays as it came, and animation data "
         "is written compressed when the input's was",
     )

@@ -1,4 +1,7 @@
-"""Writing bufferViews compressed with EXT_meshopt_compression (`--compress meshopt`).
+"""Writing bufferViews compressed with EXT_meshopt_compression (`--compress meshopt`), or
+with KHR_meshopt_compression (`--compress meshopt-khr`, or an input that uses it), whose
+ATTRIBUTES data is written in version 1 of meshoptimizer's vertex codec (EXT_ knows only
+version 0; version 1 packs the same data about 10% smaller).
 
 The compression is lossless: every bufferView decodes to the bytes it would hold
 uncompressed. `encode_view` chooses a view's mode from what uses it:
@@ -90,12 +93,14 @@ def compressed_animation(doc: dict[str, Any]) -> list[str]:
 
 def compression_for(doc: dict[str, Any], options: Options) -> Compression | None:
     """The compression of an output of input `doc`: everything with `compress="meshopt"`
-    (KHR_meshopt_compression when the input uses it and not EXT_, else EXT_); otherwise the
-    animation keys when the input's were compressed (with the input's extension, and its
-    fallback data when it did not require the extension); else None."""
+    (KHR_meshopt_compression when the input uses it and not EXT_, else EXT_) or
+    `"meshopt-khr"` (KHR_); otherwise the animation keys when the input's were compressed
+    (with the input's extension, and its fallback data when it did not require the
+    extension); else None."""
     used = doc.get("extensionsUsed", [])
-    if options.compress == "meshopt":
-        name = KHR if KHR in used and EXT not in used else EXT
+    if options.compress in ("meshopt", "meshopt-khr"):
+        khr = options.compress == "meshopt-khr" or (KHR in used and EXT not in used)
+        name = KHR if khr else EXT
         return Compression(name, animation_only=False, fallback=options.compress_fallback)
     names = compressed_animation(doc)
     if not names:
