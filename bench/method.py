@@ -19,7 +19,9 @@ each with `--json`, whose summary gives the error it reports), the peers from
 - `gltf-framecull IN OUT --compress meshopt` (the default bound, EXT_meshopt_compression) and
   `gltf-framecull IN OUT --compress meshopt --max-error-rel E_cc/10`, where E_cc is the max
   vertex error measured below on `gltfpack -cc`'s output of the same file, as a fraction of
-  the model size (target m)
+  the model size (target m); and `gltf-framecull IN OUT --compress meshopt-khr
+  --max-error-rel E_cc/10` (KHR_meshopt_compression, version 1 of the vertex codec) against
+  `gltfpack -i IN -o OUT -cc -ce khr` (the same with gltfpack's KHR output), reported as (p)
 - `gltf-transform resample IN OUT` (default tolerance), `gltf-transform quantize IN OUT`
   (KHR_mesh_quantization on the vertex data; the animation as it was), `gltf-transform
   meshopt IN OUT` (quantized, and EXT_meshopt_compression, its animation data through the

@@ -35,12 +35,14 @@ FRAMECULL_KEEP = "gltf-framecull --keep 0.5"
 FRAMECULL_AT_PEER = "gltf-framecull --max-error E_rs"
 FRAMECULL_COMPRESS = "gltf-framecull --compress meshopt"
 FRAMECULL_COMPRESS_AT_CC = "gltf-framecull --compress meshopt --max-error-rel E_cc/10"
+FRAMECULL_KHR_AT_CC = "gltf-framecull --compress meshopt-khr --max-error-rel E_cc/10"
 RESAMPLE = "gltf-transform resample"
 QUANTIZE = "gltf-transform quantize"
 MESHOPT = "gltf-transform meshopt"
 GLTFPACK_DEFAULT = "gltfpack"
 GLTFPACK_NOQ = "gltfpack -noq"
 GLTFPACK_CC = "gltfpack -cc"
+GLTFPACK_CC_KHR = "gltfpack -cc -ce khr"
 
 # The tools whose wall times the time targets compare are run this many times, taking turns
 # after their first runs (run.time_in_turns), and timed by the shortest run (the machine's
@@ -54,12 +56,14 @@ TOOL_ORDER = (
     FRAMECULL_AT_PEER,
     FRAMECULL_COMPRESS,
     FRAMECULL_COMPRESS_AT_CC,
+    FRAMECULL_KHR_AT_CC,
     RESAMPLE,
     QUANTIZE,
     MESHOPT,
     GLTFPACK_DEFAULT,
     GLTFPACK_NOQ,
     GLTFPACK_CC,
+    GLTFPACK_CC_KHR,
 )
 
 
@@ -78,11 +82,13 @@ def tool_command(tool: str, src: Path, dst: Path, bound: float | None = None) ->
         GLTFPACK_DEFAULT: [str(GLTFPACK), "-i", str(src), "-o", str(dst)],
         GLTFPACK_NOQ: [str(GLTFPACK), "-i", str(src), "-o", str(dst), "-noq"],
         GLTFPACK_CC: [str(GLTFPACK), "-i", str(src), "-o", str(dst), "-cc"],
+        GLTFPACK_CC_KHR: [str(GLTFPACK), "-i", str(src), "-o", str(dst), "-cc", "-ce", "khr"],
     }
     if tool == FRAMECULL_AT_PEER:
         return [*framecull, "--max-error", repr(bound)]
-    if tool == FRAMECULL_COMPRESS_AT_CC:
-        return [*framecull, "--compress", "meshopt", "--max-error-rel", repr(bound)]
+    if tool in (FRAMECULL_COMPRESS_AT_CC, FRAMECULL_KHR_AT_CC):
+        mode = "meshopt" if tool == FRAMECULL_COMPRESS_AT_CC else "meshopt-khr"
+        return [*framecull, "--compress", mode, "--max-error-rel", repr(bound)]
     return commands[tool]
 
 

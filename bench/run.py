@@ -44,6 +44,7 @@ from peers import (  # noqa: E402
     FRAMECULL_COMPRESS,
     FRAMECULL_COMPRESS_AT_CC,
     FRAMECULL_DEFAULT,
+    FRAMECULL_KHR_AT_CC,
     GLTF_TRANSFORM,
     GLTFPACK,
     GLTFPACK_CC,
@@ -98,7 +99,7 @@ def bench_input(original: Original, out_dir: Path, log: Any, strict: bool = True
     error: --max-error E_rs (resample's error) and --max-error-rel E_cc/10 (a tenth of
     gltfpack -cc's error as a fraction of the model size)."""
     rows: dict[str, Row] = {}
-    at_peer_tools = (FRAMECULL_AT_PEER, FRAMECULL_COMPRESS_AT_CC)
+    at_peer_tools = (FRAMECULL_AT_PEER, FRAMECULL_COMPRESS_AT_CC, FRAMECULL_KHR_AT_CC)
     for tool in (t for t in TOOL_ORDER if t not in at_peer_tools):
         rows[tool] = run_tool(original, tool, out_dir, strict=strict)
         log(rows[tool])
@@ -106,6 +107,7 @@ def bench_input(original: Original, out_dir: Path, log: Any, strict: bool = True
     at_peer = {
         FRAMECULL_AT_PEER: rows[RESAMPLE].error,
         FRAMECULL_COMPRESS_AT_CC: None if e_cc is None else e_cc / original.size / 10,
+        FRAMECULL_KHR_AT_CC: None if e_cc is None else e_cc / original.size / 10,
     }
     for tool, bound in at_peer.items():
         if bound is not None:

@@ -1,8 +1,9 @@
 """The targets on size, animation bytes as stored: the default output's totals against
 gltfpack's default output (real assets, mocap clips); `--compress meshopt` at a tenth of
 gltfpack -cc's error against gltfpack -cc on every real and mocap file; the compressed
-bytes at the default bound (reported, not a target); the strict error of the compressed
-output. Each a `Verdict` with its numbers ("not run" when the rows it needs are missing)."""
+bytes at the default bound, and KHR_meshopt_compression on both sides at E_cc/10 (reported,
+not targets); the strict error of the compressed output. Each a `Verdict` with its numbers
+("not run" when the rows it needs are missing)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ from peers import (
     FRAMECULL_COMPRESS,
     FRAMECULL_COMPRESS_AT_CC,
     FRAMECULL_DEFAULT,
+    FRAMECULL_KHR_AT_CC,
     GLTFPACK_CC,
+    GLTFPACK_CC_KHR,
     GLTFPACK_DEFAULT,
 )
 from targets import Verdict, by_tool
@@ -58,45 +61,56 @@ def target_compressed(rows: list[Row]) -> Verdict:
         "(m) --compress meshopt at E_cc/10: anim bytes ≤ gltfpack -cc's on every real and "
         "mocap file"
     )
+    return _against_cc(rows, FRAMECULL_COMPRESS_AT_CC, GLTFPACK_CC, name)
+
+
+def khr_against_cc(rows: list[Row]) -> Verdict:
+    """The same pairs with KHR_meshopt_compression on both sides (`--compress meshopt-khr`,
+    `gltfpack -cc -ce khr`), at the same E_cc/10: reported, not a target."""
+    name = "(p) --compress meshopt-khr at E_cc/10 against gltfpack -cc -ce khr: anim bytes"
+    return _against_cc(rows, FRAMECULL_KHR_AT_CC, GLTFPACK_CC_KHR, name, info=True)
+
+
+def _against_cc(rows: list[Row], ours_tool: str, cc_tool: str, name: str, info: bool = False):
+    """`ours_tool`'s anim bytes against `cc_tool`'s on every real and mocap file, with a
+    table; E_cc is always gltfpack -cc's error (the bound both of our rows were given)."""
     table = [
-        "| input | E_cc: gltfpack -cc's error (% of size) | gltfpack -cc anim bytes "
-        "| gltf-framecull --compress meshopt --max-error-rel E_cc/10 anim bytes | ratio "
-        "| its error (% of size) | ≤ gltfpack -cc's |",
+        f"| input | E_cc: gltfpack -cc's error (% of size) | {cc_tool} anim bytes "
+        f"| {ours_tool} anim bytes | ratio | its error (% of size) | ≤ {cc_tool}'s |",
         "|---|--:|--:|--:|--:|--:|---|",
     ]
-    theirs = {n: r for n, r in by_tool(rows, GLTFPACK_CC).items() if r.group in MEASURED_GROUPS}
-    ours = by_tool(rows, FRAMECULL_COMPRESS_AT_CC)
+    errors = by_tool(rows, GLTFPACK_CC)
+    theirs = {n: r for n, r in by_tool(rows, cc_tool).items() if r.group in MEASURED_GROUPS}
+    ours = by_tool(rows, ours_tool)
     if not theirs:
-        return Verdict(name, None, "not run (no real or mocap file)", table)
+        return Verdict(name, None, "not run (no real or mocap file)", table, info)
     failed, missing, count = [], [], 0
     for input_name, cc in theirs.items():
-        row = ours.get(input_name)
-        if cc.measured is None or cc.error is None or row is None or row.measured is None:
+        row, error = ours.get(input_name), errors.get(input_name)
+        known = error is not None and error.error is not None
+        if cc.measured is None or not known or row is None or row.measured is None:
             missing.append(input_name)
             table.append(f"| {input_name} | n/a | | | | | not evaluated |")
             continue
         count += 1
-        mine, other, size = (
-            row.measured.animation_bytes,
-            cc.measured.animation_bytes,
-            cc.original.size,
-        )
+        mine, other = row.measured.animation_bytes, cc.measured.animation_bytes
         ok = mine <= other
         if not ok:
             failed.append(f"{input_name} ({mine:,} > {other:,} B)")
         table.append(
-            f"| {input_name} | {_share(cc.error, size)} | {other:,} | {mine:,} | "
-            f"{mine / other:.2f}× | {_share(row.error, size)} | "
+            f"| {input_name} | {_share(error.error, cc.original.size)} | {other:,} | {mine:,} | "
+            f"{mine / other:.2f}× | {_share(row.error, cc.original.size)} | "
             f"{'yes' if ok else 'no'} |"
         )
     if not count:
-        return Verdict(name, None, f"not run (no pair measured: {', '.join(missing)})", table)
+        detail = f"not run (no pair measured: {', '.join(missing)})"
+        return Verdict(name, None, detail, table, info)
     detail = (
         f"{count - len(failed)} of {count} files"
         + (f"; larger: {', '.join(failed)}" if failed else "")
         + (f"; not evaluated: {', '.join(missing)}" if missing else "")
     )
-    return Verdict(name, not failed and not missing, detail, table)
+    return Verdict(name, None if info else not failed and not missing, detail, table, info)
 
 
 def compressed_at_default(rows: list[Row]) -> Verdict:
@@ -128,6 +142,7 @@ def size_targets(rows: list[Row]) -> list[Verdict]:
         target_total(rows, "real", "k"),
         target_total(rows, "mocap", "l"),
         target_compressed(rows),
+        khr_against_cc(rows),
         compressed_at_default(rows),
         target_strict(
             rows, FRAMECULL_COMPRESS, "(o) --compress meshopt output: strict error ≤ the bound"
