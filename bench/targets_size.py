@@ -71,7 +71,9 @@ def khr_against_cc(rows: list[Row]) -> Verdict:
     return _against_cc(rows, FRAMECULL_KHR_AT_CC, GLTFPACK_CC_KHR, name, info=True)
 
 
-def _against_cc(rows: list[Row], ours_tool: str, cc_tool: str, name: str, info: bool = False):
+def _against_cc(
+    rows: list[Row], ours_tool: str, cc_tool: str, name: str, info: bool = False
+) -> Verdict:
     """`ours_tool`'s anim bytes against `cc_tool`'s on every real and mocap file, with a
     table; E_cc is always gltfpack -cc's error (the bound both of our rows were given)."""
     table = [

@@ -158,7 +158,7 @@ class Options:
         help="meshopt: write the bufferViews with EXT_meshopt_compression (the extension "
         "required; runtimes need a meshopt decoder): mesh data losslessly, animation keys "
         "with the meshopt filters within the bound. meshopt-khr: the same with "
-        "KHR_meshopt_compression and its newer vertex codec (about 10%% smaller; fewer "
+        "KHR_meshopt_compression and its newer vertex codec (often 10-15%% smaller; fewer "
         "runtimes read it). none (the default) compresses "
         "nothing the input did not: compressed mesh data stays as it came, and animation data "
         "is written compressed when the input's was",

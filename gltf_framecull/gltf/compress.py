@@ -1,7 +1,7 @@
 """Writing bufferViews compressed with EXT_meshopt_compression (`--compress meshopt`), or
 with KHR_meshopt_compression (`--compress meshopt-khr`, or an input that uses it), whose
 ATTRIBUTES data is written in version 1 of meshoptimizer's vertex codec (EXT_ knows only
-version 0; version 1 packs the same data about 10% smaller).
+version 0; version 1 packs the same animation keys 10-15% smaller on most files).
 
 The compression is lossless: every bufferView decodes to the bytes it would hold
 uncompressed. `encode_view` chooses a view's mode from what uses it:

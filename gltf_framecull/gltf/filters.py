@@ -82,8 +82,9 @@ def rotation_bits(level: float, arm: float, top: float) -> int:
     animation whose largest rotation arm is `top`: K = ⌊level + log2(arm / top)⌋ within the
     filter's 4 ≤ K ≤ 16. A K-bit component errs by up to 2^−K of its range, and an angle
     error δ at the node moves a vertex by at most arm · δ; so every rotation output's
-    rounding moves the vertices by about the same distance, 2^−level · top (the allocation
-    that minimizes the bits for a sum of such errors), instead of the short arms' rotations
+    rounding moves the vertices by about the same distance, 2^−level · top (for outputs of
+    as many keys, the allocation that minimizes the bits for a sum of such errors), instead
+    of the short arms' rotations
     being stored as finely as the longest's. The final measure of the written file judges
     the result, as for every other bit."""
     if not (top > 0.0 and arm < top):  # the longest arm, or no arm to compare (NaN too)

@@ -294,6 +294,7 @@ def vertex_error(
     (scene units), a time within it may report a looser bound ≤ limit (pose_errors'
     pass_fail): for callers that only ask whether the animation is within the limit."""
     times = evaluation_times(original, animation_index)
+    asks_limit = limit is not None  # pass or fail only: pose_errors' pass_fail
     per_time = np.zeros(times.size)
     sides = [
         Poser(asset, animation_index, node_parents(asset), probes) for asset in (original, result)
@@ -316,7 +317,7 @@ def vertex_error(
             elif reference is None or differ[0]:
                 reference = _pose_at(sides[0], t, renormalize)
             posed = _pose_at(sides[1], t, renormalize)
-            error = pose_errors(sides[0].bones, reference, posed, limit, None, limit is not None)
+            error = pose_errors(sides[0].bones, reference, posed, limit, pass_fail=asks_limit)
             worst = np.maximum(worst, error)
             if reference.joints.shape[1]:
                 moved = np.linalg.norm(posed.joints - reference.joints, axis=-1)
